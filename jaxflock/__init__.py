@@ -1,0 +1,17 @@
+"""jaxflock: a JAX batch simulator of the robotic herding of bird flocks.
+
+Implements Paranjape, Chung, Kim and Shim, "Robotic Herding of a Flock of Birds Using an
+Unmanned Aerial Vehicle", IEEE T-RO 2018: the flock model (eqs. 1-5), the m-waypoint herding
+algorithm (Algorithms 1-2), its analysis and parameter identification.
+"""
+__version__ = "0.1.0"
+
+from jaxflock.params import FlockParams, SimConfig, ParameterError  # noqa: E402
+from jaxflock import dynamics, integrate, metrics, flocks  # noqa: E402
+from jaxflock.dynamics import acceleration  # noqa: E402
+from jaxflock.integrate import flock_rollout, rollout, Trajectory  # noqa: E402
+
+__all__ = [
+    "FlockParams", "SimConfig", "ParameterError", "acceleration", "flock_rollout", "rollout",
+    "Trajectory", "dynamics", "integrate", "metrics", "flocks", "__version__",
+]

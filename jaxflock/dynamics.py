@@ -1,0 +1,119 @@
+"""The flock model: neighbourhoods (eqs. 1-2), bird acceleration (eq. 4), evasion (eq. 5).
+
+Public functions take positions and velocities as ``(n, 3)`` arrays, as CONTRACT.md says.
+Internally everything runs on the birds-last layout ``(3, n)`` (``*_T`` functions): each spatial
+component is then a contiguous row, the pair terms are ``(n, n)`` planes that XLA fuses without
+an ``(n, n, 3)`` temporary, and the rollout keeps this layout through its whole scan.
+
+Gradient safety: pair and pursuer distances enter through ``rsqrt(max(d^2, d_floor^2))`` with
+masked entries replaced before the division (the double-``where`` trick), so values and gradients
+stay finite for coincident birds, a pursuer sitting on a bird, the diagonal and padded birds.
+``d_floor = DISTANCE_FLOOR * R_safe`` changes the model only for birds closer than 1 % of R_safe
+(docs/parameters.md).
+"""
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from jaxflock.params import FlockParams, parse_graph
+
+__all__ = [
+    "acceleration",
+    "acceleration_T",
+    "neighbour_matrix_T",
+    "evasion_T",
+    "DISTANCE_FLOOR",
+]
+
+#: Distances below DISTANCE_FLOOR * R_safe are floored (keeps coincident birds finite).
+DISTANCE_FLOOR = 1e-2
+
+
+def _pair_geometry_T(xT: jnp.ndarray):
+    """r_ij = x_j - x_i as three (n, n) planes and the squared distances (n, n)."""
+    r = xT[:, None, :] - xT[:, :, None]  # (3, n, n): [c, i, j] = x_j[c] - x_i[c]
+    d2 = jnp.sum(r * r, axis=0)
+    return r, d2
+
+
+def neighbour_matrix_T(xT, p: FlockParams, mask=None, graph: str = "undirected"):
+    """Adjacency of eq. (2): ``A[i, j] = 1`` if j in J_i. Returns float (n, n) and d^2 (n, n).
+
+    ``undirected``: J_i = N_i of eq. (1), j != i and ||r_ij|| <= R_com.
+    ``knn:K``: J_i = the K nearest birds of N_i (directed; fewer if N_i has fewer than K).
+    Padded birds (mask False) are in no neighbourhood and have none.
+    """
+    n = xT.shape[-1]
+    _, d2 = _pair_geometry_T(xT)
+    not_self = ~jnp.eye(n, dtype=bool)
+    valid = not_self & (d2 <= jnp.asarray(p.R_com) ** 2)
+    if mask is not None:
+        valid = valid & mask[:, None] & mask[None, :]
+    k = parse_graph(graph)
+    if k is not None and k < n - 1:
+        # Rank candidates by distance; keep the K nearest valid ones per row.
+        big = jnp.where(valid, d2, jnp.inf)
+        _, idx = jax.lax.top_k(-big, k)
+        chosen = jnp.sum(jax.nn.one_hot(idx, n, dtype=bool), axis=-2) > 0
+        valid = valid & chosen
+    return valid, d2
+
+
+def evasion_T(xT, vT, x_p, v_p, p: FlockParams, mask=None):
+    """Eq. (5), birds-last: H(r_pi) as (3, n). r_pi = x_i - x_p, rdot_pi = v_i - v_p.
+
+    H = r_pi / ||r_pi||^3 where ||r_pi|| < R_fear and r_pi . rdot_pi < 0, else 0.
+    """
+    r = xT - x_p[:, None]
+    rdot = vT - v_p[:, None]
+    d2 = jnp.sum(r * r, axis=0)
+    on = (d2 < jnp.asarray(p.R_fear) ** 2) & (jnp.sum(r * rdot, axis=0) < 0)
+    if mask is not None:
+        on = on & mask
+    floor2 = (DISTANCE_FLOOR * jnp.asarray(p.R_safe)) ** 2
+    inv = jax.lax.rsqrt(jnp.where(on, jnp.maximum(d2, floor2), 1.0))
+    return jnp.where(on, inv * inv * inv, 0.0) * r
+
+
+def acceleration_T(xT, vT, x_p, v_p, p: FlockParams, mask=None, graph: str = "undirected"):
+    """Eq. (4) on the birds-last layout: xT, vT (3, n) -> (3, n). ``x_p=None``: no pursuer."""
+    r, d2 = _pair_geometry_T(xT)
+    valid, _ = neighbour_matrix_T(xT, p, mask, graph)
+    R_safe = jnp.asarray(p.R_safe)
+    floor2 = (DISTANCE_FLOOR * R_safe) ** 2
+    inv = jax.lax.rsqrt(jnp.where(valid, jnp.maximum(d2, floor2), 1.0))
+    # separation/cohesion weight k_s (1 - R_safe^3 / ||r_ij||^3) on every edge of J_i
+    w = jnp.where(valid, p.k_s * (1.0 - R_safe**3 * (inv * inv * inv)), 0.0)
+    spring = jnp.sum(w[None] * r, axis=-1)
+    a_edge = valid.astype(xT.dtype)
+    align = p.k_a * (jnp.einsum("ij,cj->ci", a_edge, vT) - jnp.sum(a_edge, axis=-1)[None] * vT)
+    v_d = jnp.asarray(p.v_d, dtype=xT.dtype)
+    acc = spring + align + p.k_g * (v_d[:, None] - vT)
+    if x_p is not None:
+        acc = acc + p.k_p * evasion_T(xT, vT, jnp.asarray(x_p), jnp.asarray(v_p), p, mask)
+    if mask is not None:
+        acc = jnp.where(mask[None, :], acc, 0.0)
+    return acc
+
+
+def acceleration(x, v, x_p, v_p, p: FlockParams, mask=None, graph: str = "undirected"):
+    """Bird accelerations, eq. (4) with the evasion of eq. (5).
+
+    Args:
+      x, v: (n, 3) positions (m) and velocities (m/s).
+      x_p, v_p: (3,) pursuer position and velocity, or ``None`` for no pursuer.
+      p: FlockParams.
+      mask: optional (n,) bool, True for real birds. Padded birds neither exert nor feel
+        anything and their rows are 0.
+      graph: ``"undirected"`` (metric, eq. 1) or ``"knn:K"`` (directed K nearest within R_com).
+
+    Returns:
+      (n, 3) accelerations, m/s^2.
+    """
+    x = jnp.asarray(x)
+    v = jnp.asarray(v, dtype=x.dtype)
+    if x_p is not None:
+        x_p = jnp.asarray(x_p, dtype=x.dtype)
+        v_p = jnp.zeros(3, x.dtype) if v_p is None else jnp.asarray(v_p, dtype=x.dtype)
+    return acceleration_T(x.T, v.T, x_p, v_p, p, mask, graph).T

@@ -1,0 +1,105 @@
+"""Independent, slow NumPy references of the paper's equations (plain loops, float64).
+
+Written from the paper, not from jaxflock's code: the tests compare the two on random states.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+DISTANCE_FLOOR = 1e-2  # documented model choice: distances floored at 1 % of R_safe
+
+
+def neighbours(x, R_com, mask=None, knn=None):
+    """Eq. (1)-(2): list of J_i. Metric (undirected) or the knn nearest within R_com."""
+    n = len(x)
+    mask = np.ones(n, bool) if mask is None else np.asarray(mask, bool)
+    J = []
+    for i in range(n):
+        cand = []
+        if mask[i]:
+            for j in range(n):
+                if j != i and mask[j]:
+                    d2 = float(np.sum((x[j] - x[i]) ** 2))
+                    if d2 <= R_com**2:
+                        cand.append((d2, j))
+        cand.sort()
+        if knn is not None:
+            cand = cand[:knn]
+        J.append([j for _, j in cand])
+    return J
+
+
+def evasion(x_i, v_i, x_p, v_p, R_fear, R_safe):
+    """Eq. (5) for one bird."""
+    r = x_i - x_p
+    rdot = v_i - v_p
+    d = np.sqrt(np.sum(r * r))
+    if d < R_fear and float(r @ rdot) < 0:
+        d = max(d, DISTANCE_FLOOR * R_safe)
+        return r / d**3
+    return np.zeros(3)
+
+
+def acceleration(x, v, x_p, v_p, p: dict, mask=None, knn=None):
+    """Eq. (4) with eq. (5). x, v (n, 3); p a dict of FlockParams fields; x_p None: no pursuer."""
+    x = np.asarray(x, float)
+    v = np.asarray(v, float)
+    n = len(x)
+    mask = np.ones(n, bool) if mask is None else np.asarray(mask, bool)
+    J = neighbours(x, p["R_com"], mask, knn)
+    out = np.zeros((n, 3))
+    v_d = np.asarray(p["v_d"], float)
+    for i in range(n):
+        if not mask[i]:
+            continue
+        a = np.zeros(3)
+        for j in J[i]:
+            r_ij = x[j] - x[i]
+            d = max(np.sqrt(np.sum(r_ij**2)), DISTANCE_FLOOR * p["R_safe"])
+            a += p["k_s"] * (1 - p["R_safe"] ** 3 / d**3) * r_ij
+            a += p["k_a"] * (v[j] - v[i])
+        a += p["k_g"] * (v_d - v[i])
+        if x_p is not None:
+            a += p["k_p"] * evasion(x[i], v[i], np.asarray(x_p, float), np.asarray(v_p, float),
+                                    p["R_fear"], p["R_safe"])
+        out[i] = a
+    return out
+
+
+def euler_rollout(x, v, p, steps, dt, x_p=None, v_p=None):
+    """Semi-implicit Euler of eq. (4), pursuer at constant velocity (CONTRACT.md)."""
+    x = np.array(x, float)
+    v = np.array(v, float)
+    x_p = None if x_p is None else np.array(x_p, float)
+    for _ in range(steps):
+        v = v + dt * acceleration(x, v, x_p, v_p, p)
+        x = x + dt * v
+        if x_p is not None:
+            x_p = x_p + dt * np.asarray(v_p, float)
+    return x, v
+
+
+def centroid_radius(x):
+    """Eq. (3)."""
+    cg = x.mean(0)
+    return cg, float(np.max(np.linalg.norm(x - cg, axis=1)))
+
+
+def n_components(x, R_com):
+    """Connected components of the R_com graph by depth-first search."""
+    n = len(x)
+    seen = [False] * n
+    count = 0
+    for s in range(n):
+        if seen[s]:
+            continue
+        count += 1
+        stack = [s]
+        seen[s] = True
+        while stack:
+            i = stack.pop()
+            for j in range(n):
+                if not seen[j] and np.sum((x[i] - x[j]) ** 2) <= R_com**2:
+                    seen[j] = True
+                    stack.append(j)
+    return count
