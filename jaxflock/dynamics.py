@@ -73,7 +73,7 @@ def evasion_T(xT, vT, x_p, v_p, p: FlockParams, mask=None):
         on = on & mask
     floor2 = (DISTANCE_FLOOR * jnp.asarray(p.R_safe)) ** 2
     inv = jax.lax.rsqrt(jnp.where(on, jnp.maximum(d2, floor2), 1.0))
-    return jnp.where(on, inv * inv * inv, 0.0) * r
+    return jnp.where(on, inv * inv * inv, 0.0)[None, :] * r
 
 
 def acceleration_T(xT, vT, x_p, v_p, p: FlockParams, mask=None, graph: str = "undirected"):
@@ -116,4 +116,9 @@ def acceleration(x, v, x_p, v_p, p: FlockParams, mask=None, graph: str = "undire
     if x_p is not None:
         x_p = jnp.asarray(x_p, dtype=x.dtype)
         v_p = jnp.zeros(3, x.dtype) if v_p is None else jnp.asarray(v_p, dtype=x.dtype)
-    return acceleration_T(x.T, v.T, x_p, v_p, p, mask, graph).T
+    if mask is not None:
+        mask = jnp.asarray(mask, dtype=bool)
+    return _acceleration_jit(x.T, v.T, x_p, v_p, p, mask, graph).T
+
+
+_acceleration_jit = jax.jit(acceleration_T, static_argnames=("graph",))

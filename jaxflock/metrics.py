@@ -32,7 +32,7 @@ def centroid(x, mask=None):
 def radius(x, mask=None):
     """Eq. (3): R_F = max_i ||x_i - x_cg|| over the real birds (m)."""
     m = _mask(x, mask)
-    d = x - centroid(x, m)
+    d = x - centroid(x, m)[None, :]
     d2 = jnp.sum(d * d, axis=-1)
     r2 = jnp.max(jnp.where(m, d2, 0.0))
     return jnp.sqrt(jnp.where(r2 > 0, r2, 1.0)) * (r2 > 0)

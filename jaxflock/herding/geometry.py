@@ -1,0 +1,119 @@
+"""Objective geometry of Section II-C and the CG-level quantities of Section V-A.
+
+Frame: origin at the PZ centre, axes north, east, up (k = +z). v_d is horizontal.
+
+* ``v_perp`` = k x v_d / |v_d| (for v_d north this is east).
+* The two loci are the vertical lines +-R_div v_perp (R_div = R_PZ + s); ``side`` (+1 / -1) picks
+  the one nearest x_cg at t = 0 (ties -> +1) and is kept for the whole run.
+* x_div = side R_div v_perp + h(t) k with h(t) the flock's altitude (so r_dc is horizontal).
+
+Sign convention (Fig. 6, eq. 17): with q_k = k . (r_dc x v_cg), the undisturbed flock (v_cg = v_d)
+has q_k = -k . (v_d x r_dc). The paper assumes sign(k . (v_d x r_dc)) > 0 at the start and
+maximises rho >= 0 (Fig. 6a, q_k driven up). That sign equals ``side`` whenever the CG is between
+the two loci, so for the other locus (Fig. 6b) the objective is mirrored: we maximise
+``sigma * rho`` with ``sigma = sign(k . (v_d x r_dc(0)))``. ``signed_rho`` returns that product, so
+"rho > 0" below always means "deviates the flock towards the chosen locus".
+"""
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+__all__ = [
+    "unit_axes",
+    "choose_side",
+    "x_div",
+    "r_dc",
+    "q_k",
+    "lateral_to_line",
+    "F_p",
+    "rho",
+    "sigma0",
+]
+
+_K = (0.0, 0.0, 1.0)
+
+
+def _k(dtype):
+    return jnp.asarray(_K, dtype=dtype)
+
+
+def unit_axes(v_d):
+    """(v_hat, v_perp), each (3,): v_hat = v_d/|v_d|, v_perp = k x v_hat (horizontal)."""
+    v_d = jnp.asarray(v_d)
+    vh = v_d.at[2].set(0.0)
+    vh = vh / jnp.sqrt(jnp.maximum(jnp.sum(vh * vh), 1e-30))
+    vp = jnp.cross(_k(vh.dtype), vh)
+    return vh, vp
+
+
+def choose_side(x_cg0, v_d):
+    """Section II-C: +1 or -1, the locus nearest x_cg at t = 0 (ties -> +1)."""
+    _, vp = unit_axes(v_d)
+    return jnp.where(jnp.dot(x_cg0, vp) >= 0.0, 1.0, -1.0).astype(vp.dtype)
+
+
+def x_div(side, R_div, v_d, h):
+    """The target point on the chosen locus at altitude h (m): (3,)."""
+    _, vp = unit_axes(v_d)
+    return side * R_div * vp + h * _k(vp.dtype)
+
+
+def r_dc(x_cg, side, R_div, v_d):
+    """Eq. (15): r_dc = x_div - x_cg, with x_div at the flock's altitude (horizontal vector)."""
+    return x_div(side, R_div, v_d, x_cg[2]) - x_cg
+
+
+def q_k(x_cg, v_cg, side, R_div, v_d):
+    """q_k = k . (r_dc x v_cg) (eq. 15-16), m^2/s."""
+    return jnp.cross(r_dc(x_cg, side, R_div, v_d), v_cg)[2]
+
+
+def sigma0(x_cg0, side, R_div, v_d):
+    """sign(k . (v_d x r_dc)) at t = 0 (the paper's WLOG sign; equals ``side`` in practice)."""
+    r = r_dc(x_cg0, side, R_div, v_d)
+    s = jnp.cross(jnp.asarray(v_d, r.dtype), r)[2]
+    return jnp.where(s >= 0.0, 1.0, -1.0).astype(r.dtype)
+
+
+def lateral_to_line(x_cg, side, R_div, v_d):
+    """Signed lateral distance (m) from the CG to the line through x_div parallel to v_d,
+    positive while the CG has not yet reached it (Alg. 1 line 3: k.(v_d x r_dc) / |v_d| * side)."""
+    _, vp = unit_axes(v_d)
+    return side * (side * R_div - jnp.dot(x_cg, vp))
+
+
+def F_p(x_p, x, mask, k_p, R_fear, n=None, assume_closing=True, v=None, v_p=None):
+    """Eq. (14): F_p = (k_p / n) sum_{i in N_p} H(r_pi), r_pi = x_i - x_p, N_p: ||r_pi|| < R_fear.
+
+    Args:
+      x_p: (3,) pursuer position (m); x: (n_max, 3) bird positions; mask: (n_max,) bool.
+      k_p, R_fear: FlockParams gains (per-bird k_p; the CG feels the average, hence 1/n).
+      assume_closing: True evaluates H as if every bird in N_p were closing on the pursuer
+        (r.rdot < 0), which is how Alg. 2 rates a candidate waypoint it has not reached yet;
+        False applies eq. (5)'s closing condition with velocities ``v`` (n_max, 3), ``v_p`` (3,).
+    Returns:
+      (3,) m/s^2.
+    """
+    r = x - x_p[None, :]
+    d2 = jnp.sum(r * r, axis=-1)
+    on = mask & (d2 < R_fear * R_fear)
+    if not assume_closing:
+        on = on & (jnp.sum(r * (v - v_p[None, :]), axis=-1) < 0.0)
+    inv = jax.lax.rsqrt(jnp.where(on, jnp.maximum(d2, 1e-6), 1.0))
+    w = jnp.where(on, inv * inv * inv, 0.0)
+    if n is None:
+        n = jnp.maximum(jnp.sum(mask), 1)
+    return k_p / n * jnp.sum(w[:, None] * r, axis=0)
+
+
+def rho(x_p, x, mask, x_cg, side, R_div, v_d, k_g, k_p, R_fear, n=None):
+    """Eq. (17) with f = 0: rho = k . (r_dc x (k_g v_d + F_p(x_p))), m^2/s^2 (unsigned).
+
+    F_p is evaluated as if the pursuer arrives at x_p closing on the flock (see ``F_p``).
+    Vectorised over leading axes of ``x_p`` ((S, 3) -> (S,)).
+    """
+    rd = r_dc(x_cg, side, R_div, v_d)
+    fp = jnp.vectorize(lambda xp: F_p(xp, x, mask, k_p, R_fear, n), signature="(3)->(3)")(x_p)
+    g = k_g * jnp.asarray(v_d, fp.dtype) + fp
+    return rd[0] * g[..., 1] - rd[1] * g[..., 0]

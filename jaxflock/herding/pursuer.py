@@ -1,0 +1,92 @@
+"""Algorithm 1's two motions of the pursuer, FLY and ENGAGE, and the engagement abort test.
+
+Both are planned in the flock's frame (the CG moves at v_cg, the birds roughly with it) and
+return a world-frame velocity command u_p (eq. 14: x_p' = u_p) with ||u_p|| <= v_p_max.
+
+FLY (fastest path, Section V-C): head for the node at the largest relative speed the speed limit
+allows, slowing down in the last metres (arrival gain ``k_arrive``), with an artificial potential
+field that keeps the pursuer out of R_min of every bird. Inside the buffer R_min + ``fly_margin``
+the field (i) removes the component of the heading that points into the flock (so the pursuer
+slides round the flock instead of cutting through it, with a tangential bias k x n when the node
+is straight behind the flock) and (ii) adds a repulsion growing linearly to ``k_rep`` m/s at R_min.
+
+ENGAGE (virtual leader): hold the node's position relative to x_cg, u_p = v_cg + k_hold (target -
+x_p), with the same repulsion below R_min + ``engage_margin`` so that a flock deforming towards the
+pursuer does not pull it inside the approach bound. Eq. (5) is applied unchanged: the evasion is on
+only while a bird and the pursuer close on each other, so it switches on and off around r.rdot = 0
+while the pursuer holds station.
+"""
+from __future__ import annotations
+
+import jax.numpy as jnp
+
+__all__ = ["fly", "engage", "engage_abort", "clip_speed", "repulsion"]
+
+
+def _safe_norm(v, axis=-1, keepdims=False):
+    n2 = jnp.sum(v * v, axis=axis, keepdims=keepdims)
+    ok = n2 > 1e-24
+    return jnp.where(ok, jnp.sqrt(jnp.where(ok, n2, 1.0)), 0.0)
+
+
+def clip_speed(u, v_max):
+    """Scale u (3,) down to ||u|| <= v_max."""
+    n = _safe_norm(u)
+    return u * jnp.minimum(1.0, v_max / jnp.maximum(n, 1e-12))
+
+
+def repulsion(x_p, x, mask, R_min, R_buf):
+    """Potential-field direction and strength from the birds within R_buf of the pursuer.
+
+    Returns (n_hat (3,) unit vector away from the flock (0 when none is near), w in [0, 1+]:
+    the largest (R_buf - d_i) / (R_buf - R_min) over the birds, 0 outside the buffer).
+    """
+    r = x_p[None, :] - x  # from bird to pursuer
+    d = _safe_norm(r)
+    width = jnp.maximum(R_buf - R_min, 1e-3)
+    wi = jnp.where(mask, jnp.clip((R_buf - d) / width, 0.0, None), 0.0)
+    unit = r / jnp.maximum(d, 1e-6)[:, None]
+    g = jnp.sum((wi * wi)[:, None] * unit, axis=0)
+    n_hat = g / jnp.maximum(_safe_norm(g), 1e-12)
+    return jnp.where(jnp.max(wi) > 0, 1.0, 0.0) * n_hat, jnp.max(wi)
+
+
+def fly(x_p, target, x, mask, v_cg, hp):
+    """FLY: velocity command (3,) m/s towards ``target`` (3,) around the flock x (n_max, 3)."""
+    e = target - x_p
+    dist = _safe_norm(e)
+    e_hat = e / jnp.maximum(dist, 1e-9)
+    n_hat, w = repulsion(x_p, x, mask, hp.R_min, hp.R_min + hp.fly_margin)
+    inward = jnp.dot(e_hat, n_hat)
+    # slide along the buffer: drop the inward part, bias tangentially when head-on
+    tang = jnp.cross(jnp.asarray([0.0, 0.0, 1.0], x_p.dtype), n_hat)
+    tang = tang * jnp.where(jnp.dot(tang, e_hat) >= 0, 1.0, -1.0)
+    slide = e_hat - jnp.minimum(inward, 0.0) * n_hat + jnp.where(inward < -0.95, 1.0, 0.0) * tang
+    d_hat = jnp.where(w > 0, slide, e_hat)
+    d_hat = d_hat / jnp.maximum(_safe_norm(d_hat), 1e-9)
+    # fastest relative speed along d_hat with ||v_cg + s d_hat|| = v_p_max
+    vd = jnp.dot(v_cg, d_hat)
+    disc = jnp.maximum(vd * vd - jnp.dot(v_cg, v_cg) + hp.v_p_max ** 2, 0.0)
+    s_max = -vd + jnp.sqrt(disc)
+    s = jnp.minimum(s_max, hp.k_arrive * dist)
+    u = v_cg + s * d_hat + hp.k_rep * w * n_hat
+    return clip_speed(u, hp.v_p_max)
+
+
+def engage(x_p, target, x, mask, v_cg, hp):
+    """ENGAGE: hold ``target`` = x_cg + waypoint (3,) relative to the moving CG."""
+    n_hat, w = repulsion(x_p, x, mask, hp.R_min, hp.R_min + hp.engage_margin)
+    u = v_cg + hp.k_hold * (target - x_p) + hp.k_rep * w * n_hat
+    return clip_speed(u, hp.v_p_max)
+
+
+def engage_abort(x, mask, x_p, R_fear, R_com, abort_frac):
+    """Section V-C: abort the engagement when two neighbouring birds of N_p (within R_fear of the
+    pursuer) are farther apart than ``abort_frac * R_com`` (they approach the communication radius).
+    """
+    r = x - x_p[None, :]
+    in_np = mask & (jnp.sum(r * r, axis=-1) < R_fear * R_fear)
+    dd = x[:, None, :] - x[None, :, :]
+    d2 = jnp.sum(dd * dd, axis=-1)
+    pair = in_np[:, None] & in_np[None, :] & (d2 <= R_com * R_com)
+    return jnp.any(pair & (d2 > (abort_frac * R_com) ** 2))

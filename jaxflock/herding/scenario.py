@@ -1,0 +1,255 @@
+"""Herding parameters (traced), herding configuration (static) and one herding scenario (pytree).
+
+``HerdParams`` holds every float of Algorithms 1-2 and of the objective (Section II-C); the paper
+gives only m = 5 and the approach bounds 8 m / 5 m, everything else is a documented choice
+(docs/parameters.md). ``HerdConfig`` fixes shapes and loop lengths. ``Scenario`` bundles the flock
+and herd parameters with the initial state, so a sweep vmaps over (key, Scenario).
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any
+
+import numpy as np
+
+from jaxflock import struct
+from jaxflock.params import FlockParams, ParameterError
+
+__all__ = ["HerdParams", "HerdConfig", "Scenario", "make_scenario", "SHAPES"]
+
+SHAPES = ("dense", "linear")
+
+
+@struct.dataclass
+class HerdParams:
+    """Floats of the herding problem and of Algorithms 1-2 (m, s, m/s). All traced.
+
+    Attributes:
+      R_PZ: protected-zone (cylinder) radius, m.
+      s: margin of the loci beyond the PZ (R_div = R_PZ + s; the paper asks s > R_F), m.
+      tau_e: engagement duration of ENGAGE, s.
+      t_samp_max: waypoint-set age after which Alg. 1 refreshes it, s.
+      delta_w: least separation of two waypoints (Definition 2), m.
+      R_min: approach bound of eq. (13) (the scenario's: 8 m in Fig. 16, R_agg = 5 m in 17-18), m.
+      eps_fly: arrival tolerance of FLY (the epsilon of Alg. 1 line 9), m.
+      v_p_max: pursuer speed limit, m/s.
+      eps_div: Alg. 1 line 3 epsilon_1: herding ends within eps_div of x_div (horizontal), m.
+      abort_frac: ENGAGE aborts when two neighbouring birds of N_p are > abort_frac * R_com apart.
+      fly_margin: FLY potential-field buffer beyond R_min, m.
+      engage_margin: ENGAGE repulsion buffer beyond R_min, m.
+      k_rep: potential-field repulsion speed at R_min, m/s.
+      k_hold: ENGAGE station-keeping gain, 1/s.
+      k_arrive: FLY arrival gain (relative speed <= k_arrive * distance), 1/s.
+      z_half: vertical half-extent of Alg. 2's sampling box beyond the flock's altitudes, m
+        (0: waypoints at the flock's mean altitude).
+    """
+
+    R_PZ: Any
+    s: Any
+    tau_e: Any
+    t_samp_max: Any
+    delta_w: Any
+    R_min: Any
+    eps_fly: Any
+    v_p_max: Any
+    eps_div: Any
+    abort_frac: Any
+    fly_margin: Any
+    engage_margin: Any
+    k_rep: Any
+    k_hold: Any
+    k_arrive: Any
+    z_half: Any
+
+    @property
+    def R_div(self):
+        return self.R_PZ + self.s
+
+    @classmethod
+    def calibrated(cls, **overrides: float) -> "HerdParams":
+        """The calibrated defaults of docs/parameters.md; keyword overrides win."""
+        values = dict(
+            R_PZ=20.0, s=10.0, tau_e=4.0, t_samp_max=20.0, delta_w=4.0, R_min=8.0, eps_fly=0.5,
+            v_p_max=3.0, eps_div=1.0, abort_frac=0.9, fly_margin=2.0, engage_margin=0.5,
+            k_rep=2.0, k_hold=2.0, k_arrive=1.0, z_half=0.0,
+        )
+        unknown = set(overrides) - set(values)
+        if unknown:
+            raise ParameterError(f"unknown HerdParams field(s): {', '.join(sorted(unknown))}")
+        values.update({k: float(v) for k, v in overrides.items()})
+        hp = cls(**values)
+        hp.validate()
+        return hp
+
+    @classmethod
+    def field_names(cls) -> tuple[str, ...]:
+        return tuple(f.name for f in dataclasses.fields(cls))
+
+    def validate(self) -> "HerdParams":
+        """Check concrete values; raise ``ParameterError`` naming the first bad field."""
+        vals = {}
+        for f in dataclasses.fields(self):
+            v = np.asarray(getattr(self, f.name), dtype=float)
+            if v.ndim != 0 or not math.isfinite(float(v)):
+                raise ParameterError(f"{f.name} must be a finite scalar, got {v.tolist()}")
+            vals[f.name] = float(v)
+        positive = ("R_PZ", "s", "tau_e", "t_samp_max", "R_min", "eps_fly", "v_p_max", "eps_div",
+                    "k_hold", "k_arrive")
+        for name in positive:
+            if vals[name] <= 0:
+                raise ParameterError(f"{name} must be > 0, got {vals[name]}")
+        for name in ("delta_w", "fly_margin", "engage_margin", "k_rep", "z_half"):
+            if vals[name] < 0:
+                raise ParameterError(f"{name} must be >= 0, got {vals[name]}")
+        if not 0 < vals["abort_frac"] <= 1:
+            raise ParameterError(f"abort_frac must be in (0, 1], got {vals['abort_frac']}")
+        return self
+
+
+@dataclasses.dataclass(frozen=True)
+class HerdConfig:
+    """Static configuration of a herding rollout (hashable; a jit static argument).
+
+    Attributes:
+      n_max: bird-axis size (birds padded with a mask).
+      steps: maximum number of integration steps (rounded up to whole planning blocks).
+      dt: time step, s.
+      m: number of waypoints (Alg. 2).
+      n_samples: MaxSampleNumber of Alg. 2.
+      block: planning-block length in steps: Alg. 2 runs once per block (its result is used at
+        the steps of the block where Alg. 1 requests a refresh).
+      stride: record the trajectory every ``stride`` steps (a multiple of ``block``);
+        0 or None records nothing (summary only).
+      integrator, graph: as in ``SimConfig``.
+      early_exit: stop the loop once the scenario (every scenario of a vmapped batch) is done.
+      frag_every: check fragmentation (R_com graph components) every this many blocks.
+    """
+
+    n_max: int = 16
+    steps: int = 20000
+    dt: float = 0.05
+    m: int = 5
+    n_samples: int = 200
+    block: int = 20
+    stride: int | None = 20
+    integrator: str = "euler"
+    graph: str = "undirected"
+    early_exit: bool = True
+    frag_every: int = 1
+
+    def __post_init__(self) -> None:
+        from jaxflock.params import parse_graph
+
+        for name in ("n_max", "m", "n_samples", "block", "frag_every"):
+            if int(getattr(self, name)) < 1:
+                raise ParameterError(f"{name} must be >= 1, got {getattr(self, name)}")
+        if int(self.steps) < 1:
+            raise ParameterError(f"steps must be >= 1, got {self.steps}")
+        if not (math.isfinite(self.dt) and self.dt > 0):
+            raise ParameterError(f"dt must be finite and > 0, got {self.dt}")
+        if self.stride and int(self.stride) % int(self.block):
+            raise ParameterError(
+                f"stride ({self.stride}) must be a multiple of block ({self.block})")
+        if self.integrator not in ("euler", "rk4"):
+            raise ParameterError(f"integrator must be 'euler' or 'rk4', got {self.integrator!r}")
+        parse_graph(self.graph)
+
+    @property
+    def n_blocks(self) -> int:
+        return -(-int(self.steps) // int(self.block))
+
+    @property
+    def record(self) -> bool:
+        return bool(self.stride)
+
+    def replace(self, **changes: Any) -> "HerdConfig":
+        return dataclasses.replace(self, **changes)
+
+
+@struct.dataclass
+class Scenario:
+    """One herding scenario (a pytree; vmap over a stacked batch of them).
+
+    Attributes:
+      flock: FlockParams. herd: HerdParams.
+      x0, v0: (n_max, 3) initial bird positions (m) and velocities (m/s); padded rows zero.
+      mask: (n_max,) bool, real birds.
+      x_p0: (3,) initial pursuer position, m.
+      pursuer_on: float 1.0 (pursuer active) or 0.0 (--no-pursuer: k_p is switched off).
+    """
+
+    flock: Any
+    herd: Any
+    x0: Any
+    v0: Any
+    mask: Any
+    x_p0: Any
+    pursuer_on: Any
+
+
+def make_scenario(flock_params: FlockParams, herd_params: HerdParams, *, n: int, shape: str,
+                  start_distance: float, seed: int = 0, cfg: HerdConfig | None = None,
+                  lateral_offset: float = 0.0, altitude: float = 0.0, spacing: float | None = None,
+                  sigma: float = 0.5, relax_t: float | None = None,
+                  pursuer_offset=(30.0, 0.0, 0.0), linear_angle_deg: float = 0.0,
+                  pursuer_on: bool = True) -> Scenario:
+    """Build a scenario on the NumPy side (the geometry is not traced).
+
+    The flock is a ``dense`` hexagonal patch (spacing R_safe) or a ``linear`` line abreast
+    (spacing 8 m, perpendicular to v_d, turned by ``linear_angle_deg``), perturbed by N(0, sigma^2)
+    in the plane (key ``seed``), relaxed without a pursuer for ``relax_t`` s (default 200 s for
+    dense, 0 for linear: relaxing a line folds it up), then placed with its CG at
+    ``-start_distance * v_hat + lateral_offset * v_perp + altitude * k``, every bird at v_d.
+    The pursuer starts at x_cg + pursuer_offset given in (along v_hat, along v_perp, up) m:
+    by default 30 m ahead of the flock, between it and the PZ (Section VII's advice).
+
+    Args:
+      n: number of birds (<= cfg.n_max; padded to cfg.n_max).
+      start_distance: along-track distance from the PZ centre to the CG, m (> 0).
+    """
+    import jax
+    import jax.numpy as jnp
+
+    from jaxflock import flocks
+
+    if shape not in SHAPES:
+        raise ParameterError(f"shape must be one of {', '.join(SHAPES)}, got {shape!r}")
+    n = int(n)
+    n_max = n if cfg is None else int(cfg.n_max)
+    if n < 1:
+        raise ParameterError(f"n must be >= 1, got {n}")
+    if n > n_max:
+        raise ParameterError(f"n={n} exceeds n_max={n_max}")
+    if not (math.isfinite(start_distance) and start_distance > 0):
+        raise ParameterError(f"start_distance must be > 0, got {start_distance}")
+    flock_params.validate()
+    herd_params.validate()
+    v_d = np.asarray(flock_params.v_d, dtype=float)
+    vh = np.array([v_d[0], v_d[1], 0.0])
+    if np.linalg.norm(vh) == 0:
+        raise ParameterError("v_d must have a horizontal component")
+    vh /= np.linalg.norm(vh)
+    vp = np.cross([0.0, 0.0, 1.0], vh)
+    if shape == "dense":
+        sp = float(flock_params.R_safe) if spacing is None else float(spacing)
+        x, mask = flocks.dense(n, sp, 0.0, n_max)
+        rt = 200.0 if relax_t is None else float(relax_t)
+    else:
+        sp = 8.0 if spacing is None else float(spacing)
+        a = math.radians(linear_angle_deg)
+        direction = math.cos(a) * vp + math.sin(a) * vh
+        x, mask = flocks.linear(n, sp, tuple(direction), 0.0, n_max)
+        rt = 0.0 if relax_t is None else float(relax_t)
+    x = np.asarray(flocks.perturb(jax.random.PRNGKey(int(seed)), jnp.asarray(x), mask, sigma))
+    if rt > 0:
+        x, _ = flocks.relax(x, mask, flock_params, t=rt)
+        x = np.asarray(x)
+    cg = -float(start_distance) * vh + float(lateral_offset) * vp + np.array([0, 0, altitude])
+    x = np.asarray(flocks.place(x, mask, cg))
+    x = np.where(mask[:, None], x, 0.0)
+    v = np.where(mask[:, None], v_d[None, :], 0.0)
+    off = np.asarray(pursuer_offset, dtype=float)
+    x_p0 = cg + off[0] * vh + off[1] * vp + np.array([0.0, 0.0, off[2]])
+    return Scenario(flock=flock_params, herd=herd_params, x0=x, v0=v, mask=mask, x_p0=x_p0,
+                    pursuer_on=1.0 if pursuer_on else 0.0)

@@ -1,0 +1,145 @@
+"""Named scenarios: the paper's Section VIII simulations (Figs. 16-18) and Table I alone.
+
+A preset is a flat dict of keys: FlockParams fields, HerdParams fields, scenario fields
+(``SCENARIO_KEYS``) and HerdConfig fields (``CONFIG_KEYS``). ``build(name, overrides)`` turns it
+into (Scenario, HerdConfig, info); ``--set KEY=VALUE`` and a TOML config feed ``overrides``.
+Every value the paper does not give is documented in docs/parameters.md.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any
+
+from jaxflock.params import FlockParams, ParameterError
+
+__all__ = ["PRESETS", "names", "get", "build", "SCENARIO_KEYS", "CONFIG_KEYS", "all_keys"]
+
+#: scenario (make_scenario) keys and their defaults
+SCENARIO_DEFAULTS: dict[str, Any] = dict(
+    n=16, shape="dense", start_distance=1000.0, lateral_offset=0.0, altitude=0.0,
+    spacing=None, sigma=0.5, relax_t=None, linear_angle_deg=0.0, pursuer_along=30.0,
+    pursuer_lateral=0.0, pursuer_up=0.0, seed=0, t_max=None,
+)
+SCENARIO_KEYS = tuple(SCENARIO_DEFAULTS)
+#: HerdConfig keys that a preset or --set may change
+CONFIG_KEYS = ("dt", "m", "n_samples", "block", "stride", "integrator", "graph", "n_max")
+
+_COMMON: dict[str, Any] = dict(dt=0.05, m=5, n_samples=200, block=20, stride=20)
+
+PRESETS: dict[str, dict[str, Any]] = {
+    # Fig. 16: 16 birds, conservative approach bound 8 m
+    "paper-fig16": dict(_COMMON, n=16, shape="dense", R_min=8.0, start_distance=1000.0),
+    # Fig. 17: 16 birds, approach bound R_agg = 5 m
+    "paper-fig17": dict(_COMMON, n=16, shape="dense", R_min=5.0, start_distance=500.0),
+    # Fig. 18: 5 birds, almost linear at the start, approach bound 5 m
+    "paper-fig18": dict(_COMMON, n=5, shape="linear", R_min=5.0, start_distance=400.0),
+    # Table I alone (theory, stability); simulate runs it with the Fig. 16 herding settings
+    "paper": dict(_COMMON, n=16, shape="dense", R_min=8.0, start_distance=1000.0),
+}
+
+DESCRIPTIONS = {
+    "paper-fig16": "16 birds, dense, approach bound 8 m (Fig. 16)",
+    "paper-fig17": "16 birds, dense, approach bound R_agg = 5 m (Fig. 17)",
+    "paper-fig18": "5 birds, almost linear, approach bound 5 m (Fig. 18)",
+    "paper": "Table I alone; herding with the Fig. 16 settings",
+}
+
+
+def names() -> tuple[str, ...]:
+    return tuple(PRESETS)
+
+
+def all_keys() -> set[str]:
+    from jaxflock.herding import HerdParams
+
+    return (set(FlockParams.field_names()) | set(HerdParams.field_names()) | set(SCENARIO_KEYS)
+            | set(CONFIG_KEYS) | {"steps"})
+
+
+def get(name: str) -> dict[str, Any]:
+    if name not in PRESETS:
+        raise ParameterError(f"unknown preset {name!r}; choose from {', '.join(PRESETS)}")
+    return dict(PRESETS[name])
+
+
+def build(name: str, overrides: dict[str, Any] | None = None, pursuer_on: bool = True):
+    """Preset ``name`` with ``overrides`` -> (Scenario, HerdConfig, info dict of all settings)."""
+    from jaxflock.herding import HerdConfig, HerdParams, make_scenario
+
+    values = get(name)
+    overrides = dict(overrides or {})
+    unknown = set(overrides) - all_keys()
+    if unknown:
+        raise ParameterError(f"unknown parameter(s): {', '.join(sorted(unknown))}")
+    values.update(overrides)
+    fp_keys = set(FlockParams.field_names())
+    hp_keys = set(HerdParams.field_names())
+    fp = {k: v for k, v in values.items() if k in fp_keys}
+    hp = {k: v for k, v in values.items() if k in hp_keys}
+    sc = dict(SCENARIO_DEFAULTS)
+    sc.update({k: v for k, v in values.items() if k in SCENARIO_DEFAULTS})
+    v_d = fp.pop("v_d", (1.0, 0.0, 0.0))
+    try:
+        v_d = tuple(float(a) for a in v_d)
+    except (TypeError, ValueError) as exc:
+        raise ParameterError(f"v_d must be a list of 3 numbers, got {v_d!r}") from exc
+    for k, v in list(fp.items()) + list(hp.items()):
+        if isinstance(v, (bool, str)) or not isinstance(v, (int, float)):
+            raise ParameterError(f"{k} must be a number, got {v!r}")
+    flock = FlockParams.paper(v_d=v_d, **fp)
+    herd = HerdParams.calibrated(**hp)
+    n = _int(sc, "n")
+    start = _num(sc, "start_distance")
+    if not start > 0:
+        raise ParameterError(f"start_distance must be > 0, got {start}")
+    speed = math.hypot(v_d[0], v_d[1])
+    if speed <= 0:
+        raise ParameterError("v_d must have a horizontal component")
+    dt = _num(values, "dt")
+    if not dt > 0:
+        raise ParameterError(f"dt must be > 0, got {dt}")
+    t_max = sc["t_max"]
+    if t_max is None:
+        # enough time for the CG to fly past the PZ at 1.5 |v_d| slower than nominal
+        t_max = (start + float(herd.R_PZ) + float(herd.R_div)) / speed * 1.5
+    t_max = float(t_max)
+    if not t_max > 0:
+        raise ParameterError(f"t_max must be > 0, got {t_max}")
+    steps = int(values["steps"]) if "steps" in values else int(math.ceil(t_max / dt))
+    block = _int(values, "block")
+    stride = values.get("stride")
+    stride = int(stride) if stride else 0
+    if stride and stride % block:
+        stride = block * max(1, round(stride / block))
+    cfg = HerdConfig(n_max=int(values.get("n_max", n)), steps=steps, dt=dt, m=_int(values, "m"),
+                     n_samples=_int(values, "n_samples"), block=block, stride=stride or None,
+                     integrator=str(values.get("integrator", "euler")),
+                     graph=str(values.get("graph", "undirected")))
+    shape = str(sc["shape"])
+    scen = make_scenario(
+        flock, herd, n=n, shape=shape, start_distance=start, seed=_int(sc, "seed"), cfg=cfg,
+        lateral_offset=_num(sc, "lateral_offset"), altitude=_num(sc, "altitude"),
+        spacing=None if sc["spacing"] is None else _num(sc, "spacing"),
+        sigma=_num(sc, "sigma"), relax_t=None if sc["relax_t"] is None else _num(sc, "relax_t"),
+        pursuer_offset=(_num(sc, "pursuer_along"), _num(sc, "pursuer_lateral"),
+                        _num(sc, "pursuer_up")),
+        linear_angle_deg=_num(sc, "linear_angle_deg"), pursuer_on=pursuer_on)
+    info = dict(preset=name, **{k: v for k, v in sc.items()}, steps=steps)
+    info.update({f.name: float(getattr(herd, f.name)) for f in dataclasses.fields(herd)})
+    info.update(dict(dt=dt, m=cfg.m, n_samples=cfg.n_samples, block=cfg.block, v_d=list(v_d)))
+    return scen, cfg, info
+
+
+def _num(d, k) -> float:
+    v = d[k]
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(float(v)):
+        raise ParameterError(f"{k} must be a finite number, got {v!r}")
+    return float(v)
+
+
+def _int(d, k) -> int:
+    v = d[k]
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or float(v) != int(v):
+        raise ParameterError(f"{k} must be an integer, got {v!r}")
+    return int(v)

@@ -1,0 +1,264 @@
+"""The batched scenario engine: spec -> scenario table -> buckets -> fixed-size chunks -> one
+compiled ``jit(vmap(kind.run))`` per bucket -> per-scenario metrics -> parts on disk.
+
+Invariances (tested): a scenario's numbers depend only on its own row and on its key
+``fold_in(PRNGKey(spec.seed), scenario_id)``; not on the chunk size, its neighbours in the chunk,
+the padding of the last chunk (by repeating its last row; padded results are dropped), the number
+of local devices the chunk is sharded over, or whether it ran in a Dask worker.
+"""
+from __future__ import annotations
+
+import collections
+import dataclasses
+import math
+import os
+import sys
+import time
+from typing import Any, Callable, Iterable, Sequence
+
+import numpy as np
+import pandas as pd
+
+from jaxflock.params import ParameterError
+from jaxflock.sweep.kinds import FlockKind
+from jaxflock.sweep.herding_kind import HerdingKind
+
+__all__ = ["KINDS", "DEFAULT_KIND", "evaluate", "run_sweep", "Task", "run_task", "TRACE_COUNT",
+           "make_mesh", "compiled", "sweep_tasks"]
+
+#: Scenario kinds by name (spec ``[sweep] kind``).
+KINDS: dict[str, Any] = {"herding": HerdingKind(), "flock": FlockKind()}
+DEFAULT_KIND = "herding"
+
+#: Traces of each compiled batch function, keyed by (kind, cfg): the retrace guard reads it.
+TRACE_COUNT: collections.Counter = collections.Counter()
+_COMPILED: dict = {}
+
+
+def compiled(kind, cfg) -> Callable:
+    """The one ``jit(vmap(run))`` of a (kind, bucket config).
+
+    Signature ``f(root_key, ids, inputs) -> {metric: (B,)}``: keys are derived inside,
+    ``fold_in(root_key, id)`` per scenario, so no per-row key dispatch happens on the host.
+    """
+    import jax
+
+    key = (kind.name, cfg)
+    fn = _COMPILED.get(key)
+    if fn is None:
+        def batched(root, ids, inputs):
+            TRACE_COUNT[key] += 1
+            keys = jax.vmap(lambda i: jax.random.fold_in(root, i))(ids)
+            return jax.vmap(lambda k, x: kind.run(k, x, cfg))(keys, inputs)
+
+        fn = _COMPILED[key] = jax.jit(batched)
+    return fn
+
+
+def make_mesh(devices: int):
+    """A 1-D ``jax.sharding.Mesh`` over the first ``devices`` local devices (None for 1)."""
+    import jax
+
+    if devices <= 1:
+        return None
+    avail = jax.local_devices()
+    if devices > len(avail):
+        raise ParameterError(f"--devices {devices}: only {len(avail)} local device(s) "
+                             f"({avail[0].platform})")
+    return jax.sharding.Mesh(np.asarray(avail[:devices]), ("scenarios",))
+
+
+def _stack(trees: Sequence[Any]):
+    import jax
+
+    return jax.tree_util.tree_map(lambda *xs: np.stack([np.asarray(x) for x in xs]), *trees)
+
+
+def evaluate(kind, cfg, inputs: Sequence[Any], ids: Sequence[int], root_seed: int,
+             chunk_size: int, mesh=None) -> dict[str, np.ndarray]:
+    """Run ``kind.run`` for each (input, id) in fixed-size chunks; returns {metric: (len,)}.
+
+    Args:
+      kind, cfg: the scenario kind and one bucket's static config.
+      inputs: built scenario inputs (``kind.build`` pytrees), one per rollout.
+      ids: scenario id of each rollout (its key is ``fold_in(PRNGKey(root_seed), id)``).
+      root_seed: the spec's root seed.
+      chunk_size: rollouts per compiled call (a multiple of the mesh size); the last chunk is
+        padded by repeating its last rollout and the padding's results are dropped.
+      mesh: optional 1-D Mesh: each chunk's leading axis is sharded over its devices.
+    """
+    import jax
+    from jax.sharding import NamedSharding, PartitionSpec as P
+
+    fn = compiled(kind, cfg)
+    root = jax.random.PRNGKey(int(root_seed))
+    if mesh is not None:
+        shard = NamedSharding(mesh, P("scenarios"))
+        root = jax.device_put(root, NamedSharding(mesh, P()))
+    out: dict[str, list] = collections.defaultdict(list)
+    total = len(inputs)
+    for start in range(0, total, chunk_size):
+        chunk = list(inputs[start:start + chunk_size])
+        cid = list(ids[start:start + chunk_size])
+        real = len(chunk)
+        chunk += [chunk[-1]] * (chunk_size - real)
+        cid += [cid[-1]] * (chunk_size - real)
+        batch = _stack(chunk)
+        id_arr = np.asarray(cid, dtype=np.uint32)
+        if mesh is not None:
+            batch = jax.device_put(batch, shard)
+            id_arr = jax.device_put(id_arr, shard)
+        res = fn(root, id_arr, batch)
+        for k, v in res.items():
+            out[k].append(np.asarray(v)[:real])
+    return {k: np.concatenate(v) for k, v in out.items()}
+
+
+@dataclasses.dataclass
+class Task:
+    """One unit of work (one part on disk): scenarios of one bucket. Picklable for Dask."""
+
+    kind: str
+    mode: str
+    config: dict
+    dpmin: Any  # DpminSettings
+    bucket: int
+    rows: list[dict]
+    columns: list[str]  # input columns written to the results (scenario_id, seed, varied...)
+    root_seed: int
+    chunk_size: int
+    devices: int = 1
+    x64: bool | None = None
+
+
+def run_task(task: Task) -> pd.DataFrame:
+    """Run one task (in this process or a Dask worker); returns its result rows."""
+    import jax
+
+    if task.x64 is not None and bool(jax.config.read("jax_enable_x64")) != task.x64:
+        jax.config.update("jax_enable_x64", task.x64)  # a worker matches its client
+    kind = KINDS[task.kind]
+    cfg = kind.make_config(task.config, task.bucket)
+    mesh = make_mesh(task.devices)
+    chunk = _round_chunk(task.chunk_size, task.devices)
+    ids = [int(r["scenario_id"]) for r in task.rows]
+    if task.mode == "dpmin":
+        from jaxflock.sweep.dpmin import dpmin_search
+
+        metrics = dpmin_search(kind, cfg, task.rows, ids, task.root_seed, task.dpmin, chunk, mesh)
+    else:
+        inputs = [kind.build(r, cfg) for r in task.rows]
+        metrics = evaluate(kind, cfg, inputs, ids, task.root_seed, chunk, mesh)
+    df = pd.DataFrame({c: [r[c] for r in task.rows] for c in task.columns})
+    for k, v in metrics.items():
+        df[k] = v
+    return df
+
+
+def _round_chunk(chunk_size: int, devices: int) -> int:
+    return int(math.ceil(chunk_size / max(devices, 1)) * max(devices, 1))
+
+
+def result_columns(spec) -> list[str]:
+    cols = ["scenario_id", "seed"]
+    for c in ("n",) + tuple(spec.varied):
+        if c not in cols:
+            cols.append(c)
+    return cols
+
+
+def sweep_tasks(spec, table: pd.DataFrame, done: set[int], chunk_size: int, devices: int = 1,
+                x64: bool | None = None) -> list[Task]:
+    """Cut the not-yet-done scenarios into tasks of ``chunk_size`` scenarios, bucket by bucket."""
+    todo = table[~table["scenario_id"].isin(done)] if done else table
+    if (todo["bucket"] < 0).any():
+        raise ParameterError("some n exceed the largest bucket")
+    cols = result_columns(spec)
+    tasks = []
+    for bucket, grp in todo.groupby("bucket", sort=True):
+        rows = grp.sort_values("scenario_id").to_dict("records")
+        for start in range(0, len(rows), chunk_size):
+            tasks.append(Task(kind=spec.kind, mode=spec.mode, config=dict(spec.config),
+                              dpmin=spec.dpmin, bucket=int(bucket),
+                              rows=rows[start:start + chunk_size], columns=cols,
+                              root_seed=spec.seed, chunk_size=chunk_size, devices=devices,
+                              x64=x64))
+    return tasks
+
+
+def _device_desc(devices: int) -> str:
+    import jax
+
+    d = jax.local_devices()[0]
+    return f"{d.platform}:{getattr(d, 'device_kind', '?')} x{max(devices, 1)}"
+
+
+def run_sweep(spec, out: str, chunk_size: int | None = None, devices: int = 1,
+              scheduler: str | None = None, progress: bool = True,
+              consolidate_every_s: float = 30.0) -> dict[str, Any]:
+    """Run (or resume) a sweep into ``out``; returns {scenarios, completed, results}.
+
+    Args:
+      spec: a validated SweepSpec.
+      out: output folder (manifest.json, parts/, results.parquet).
+      chunk_size: scenarios per compiled call (default: the spec's); rounded up to a multiple
+        of ``devices``.
+      devices: local JAX devices to shard each chunk over (a 1-D Mesh).
+      scheduler: Dask address (``local:W`` or ``tcp://host:port``); None runs in-process.
+      progress: a tqdm bar on stderr (scenarios done, scenarios/s, ETA).
+    """
+    import jax
+    from tqdm import tqdm
+
+    import jaxflock
+    from jaxflock.sweep.store import ResultStore
+
+    chunk_size = int(chunk_size or spec.chunk_size)
+    if chunk_size < 1:
+        raise ParameterError(f"--chunk-size must be >= 1, got {chunk_size}")
+    if devices < 1:
+        raise ParameterError(f"--devices must be >= 1, got {devices}")
+    if scheduler is None:
+        make_mesh(devices)  # fail early with one line if there are too few devices
+    table = scenario_table_for(spec)
+    manifest = dict(spec_hash=spec.hash(), spec_source=os.path.abspath(spec.source),
+                    spec=spec.canonical(), scenarios=int(len(table)),
+                    jaxflock_version=jaxflock.__version__, jax_version=jax.__version__,
+                    x64=bool(jax.config.read("jax_enable_x64")))
+    store = ResultStore(out, manifest)
+    done = store.completed_ids() & set(table["scenario_id"].tolist())
+    store.start_run(dict(device=_device_desc(devices), devices=devices, scheduler=scheduler,
+                         chunk_size=chunk_size, resumed_with=len(done)))
+    x64 = bool(jax.config.read("jax_enable_x64"))
+    tasks = sweep_tasks(spec, table, done, chunk_size, devices if scheduler is None else 1, x64)
+    bar = tqdm(total=len(table), initial=len(done), unit="scenario", file=sys.stderr,
+               disable=not progress, smoothing=0.1, desc=spec.name, mininterval=1.0)
+    completed = len(done)
+    last = time.monotonic()
+    try:
+        results: Iterable[tuple[Task, pd.DataFrame]]
+        if scheduler is None:
+            results = ((t, run_task(t)) for t in tasks)
+        else:
+            from jaxflock.sweep.cluster import run_tasks_dask
+
+            results = run_tasks_dask(tasks, scheduler)
+        for task, df in results:
+            store.write_part(df, task.bucket)
+            completed += len(df)
+            bar.update(len(df))
+            if time.monotonic() - last > consolidate_every_s:
+                store.consolidate()
+                last = time.monotonic()
+    finally:
+        bar.close()
+    df = store.consolidate()
+    store.write_manifest(completed=int(len(df)))
+    return dict(scenarios=int(len(table)), completed=int(len(df)),
+                results=os.path.abspath(store.results_path))
+
+
+def scenario_table_for(spec) -> pd.DataFrame:
+    from jaxflock.sweep.spec import scenario_table
+
+    return scenario_table(spec, KINDS[spec.kind])

@@ -1,0 +1,136 @@
+"""Results on disk: DIR/manifest.json, DIR/parts/*.parquet (one per finished chunk) and
+DIR/results.parquet (all parts, consolidated, sorted by scenario_id).
+
+Crash safety: every file is written under a temporary name in the same folder and moved into
+place with ``os.replace`` (atomic on POSIX), so a killed run leaves either a whole part or none,
+never half a row. The parts are the source of truth: resuming reads the scenario ids they hold
+and runs only the others, so no row is lost or written twice. ``results.parquet`` is rebuilt from
+the parts (also atomically) at the end of a run and from time to time during it.
+"""
+from __future__ import annotations
+
+import glob
+import json
+import os
+import time
+from typing import Any
+
+import pandas as pd
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from jaxflock.params import ParameterError
+
+__all__ = ["ResultStore", "ManifestMismatch"]
+
+MANIFEST = "manifest.json"
+RESULTS = "results.parquet"
+PARTS = "parts"
+
+
+class ManifestMismatch(ParameterError):
+    """DIR holds results of another spec (the CLI exits 2)."""
+
+
+def _atomic_write_bytes(path: str, data: bytes) -> None:
+    tmp = os.path.join(os.path.dirname(path), f".tmp-{os.path.basename(path)}-{os.getpid()}")
+    with open(tmp, "wb") as fh:
+        fh.write(data)
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
+
+
+def _atomic_write_table(path: str, df: pd.DataFrame) -> None:
+    tmp = os.path.join(os.path.dirname(path), f".tmp-{os.path.basename(path)}-{os.getpid()}")
+    pq.write_table(pa.Table.from_pandas(df, preserve_index=False), tmp)
+    with open(tmp, "rb") as fh:
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
+
+
+class ResultStore:
+    """One sweep's output folder.
+
+    Args:
+      out: the folder (created if missing).
+      manifest: what identifies the run (must contain ``spec_hash``); compared with an
+        existing manifest on resume.
+    """
+
+    def __init__(self, out: str, manifest: dict[str, Any]):
+        self.out = os.fspath(out)
+        self.parts_dir = os.path.join(self.out, PARTS)
+        self.results_path = os.path.join(self.out, RESULTS)
+        self.manifest_path = os.path.join(self.out, MANIFEST)
+        if os.path.exists(self.out) and not os.path.isdir(self.out):
+            raise ParameterError(f"--out {self.out} exists and is not a folder")
+        old = self._read_manifest()
+        if old is not None and old.get("spec_hash") != manifest["spec_hash"]:
+            raise ManifestMismatch(
+                f"{self.out} holds results of another spec (spec_hash {old.get('spec_hash', '?')[:12]}"
+                f" from {old.get('spec_source', '?')}, this spec {manifest['spec_hash'][:12]}); "
+                "use a new --out folder")
+        os.makedirs(self.parts_dir, exist_ok=True)
+        for stale in glob.glob(os.path.join(self.parts_dir, ".tmp-*")) + \
+                glob.glob(os.path.join(self.out, ".tmp-*")):
+            os.remove(stale)  # a killed run's unfinished temporary: never a visible part
+        if old is None:
+            self.manifest = dict(manifest, runs=[])
+        else:
+            self.manifest = dict(old)
+        self.manifest.setdefault("runs", [])
+
+    def _read_manifest(self) -> dict | None:
+        if not os.path.exists(self.manifest_path):
+            return None
+        with open(self.manifest_path) as fh:
+            try:
+                return json.load(fh)
+            except json.JSONDecodeError:
+                raise ParameterError(f"{self.manifest_path} is not valid JSON") from None
+
+    def write_manifest(self, **update) -> None:
+        self.manifest.update(update)
+        _atomic_write_bytes(self.manifest_path,
+                            (json.dumps(self.manifest, indent=2, sort_keys=True) + "\n").encode())
+
+    def start_run(self, info: dict) -> None:
+        self.manifest["runs"] = list(self.manifest.get("runs", [])) + [
+            dict(info, started=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()))]
+        self.write_manifest()
+
+    def part_files(self) -> list[str]:
+        return sorted(glob.glob(os.path.join(self.parts_dir, "part-*.parquet")))
+
+    def completed_ids(self) -> set[int]:
+        """Scenario ids already on disk (read from the parts' scenario_id column only)."""
+        done: set[int] = set()
+        for f in self.part_files():
+            ids = pq.read_table(f, columns=["scenario_id"]).column(0).to_pylist()
+            done.update(int(i) for i in ids)
+        return done
+
+    def write_part(self, df: pd.DataFrame, bucket: int) -> str:
+        """Write one chunk's rows as a part (atomically). Name: bucket and first scenario id."""
+        first = int(df["scenario_id"].min())
+        path = os.path.join(self.parts_dir, f"part-{bucket:05d}-{first:010d}.parquet")
+        if os.path.exists(path):  # cannot happen: parts hold only finished, disjoint ids
+            raise RuntimeError(f"part {path} exists already")
+        _atomic_write_table(path, df)
+        return path
+
+    def read_parts(self) -> pd.DataFrame:
+        files = self.part_files()
+        if not files:
+            return pd.DataFrame()
+        df = pd.concat([pq.read_table(f).to_pandas() for f in files], ignore_index=True)
+        return df.sort_values("scenario_id", kind="stable").reset_index(drop=True)
+
+    def consolidate(self) -> pd.DataFrame:
+        """Rebuild results.parquet from the parts (atomically); returns the table."""
+        df = self.read_parts()
+        if len(df) and df["scenario_id"].duplicated().any():
+            raise RuntimeError("duplicate scenario ids in parts")  # an engine bug, never masked
+        _atomic_write_table(self.results_path, df)
+        return df
