@@ -99,8 +99,11 @@ class FlockKind:
     Parameters: the FlockParams fields, ``v_d`` (3-list, m/s), ``n`` (birds), ``shape``
     (``dense`` hexagonal patch | ``linear`` line), ``spacing`` (m), ``sigma`` (m, std of the
     keyed position perturbation). Config: ``t`` (s), ``dt`` (s), ``integrator``, ``graph``.
+    The velocities start at v_d plus keyed noise of std ``sigma_v``: with the undirected graph
+    the pair terms of eq. (4) cancel in the sum over birds, so v_cg - v_d decays as
+    exp(-k_g t) exactly ((1 - k_g dt)^steps for semi-implicit Euler): a check of the physics.
     Metrics: ``initial_radius_m``, ``final_radius_m`` (eq. 3), ``n_components`` (R_com graph
-    at the end), ``fragmented``, ``v_cg_error_mps`` (||v_cg - v_d|| at the end),
+    at the end), ``fragmented``, ``initial_v_cg_error_mps``, ``v_cg_error_mps`` (||v_cg - v_d|| at 0 and at the end),
     ``least_pair_distance_m``, ``sim_time_s``.
     """
 
@@ -110,12 +113,13 @@ class FlockKind:
     def parameters(self) -> dict[str, str]:
         d = {k: f"FlockParams.{k} (eq. 4-5)" for k in FLOCK_FIELDS}
         d.update(v_d="preferred velocity (3,) m/s", n="birds", shape="dense | linear",
-                 spacing="initial spacing, m", sigma="keyed perturbation std, m")
+                 spacing="initial spacing, m", sigma="keyed position perturbation std, m",
+                 sigma_v="keyed velocity perturbation std, m/s")
         return d
 
     def defaults(self) -> dict[str, Any]:
         d: dict[str, Any] = dict(PAPER_TABLE_I)
-        d.update(v_d=list(DEFAULT_V_D), n=16, shape="dense", spacing=5.0, sigma=0.5)
+        d.update(v_d=list(DEFAULT_V_D), n=16, shape="dense", spacing=5.0, sigma=0.5, sigma_v=0.0)
         return d
 
     def coerce(self, key, value):
@@ -130,7 +134,7 @@ class FlockKind:
         elif key == "shape":
             if value not in SHAPES:
                 raise ParameterError(f"shape must be one of {', '.join(SHAPES)}")
-        elif key in ("spacing", "sigma"):
+        elif key in ("spacing", "sigma", "sigma_v"):
             v = _number(key, value)
             if v < 0 or (key == "spacing" and v == 0):
                 raise ParameterError(f"{key} must be > 0" if key == "spacing"
@@ -161,7 +165,7 @@ class FlockKind:
     def build(self, row: dict, cfg: FlockKindConfig):
         x0, mask = _lattice(row["shape"], int(row["n"]), float(row["spacing"]), cfg.n_max)
         return dict(p=flock_params_from_row(row), x0=x0, mask=mask,
-                    sigma=np.float64(row["sigma"]))
+                    sigma=np.float64(row["sigma"]), sigma_v=np.float64(row["sigma_v"]))
 
     def run(self, key, inputs, cfg: FlockKindConfig):
         import jax
@@ -172,11 +176,14 @@ class FlockKind:
 
         p, mask = inputs["p"], inputs["mask"]
         x0 = inputs["x0"]
-        noise = inputs["sigma"] * jax.random.normal(key, x0.shape, x0.dtype)
+        k_x, k_v = jax.random.split(key)
+        noise = inputs["sigma"] * jax.random.normal(k_x, x0.shape, x0.dtype)
         noise = noise.at[:, 2].set(0.0)  # planar perturbation, as flocks.perturb
         x0 = jnp.where(mask[:, None], x0 + noise, x0)
         v_d = jnp.asarray(p.v_d, x0.dtype)
-        v0 = jnp.where(mask[:, None], jnp.broadcast_to(v_d[None, :], x0.shape), 0.0)
+        dv0 = inputs["sigma_v"] * jax.random.normal(k_v, x0.shape, x0.dtype)
+        dv0 = dv0.at[:, 2].set(0.0)
+        v0 = jnp.where(mask[:, None], v_d[None, :] + dv0, 0.0)
 
         def body(carry, _):
             xT, vT = carry
@@ -186,15 +193,20 @@ class FlockKind:
         (xT, vT), _ = jax.lax.scan(body, (x0.T, v0.T), None, length=cfg.steps)
         x, v = xT.T, vT.T
         w = mask.astype(x.dtype)
-        v_cg = jnp.sum(v * w[:, None], axis=0) / jnp.maximum(jnp.sum(w), 1.0)
-        dv = v_cg - v_d
+
+        def v_err(vv):
+            v_cg = jnp.sum(vv * w[:, None], axis=0) / jnp.maximum(jnp.sum(w), 1.0)
+            dv = v_cg - v_d
+            return jnp.sqrt(jnp.sum(dv * dv))
+
         comps = metrics.n_components(x, p.R_com, mask)
         return dict(
             initial_radius_m=metrics.radius(x0, mask),
             final_radius_m=metrics.radius(x, mask),
             n_components=comps,
             fragmented=comps > 1,
-            v_cg_error_mps=jnp.sqrt(jnp.sum(dv * dv)),
+            initial_v_cg_error_mps=v_err(v0),
+            v_cg_error_mps=v_err(v),
             least_pair_distance_m=metrics.least_pair_distance(x, mask),
             sim_time_s=jnp.asarray(cfg.steps * cfg.dt, x.dtype),
         )
