@@ -22,6 +22,9 @@ import jax.numpy as jnp
 
 __all__ = ["fly", "engage", "engage_abort", "clip_speed", "repulsion"]
 
+#: width (m) of the band below the sliding level over which the FLY field builds up
+_BAND = 1.0
+
 
 def _safe_norm(v, axis=-1, keepdims=False):
     n2 = jnp.sum(v * v, axis=axis, keepdims=keepdims)
@@ -52,13 +55,21 @@ def repulsion(x_p, x, mask, R_min, R_buf):
 
 
 def fly(x_p, target, x, mask, v_cg, hp):
-    """FLY: velocity command (3,) m/s towards ``target`` (3,) around the flock x (n_max, 3)."""
+    """FLY: velocity command (3,) m/s towards ``target`` (3,) around the flock x (n_max, 3).
+
+    The sliding level L is the target's own clearance clipped to [R_min, R_min + fly_margin]:
+    the pursuer never goes deeper towards the flock than its node requires, so it can still
+    arrive at a node that lies inside the buffer.
+    """
     e = target - x_p
     dist = _safe_norm(e)
     e_hat = e / jnp.maximum(dist, 1e-9)
-    n_hat, w = repulsion(x_p, x, mask, hp.R_min, hp.R_min + hp.fly_margin)
+    dt_ = x - target[None, :]
+    d_t = jnp.sqrt(jnp.min(jnp.where(mask, jnp.sum(dt_ * dt_, axis=-1), jnp.inf)))
+    level = jnp.clip(d_t, hp.R_min, hp.R_min + hp.fly_margin)
+    n_hat, w = repulsion(x_p, x, mask, level - _BAND, level)
     inward = jnp.dot(e_hat, n_hat)
-    # slide along the buffer: drop the inward part, bias tangentially when head-on
+    # slide along the level: drop the inward part, bias tangentially when head-on
     tang = jnp.cross(jnp.asarray([0.0, 0.0, 1.0], x_p.dtype), n_hat)
     tang = tang * jnp.where(jnp.dot(tang, e_hat) >= 0, 1.0, -1.0)
     slide = e_hat - jnp.minimum(inward, 0.0) * n_hat + jnp.where(inward < -0.95, 1.0, 0.0) * tang
@@ -69,7 +80,8 @@ def fly(x_p, target, x, mask, v_cg, hp):
     disc = jnp.maximum(vd * vd - jnp.dot(v_cg, v_cg) + hp.v_p_max ** 2, 0.0)
     s_max = -vd + jnp.sqrt(disc)
     s = jnp.minimum(s_max, hp.k_arrive * dist)
-    u = v_cg + s * d_hat + hp.k_rep * w * n_hat
+    n_rep, w_rep = repulsion(x_p, x, mask, hp.R_min, hp.R_min + hp.engage_margin)
+    u = v_cg + s * d_hat + hp.k_rep * w_rep * n_rep
     return clip_speed(u, hp.v_p_max)
 
 
