@@ -1,9 +1,11 @@
 """The flock model: neighbourhoods (eqs. 1-2), bird acceleration (eq. 4), evasion (eq. 5).
 
 Public functions take positions and velocities as ``(n, 3)`` arrays, as CONTRACT.md says.
-Internally everything runs on the birds-last layout ``(3, n)`` (``*_T`` functions): each spatial
-component is then a contiguous row, the pair terms are ``(n, n)`` planes that XLA fuses without
-an ``(n, n, 3)`` temporary, and the rollout keeps this layout through its whole scan.
+Internally everything runs on the birds-last layout ``(3, n)`` (``*_T`` functions), which the
+rollout keeps through its whole scan. For the default metric graph the pair sums of eq. (4) run
+partner by partner (one elementwise pass over (3, n) per partner j, no (n, n) temporary); the
+directed knn graph needs the ranks of all pairs and goes through the (n, n) adjacency.
+benchmarks/RESULTS.md records what each layout gave.
 
 Gradient safety: pair and pursuer distances enter through ``rsqrt(max(d^2, d_floor^2))`` with
 masked entries replaced before the division (the double-``where`` trick), so values and gradients
@@ -72,24 +74,78 @@ def evasion_T(xT, vT, x_p, v_p, p: FlockParams, mask=None):
     if mask is not None:
         on = on & mask
     floor2 = (DISTANCE_FLOOR * jnp.asarray(p.R_safe)) ** 2
-    inv = jax.lax.rsqrt(jnp.where(on, jnp.maximum(d2, floor2), 1.0))
-    return jnp.where(on, inv * inv * inv, 0.0)[None, :] * r
+    m = jnp.where(on, jnp.maximum(d2, floor2), 1.0)  # double where: finite gradients
+    return jnp.where(on, jax.lax.rsqrt(m * m * m), 0.0)[None, :] * r
 
 
-def acceleration_T(xT, vT, x_p, v_p, p: FlockParams, mask=None, graph: str = "undirected"):
-    """Eq. (4) on the birds-last layout: xT, vT (3, n) -> (3, n). ``x_p=None``: no pursuer."""
+#: Flocks up to this size unroll the loop over partners j (one fused kernel per partner);
+#: larger ones run it as a partially unrolled fori_loop (bounded compile time).
+UNROLL_MAX = 32
+
+
+def _metric_pair_sum_T(xT, vT, p: FlockParams, mask=None):
+    """Sum over j in N_i of eq. (4)'s pair terms, metric undirected graph, birds-last.
+
+    k_s (1 - R_safe^3/||r_ij||^3) r_ij + k_a (v_j - v_i), summed partner by partner so that no
+    (n, n) or (3, n, n) temporary exists: each partner j is one elementwise pass over (3, n).
+    """
+    n = xT.shape[-1]
+    idx = jnp.arange(n)
+    R_safe = jnp.asarray(p.R_safe, xT.dtype)
+    Rs3 = R_safe**3
+    Rc2 = jnp.asarray(p.R_com, xT.dtype) ** 2
+    floor2 = (DISTANCE_FLOOR * R_safe) ** 2
+    k_s = jnp.asarray(p.k_s, xT.dtype)
+    k_a = jnp.asarray(p.k_a, xT.dtype)
+
+    def partner(j, xj, vj, mj):
+        r = xj[:, None] - xT  # (3, n): r_ij = x_j - x_i
+        d2 = r[0] * r[0] + r[1] * r[1] + r[2] * r[2]
+        valid = (d2 <= Rc2) & (idx != j)
+        if mask is not None:
+            valid = valid & mask & mj
+        m = jnp.where(valid, jnp.maximum(d2, floor2), 1.0)  # double where: finite gradients
+        w = jnp.where(valid, k_s * (1.0 - Rs3 * jax.lax.rsqrt(m * m * m)), 0.0)
+        a = jnp.where(valid, k_a, 0.0)
+        return w[None, :] * r + a[None, :] * (vj[:, None] - vT)
+
+    mask_j = jnp.ones(n, bool) if mask is None else mask
+    if n <= UNROLL_MAX:
+        acc = jnp.zeros_like(xT)
+        for j in range(n):
+            acc = acc + partner(j, xT[:, j], vT[:, j], mask_j[j])
+        return acc
+
+    def body(j, acc):
+        xj = jax.lax.dynamic_index_in_dim(xT, j, axis=1, keepdims=False)
+        vj = jax.lax.dynamic_index_in_dim(vT, j, axis=1, keepdims=False)
+        return acc + partner(j, xj, vj, mask_j[j])
+
+    return jax.lax.fori_loop(0, n, body, jnp.zeros_like(xT), unroll=8)
+
+
+def _graph_pair_sum_T(xT, vT, p: FlockParams, mask, graph):
+    """Pair terms of eq. (4) for any graph of eq. (2), through the (n, n) adjacency."""
     r, d2 = _pair_geometry_T(xT)
     valid, _ = neighbour_matrix_T(xT, p, mask, graph)
     R_safe = jnp.asarray(p.R_safe)
     floor2 = (DISTANCE_FLOOR * R_safe) ** 2
-    inv = jax.lax.rsqrt(jnp.where(valid, jnp.maximum(d2, floor2), 1.0))
-    # separation/cohesion weight k_s (1 - R_safe^3 / ||r_ij||^3) on every edge of J_i
-    w = jnp.where(valid, p.k_s * (1.0 - R_safe**3 * (inv * inv * inv)), 0.0)
+    m = jnp.where(valid, jnp.maximum(d2, floor2), 1.0)
+    w = jnp.where(valid, p.k_s * (1.0 - R_safe**3 * jax.lax.rsqrt(m * m * m)), 0.0)
     spring = jnp.sum(w[None] * r, axis=-1)
     a_edge = valid.astype(xT.dtype)
     align = p.k_a * (jnp.einsum("ij,cj->ci", a_edge, vT) - jnp.sum(a_edge, axis=-1)[None] * vT)
+    return spring + align
+
+
+def acceleration_T(xT, vT, x_p, v_p, p: FlockParams, mask=None, graph: str = "undirected"):
+    """Eq. (4) on the birds-last layout: xT, vT (3, n) -> (3, n). ``x_p=None``: no pursuer."""
+    if graph == "undirected":
+        acc = _metric_pair_sum_T(xT, vT, p, mask)
+    else:
+        acc = _graph_pair_sum_T(xT, vT, p, mask, graph)
     v_d = jnp.asarray(p.v_d, dtype=xT.dtype)
-    acc = spring + align + p.k_g * (v_d[:, None] - vT)
+    acc = acc + p.k_g * (v_d[:, None] - vT)
     if x_p is not None:
         acc = acc + p.k_p * evasion_T(xT, vT, jnp.asarray(x_p), jnp.asarray(v_p), p, mask)
     if mask is not None:
