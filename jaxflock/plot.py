@@ -9,7 +9,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-__all__ = ["flock_figure"]
+__all__ = ["flock_figure", "herding_figure", "herding_animation"]
 
 
 def flock_figure(t, x, mask, path, R_F=None, title="flock"):
@@ -40,5 +40,105 @@ def flock_figure(t, x, mask, path, R_F=None, title="flock"):
     fig.tight_layout()
     os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
     fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def _herding_arrays(traj, mask):
+    valid = np.asarray(traj["valid"], bool)
+    t = np.asarray(traj["t"])[valid]
+    x = np.asarray(traj["x"])[valid][:, np.asarray(mask, bool)]
+    x_p = np.asarray(traj["x_p"])[valid]
+    return t, x, x_p
+
+
+def _pz_axes(ax, R_PZ, R_div, side, v_d):
+    vd = np.asarray(v_d, float)
+    vh = vd / max(np.linalg.norm(vd[:2]), 1e-12)
+    vp = np.cross([0.0, 0.0, 1.0], vh)
+    a = np.linspace(0, 2 * np.pi, 200)
+    ax.fill(R_PZ * np.sin(a), R_PZ * np.cos(a), color="tab:red", alpha=0.15, lw=0)
+    ax.plot(R_PZ * np.sin(a), R_PZ * np.cos(a), color="tab:red", lw=1, label="PZ")
+    xd = side * R_div * vp
+    # the chosen locus (a vertical line: a point in top view) and the line through it along v_d
+    ax.plot([xd[1]], [xd[0]], "r*", ms=11, label="x_div locus")
+    L = 2000.0
+    ax.plot([xd[1] - L * vh[1], xd[1] + L * vh[1]], [xd[0] - L * vh[0], xd[0] + L * vh[0]],
+            color="tab:red", ls=":", lw=0.8, label="line through x_div || v_d")
+
+
+def herding_figure(traj, mask, path, *, R_PZ, R_div, side, v_d, title="herding", n_snap=6):
+    """Fig. 16 style: (a) top view, snapshots, CG track dashed, PZ, chosen x_div locus, pursuer
+    path; (b) flock radius (eq. 3) against time. East is horizontal, north vertical.
+
+    Args:
+      traj: dict from ``jaxflock.herding.herd`` (t, x, x_p, valid); mask: (n_max,) bool.
+      R_PZ, R_div: m; side: +-1 chosen locus; v_d: (3,).
+    """
+    t, x, x_p = _herding_arrays(traj, mask)
+    cg = x.mean(1)
+    R_F = np.max(np.linalg.norm(x - cg[:, None], axis=-1), axis=1)
+    fig, (ax, ax2) = plt.subplots(1, 2, figsize=(12, 5.5), gridspec_kw=dict(width_ratios=[1.5, 1]))
+    _pz_axes(ax, R_PZ, R_div, side, v_d)
+    ax.plot(x_p[:, 1], x_p[:, 0], color="0.55", lw=0.6, label="pursuer path")
+    ax.plot(cg[:, 1], cg[:, 0], "k--", lw=1.0, label="CG track")
+    for j, k in enumerate(np.linspace(0, len(t) - 1, n_snap).astype(int)):
+        col = plt.cm.viridis(j / max(n_snap - 1, 1))
+        ax.plot(x[k, :, 1], x[k, :, 0], "o", ms=3, color=col, label=f"t = {t[k]:.0f} s")
+        ax.plot([x_p[k, 1]], [x_p[k, 0]], "^", ms=6, color=col, mec="k", mew=0.5)
+    lo = np.minimum(x[..., :2].reshape(-1, 2).min(0), [-R_PZ, -R_PZ]) - 20
+    hi = np.maximum(x[..., :2].reshape(-1, 2).max(0), [R_PZ, R_PZ]) + 20
+    ax.set_xlim(min(lo[1], -R_div - 20), max(hi[1], R_div + 20))
+    ax.set_ylim(lo[0], hi[0])
+    ax.set_xlabel("east (m)")
+    ax.set_ylabel("north (m)")
+    # lateral axis stretched (not equal aspect): the 30 m deviation is what matters
+    ax.legend(fontsize=6.5, loc="best")
+    ax.set_title(f"(a) {title}: snapshots (birds o, pursuer ^)")
+    ax2.plot(t, R_F)
+    ax2.set_xlabel("t (s)")
+    ax2.set_ylabel("flock radius R_F (m)")
+    ax2.set_title("(b) flock radius (eq. 3)")
+    ax2.set_ylim(0, max(R_F.max() * 1.15, 1.0))
+    ax2.grid(alpha=0.3)
+    fig.tight_layout()
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def herding_animation(traj, mask, path, *, R_PZ, R_div, side, v_d, frames=150, fps=15,
+                      window=60.0):
+    """GIF (PillowWriter) of a herding run in top view, following the flock (window in m)."""
+    from matplotlib.animation import FuncAnimation, PillowWriter
+
+    t, x, x_p = _herding_arrays(traj, mask)
+    cg = x.mean(1)
+    idx = np.linspace(0, len(t) - 1, min(frames, len(t))).astype(int)
+    fig, ax = plt.subplots(figsize=(5.5, 5.5))
+    _pz_axes(ax, R_PZ, R_div, side, v_d)
+    ax.plot(cg[:, 1], cg[:, 0], "k--", lw=0.6)
+    birds, = ax.plot([], [], "o", ms=4, color="tab:blue")
+    purs, = ax.plot([], [], "^", ms=7, color="tab:orange", mec="k")
+    trail, = ax.plot([], [], color="tab:orange", lw=0.6)
+    label = ax.text(0.02, 0.96, "", transform=ax.transAxes, fontsize=9)
+    ax.set_xlabel("east (m)")
+    ax.set_ylabel("north (m)")
+    ax.set_aspect("equal", adjustable="box")
+
+    def update(k):
+        birds.set_data(x[k, :, 1], x[k, :, 0])
+        purs.set_data([x_p[k, 1]], [x_p[k, 0]])
+        lo = max(0, k - 30)
+        trail.set_data(x_p[lo:k + 1, 1], x_p[lo:k + 1, 0])
+        ax.set_xlim(cg[k, 1] - window / 2, cg[k, 1] + window / 2)
+        ax.set_ylim(cg[k, 0] - window / 2, cg[k, 0] + window / 2)
+        label.set_text(f"t = {t[k]:.0f} s")
+        return birds, purs, trail, label
+
+    anim = FuncAnimation(fig, update, frames=idx, blit=False)
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    anim.save(path, writer=PillowWriter(fps=fps))
     plt.close(fig)
     return path

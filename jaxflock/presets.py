@@ -32,8 +32,9 @@ PRESETS: dict[str, dict[str, Any]] = {
     "paper-fig16": dict(_COMMON, n=16, shape="dense", R_min=8.0, start_distance=1000.0),
     # Fig. 17: 16 birds, approach bound R_agg = 5 m
     "paper-fig17": dict(_COMMON, n=16, shape="dense", R_min=5.0, start_distance=500.0),
-    # Fig. 18: 5 birds, almost linear at the start, approach bound 5 m
-    "paper-fig18": dict(_COMMON, n=5, shape="linear", R_min=5.0, start_distance=400.0),
+    # Fig. 18: 5 birds, almost linear at the start (a line in file along v_d), approach bound 5 m
+    "paper-fig18": dict(_COMMON, n=5, shape="linear", linear_angle_deg=90.0, R_min=5.0,
+                        start_distance=400.0),
     # Table I alone (theory, stability); simulate runs it with the Fig. 16 herding settings
     "paper": dict(_COMMON, n=16, shape="dense", R_min=8.0, start_distance=1000.0),
 }

@@ -48,9 +48,12 @@ def unit_axes(v_d):
 
 
 def choose_side(x_cg0, v_d):
-    """Section II-C: +1 or -1, the locus nearest x_cg at t = 0 (ties -> +1)."""
+    """Section II-C: +1 or -1, the locus nearest x_cg at t = 0.
+
+    Ties (|lateral offset| < 1 mm, which absorbs float32 round-off of a centred flock) -> +1.
+    """
     _, vp = unit_axes(v_d)
-    return jnp.where(jnp.dot(x_cg0, vp) >= 0.0, 1.0, -1.0).astype(vp.dtype)
+    return jnp.where(jnp.dot(x_cg0, vp) >= -1e-3, 1.0, -1.0).astype(vp.dtype)
 
 
 def x_div(side, R_div, v_d, h):

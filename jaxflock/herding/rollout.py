@@ -76,6 +76,16 @@ class HerdState(NamedTuple):
     n_ref: jnp.ndarray  # int32
 
 
+#: host-side progress hook of ``cfg.progress`` (the CLI installs a tqdm bar here)
+PROGRESS_HOOK = {"fn": None}
+
+
+def _progress(t, done):
+    fn = PROGRESS_HOOK["fn"]
+    if fn is not None:
+        fn(float(t), bool(done))
+
+
 def _cg(xT, maskf, n):
     return jnp.sum(xT * maskf[None, :], axis=1) / n
 
@@ -217,6 +227,8 @@ def herd(key, scenario: Scenario, cfg: HerdConfig):
 
     def chunk(c, j):
         c, _ = jax.lax.scan(block, c, j * per_rec + jnp.arange(per_rec))
+        if cfg.progress:
+            jax.debug.callback(_progress, c.t, c.done)
         rec = (c.t, c.xT.T, c.vT.T, c.x_p, c.mode, ~c.done)
         return c, rec
 
@@ -271,10 +283,10 @@ def herd(key, scenario: Scenario, cfg: HerdConfig):
         sim_time_s=c.t,
         reached_line=c.crossed,
         side=side,
-        theta_rad=jnp.where(c.eng_steps > 0, c.theta_sum / jnp.maximum(c.eng_steps, 1), nan),
-        tau_e_s=jnp.where(c.n_eng > 0, c.eng_steps * dt / n_e, nan),
-        tau_f_s=jnp.where(c.n_eng > 0, c.fly_steps * dt / n_e, nan),
-        n_engagements=c.n_eng,
+        theta_rad=jnp.where((c.eng_steps > 0) & (on > 0), c.theta_sum / jnp.maximum(c.eng_steps, 1), nan),
+        tau_e_s=jnp.where((c.n_eng > 0) & (on > 0), c.eng_steps * dt / n_e, nan),
+        tau_f_s=jnp.where((c.n_eng > 0) & (on > 0), c.fly_steps * dt / n_e, nan),
+        n_engagements=jnp.where(on > 0, c.n_eng, 0),
         n_refreshes=c.n_ref,
         final_lateral_m=geometry.lateral_to_line(x_cg1, side, R_div, v_d),
     )

@@ -124,6 +124,8 @@ class HerdConfig:
       integrator, graph: as in ``SimConfig``.
       early_exit: stop the loop once the scenario (every scenario of a vmapped batch) is done.
       frag_every: check fragmentation (R_com graph components) every this many blocks.
+      progress: call back to the host after every recorded chunk (the CLI's progress bar;
+        leave False under vmap).
     """
 
     n_max: int = 16
@@ -137,6 +139,7 @@ class HerdConfig:
     graph: str = "undirected"
     early_exit: bool = True
     frag_every: int = 1
+    progress: bool = False
 
     def __post_init__(self) -> None:
         from jaxflock.params import parse_graph
