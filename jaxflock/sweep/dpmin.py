@@ -67,14 +67,15 @@ def _update(cands: np.ndarray, succ: np.ndarray, f: float, s: float):
 
 
 def dpmin_search(kind, cfg, rows: Sequence[dict], ids: Sequence[int], root_seed: int, settings,
-                 chunk_size: int, mesh=None) -> dict[str, np.ndarray]:
+                 chunk_size: int, mesh=None, lanes: int = 8) -> dict[str, np.ndarray]:
     """D_p,min for each row (see the module docstring). Returns {column: (len(rows),)}.
 
     Args:
       kind: a scenario kind with ``supports_dpmin`` (it reads ``start_distance`` of a row and
         reports ``success``, ``theta_rad``, ``tau_e_s``, ``tau_f_s``) and ``R_div(row)``.
       cfg: the bucket's static config. rows, ids: the scenarios and their ids.
-      root_seed: spec seed; chunk_size: rollouts per compiled call; mesh: optional device mesh.
+      root_seed: spec seed; chunk_size: rollouts per compiled call; mesh: optional device mesh;
+      lanes: vmap width (see ``engine.compiled``).
     """
     from jaxflock.sweep.engine import evaluate
 
@@ -88,7 +89,7 @@ def dpmin_search(kind, cfg, rows: Sequence[dict], ids: Sequence[int], root_seed:
             for d in ds:
                 inputs.append(kind.build(dict(rows[i], start_distance=float(d)), cfg))
                 rid.append(int(ids[i]))
-        res = evaluate(kind, cfg, inputs, rid, root_seed, chunk_size, mesh)
+        res = evaluate(kind, cfg, inputs, rid, root_seed, chunk_size, mesh, lanes)
         return {k: v.reshape(len(which), K) for k, v in res.items()}
 
     bracket = np.linspace(lo, hi, K)

@@ -24,7 +24,7 @@ from jaxflock.sweep.kinds import FlockKind
 from jaxflock.sweep.herding_kind import HerdingKind
 
 __all__ = ["KINDS", "DEFAULT_KIND", "evaluate", "run_sweep", "Task", "run_task", "TRACE_COUNT",
-           "make_mesh", "compiled", "sweep_tasks"]
+           "make_mesh", "compiled", "sweep_tasks", "round_chunk"]
 
 #: Scenario kinds by name (spec ``[sweep] kind``).
 KINDS: dict[str, Any] = {"herding": HerdingKind(), "flock": FlockKind()}
@@ -35,37 +35,48 @@ TRACE_COUNT: collections.Counter = collections.Counter()
 _COMPILED: dict = {}
 
 
-def compiled(kind, cfg) -> Callable:
-    """The one ``jit(vmap(run))`` of a (kind, bucket config).
+def compiled(kind, cfg, lanes: int) -> Callable:
+    """The one compiled batch program of a (kind, bucket config, lanes).
 
-    Signature ``f(root_key, ids, inputs) -> {metric: (B,)}``: keys are derived inside,
-    ``fold_in(root_key, id)`` per scenario, so no per-row key dispatch happens on the host.
+    Signature ``f(root_key, ids, inputs) -> {metric: (B,)}`` with B a multiple of ``lanes``:
+    ``lax.map`` over groups of ``lanes`` scenarios, each group one ``vmap(kind.run)``; keys are
+    derived inside, ``fold_in(root_key, id)`` per scenario. Every scenario is thus computed by
+    the same vmap of the same width whatever B (the chunk size), its neighbours or the device:
+    results are bit-identical across chunk sizes and device counts (tested). A plain vmap over
+    B would let XLA pick a different program (and last-ulp roundings) for each B.
     """
     import jax
 
-    key = (kind.name, cfg)
+    key = (kind.name, cfg, int(lanes))
     fn = _COMPILED.get(key)
     if fn is None:
-        def batched(root, ids, inputs):
-            TRACE_COUNT[key] += 1
+        W = int(lanes)
+
+        def group(root, ids, inputs):
             keys = jax.vmap(lambda i: jax.random.fold_in(root, i))(ids)
             return jax.vmap(lambda k, x: kind.run(k, x, cfg))(keys, inputs)
+
+        def batched(root, ids, inputs):
+            TRACE_COUNT[key] += 1
+            g = ids.shape[0] // W
+            split = lambda a: a.reshape((g, W) + a.shape[1:])  # noqa: E731
+            out = jax.lax.map(lambda a: group(root, *a),
+                              (split(ids), jax.tree_util.tree_map(split, inputs)))
+            return jax.tree_util.tree_map(lambda a: a.reshape((g * W,) + a.shape[2:]), out)
 
         fn = _COMPILED[key] = jax.jit(batched)
     return fn
 
 
 def make_mesh(devices: int):
-    """A 1-D ``jax.sharding.Mesh`` over the first ``devices`` local devices (None for 1)."""
+    """A 1-D ``jax.sharding.Mesh`` (axis ``scenarios``) over the first ``devices`` local devices."""
     import jax
 
-    if devices <= 1:
-        return None
     avail = jax.local_devices()
     if devices > len(avail):
         raise ParameterError(f"--devices {devices}: only {len(avail)} local device(s) "
                              f"({avail[0].platform})")
-    return jax.sharding.Mesh(np.asarray(avail[:devices]), ("scenarios",))
+    return jax.sharding.Mesh(np.asarray(avail[:max(devices, 1)]), ("scenarios",))
 
 
 def _stack(trees: Sequence[Any]):
@@ -74,8 +85,14 @@ def _stack(trees: Sequence[Any]):
     return jax.tree_util.tree_map(lambda *xs: np.stack([np.asarray(x) for x in xs]), *trees)
 
 
+def round_chunk(chunk_size: int, lanes: int, devices: int) -> int:
+    """The chunk size rounded up to a multiple of lanes * devices."""
+    q = max(int(lanes), 1) * max(int(devices), 1)
+    return int(math.ceil(int(chunk_size) / q) * q)
+
+
 def evaluate(kind, cfg, inputs: Sequence[Any], ids: Sequence[int], root_seed: int,
-             chunk_size: int, mesh=None) -> dict[str, np.ndarray]:
+             chunk_size: int, mesh=None, lanes: int = 8) -> dict[str, np.ndarray]:
     """Run ``kind.run`` for each (input, id) in fixed-size chunks; returns {metric: (len,)}.
 
     Args:
@@ -83,19 +100,35 @@ def evaluate(kind, cfg, inputs: Sequence[Any], ids: Sequence[int], root_seed: in
       inputs: built scenario inputs (``kind.build`` pytrees), one per rollout.
       ids: scenario id of each rollout (its key is ``fold_in(PRNGKey(root_seed), id)``).
       root_seed: the spec's root seed.
-      chunk_size: rollouts per compiled call (a multiple of the mesh size); the last chunk is
-        padded by repeating its last rollout and the padding's results are dropped.
-      mesh: optional 1-D Mesh: each chunk's leading axis is sharded over its devices.
+      chunk_size: rollouts per chunk (rounded up to a multiple of lanes x devices); the last
+        chunk is padded by repeating its last rollout and the padding's results are dropped.
+      mesh: optional 1-D Mesh: each chunk is split into one equal shard per mesh device, each
+        shard placed on its device and run by the same compiled per-device program
+        (dispatch is asynchronous, so the devices run concurrently). Not one SPMD-partitioned
+        program: on XLA:CPU that one rounds differently from the single-device program
+        (measured: last-ulp differences), and results must not depend on the device count.
+      lanes: vmap width of the compiled program (see ``compiled``).
     """
     import jax
-    from jax.sharding import NamedSharding, PartitionSpec as P
 
-    fn = compiled(kind, cfg)
-    root = jax.random.PRNGKey(int(root_seed))
-    if mesh is not None:
-        shard = NamedSharding(mesh, P("scenarios"))
-        root = jax.device_put(root, NamedSharding(mesh, P()))
+    fn = compiled(kind, cfg, lanes)
+    devices = list(mesh.devices.flat) if mesh is not None else [None]
+    D = len(devices)
+    chunk_size = round_chunk(chunk_size, lanes, D)
+    per = chunk_size // D
+    roots = [jax.random.PRNGKey(int(root_seed)) if d is None
+             else jax.device_put(jax.random.PRNGKey(int(root_seed)), d) for d in devices]
     out: dict[str, list] = collections.defaultdict(list)
+    pending: list = []
+
+    def collect():
+        for real, parts in pending:
+            merged = {k: np.concatenate([np.asarray(p[k]) for p in parts])[:real]
+                      for k in parts[0]}
+            for k, v in merged.items():
+                out[k].append(v)
+        pending.clear()
+
     total = len(inputs)
     for start in range(0, total, chunk_size):
         chunk = list(inputs[start:start + chunk_size])
@@ -103,14 +136,16 @@ def evaluate(kind, cfg, inputs: Sequence[Any], ids: Sequence[int], root_seed: in
         real = len(chunk)
         chunk += [chunk[-1]] * (chunk_size - real)
         cid += [cid[-1]] * (chunk_size - real)
-        batch = _stack(chunk)
-        id_arr = np.asarray(cid, dtype=np.uint32)
-        if mesh is not None:
-            batch = jax.device_put(batch, shard)
-            id_arr = jax.device_put(id_arr, shard)
-        res = fn(root, id_arr, batch)
-        for k, v in res.items():
-            out[k].append(np.asarray(v)[:real])
+        parts = []
+        for j, d in enumerate(devices):
+            batch = _stack(chunk[j * per:(j + 1) * per])
+            id_arr = np.asarray(cid[j * per:(j + 1) * per], dtype=np.uint32)
+            if d is not None:
+                batch, id_arr = jax.device_put((batch, id_arr), d)
+            parts.append(fn(roots[j], id_arr, batch))  # asynchronous
+        collect()  # the previous chunk's results, while this one runs
+        pending.append((real, parts))
+    collect()
     return {k: np.concatenate(v) for k, v in out.items()}
 
 
@@ -128,6 +163,7 @@ class Task:
     root_seed: int
     chunk_size: int
     devices: int = 1
+    lanes: int = 8
     x64: bool | None = None
 
 
@@ -139,24 +175,21 @@ def run_task(task: Task) -> pd.DataFrame:
         jax.config.update("jax_enable_x64", task.x64)  # a worker matches its client
     kind = KINDS[task.kind]
     cfg = kind.make_config(task.config, task.bucket)
-    mesh = make_mesh(task.devices)
-    chunk = _round_chunk(task.chunk_size, task.devices)
+    mesh = make_mesh(task.devices) if task.devices > 1 else None
+    chunk = round_chunk(task.chunk_size, task.lanes, task.devices)
     ids = [int(r["scenario_id"]) for r in task.rows]
     if task.mode == "dpmin":
         from jaxflock.sweep.dpmin import dpmin_search
 
-        metrics = dpmin_search(kind, cfg, task.rows, ids, task.root_seed, task.dpmin, chunk, mesh)
+        metrics = dpmin_search(kind, cfg, task.rows, ids, task.root_seed, task.dpmin, chunk, mesh,
+                               task.lanes)
     else:
         inputs = [kind.build(r, cfg) for r in task.rows]
-        metrics = evaluate(kind, cfg, inputs, ids, task.root_seed, chunk, mesh)
+        metrics = evaluate(kind, cfg, inputs, ids, task.root_seed, chunk, mesh, task.lanes)
     df = pd.DataFrame({c: [r[c] for r in task.rows] for c in task.columns})
     for k, v in metrics.items():
         df[k] = v
     return df
-
-
-def _round_chunk(chunk_size: int, devices: int) -> int:
-    return int(math.ceil(chunk_size / max(devices, 1)) * max(devices, 1))
 
 
 def result_columns(spec) -> list[str]:
@@ -182,7 +215,7 @@ def sweep_tasks(spec, table: pd.DataFrame, done: set[int], chunk_size: int, devi
                               dpmin=spec.dpmin, bucket=int(bucket),
                               rows=rows[start:start + chunk_size], columns=cols,
                               root_seed=spec.seed, chunk_size=chunk_size, devices=devices,
-                              x64=x64))
+                              lanes=spec.lanes, x64=x64))
     return tasks
 
 
@@ -220,6 +253,10 @@ def run_sweep(spec, out: str, chunk_size: int | None = None, devices: int = 1,
         raise ParameterError(f"--devices must be >= 1, got {devices}")
     if scheduler is None:
         make_mesh(devices)  # fail early with one line if there are too few devices
+    rounded = round_chunk(chunk_size, spec.lanes, devices if scheduler is None else 1)
+    if rounded != chunk_size and progress:
+        print(f"jaxflock sweep: chunk size {chunk_size} rounded up to {rounded} "
+              f"(a multiple of lanes={spec.lanes} x devices)", file=sys.stderr)
     table = scenario_table_for(spec)
     manifest = dict(spec_hash=spec.hash(), spec_source=os.path.abspath(spec.source),
                     spec=spec.canonical(), scenarios=int(len(table)),

@@ -12,6 +12,7 @@ FlockParams, herder parameters, initial condition: ``n``, ``shape``, ``start_dis
     repeats = 4               # initial-condition seeds 0..3 (or: seeds = [3, 7])
     buckets = [8, 16, 32, 64] # n is padded up to the smallest bucket >= n
     chunk_size = 16           # default scenarios per compiled call (--chunk-size wins)
+    lanes = 8                 # vmap width inside the compiled program (chunk: a multiple)
 
     [base]                    # fixed values
     k_p = 10.0
@@ -62,7 +63,8 @@ __all__ = ["SweepSpec", "SpecError", "load_spec", "parse_spec", "scenario_table"
 
 DEFAULT_BUCKETS = (8, 16, 32, 64)
 _SECTIONS = ("sweep", "base", "config", "grid", "zip", "random", "dpmin")
-_SWEEP_KEYS = ("name", "kind", "mode", "seed", "repeats", "seeds", "buckets", "chunk_size")
+_SWEEP_KEYS = ("name", "kind", "mode", "seed", "repeats", "seeds", "buckets", "chunk_size",
+               "lanes")
 _MODES = ("simulate", "dpmin")
 
 
@@ -104,6 +106,7 @@ class SweepSpec:
     seeds: tuple[int, ...]
     buckets: tuple[int, ...]
     chunk_size: int
+    lanes: int
     base: Mapping[str, Any]
     config: Mapping[str, Any]
     grid: Mapping[str, tuple]
@@ -205,6 +208,9 @@ def parse_spec(data: Mapping[str, Any], source: str = "<spec>",
         raise _err(src, "[sweep] buckets", f"must be a non-empty list of integers >= 1, "
                    f"got {buckets!r}")
     buckets = tuple(sorted(set(buckets)))
+    lanes = sw.get("lanes", 8)
+    if not (isinstance(lanes, int) and not isinstance(lanes, bool) and 1 <= lanes <= 1024):
+        raise _err(src, "[sweep] lanes", f"must be an integer in [1, 1024], got {lanes!r}")
     chunk_size = sw.get("chunk_size", 16)
     if not (isinstance(chunk_size, int) and not isinstance(chunk_size, bool) and chunk_size >= 1):
         raise _err(src, "[sweep] chunk_size", f"must be an integer >= 1, got {chunk_size!r}")
@@ -324,7 +330,7 @@ def parse_spec(data: Mapping[str, Any], source: str = "<spec>",
 
     spec = SweepSpec(name=str(sw.get("name", os.path.splitext(os.path.basename(src))[0])),
                      kind=kind_name, mode=mode, seed=seed, seeds=seeds, buckets=buckets,
-                     chunk_size=chunk_size, base=base, config=config, grid=grid, zip=zipped,
+                     chunk_size=chunk_size, lanes=lanes, base=base, config=config, grid=grid, zip=zipped,
                      random=random, dpmin=dpmin, source=src)
     # The largest flock must fit the largest bucket; every row must build valid parameters.
     table = scenario_table(spec)

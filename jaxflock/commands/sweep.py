@@ -1,0 +1,73 @@
+"""``jaxflock sweep SPEC.toml --out DIR``: run (or resume) a batched scenario sweep."""
+from __future__ import annotations
+
+import os
+
+
+def register(sub, parents):
+    p = sub.add_parser(
+        "sweep", parents=parents, help="run a batched, resumable scenario sweep (TOML spec)",
+        description="Expand SPEC.toml to a scenario table, run it in fixed-size chunks through one "
+                    "compiled, vmapped rollout per flock-size bucket, and write DIR/results.parquet "
+                    "chunk by chunk. Rerunning the same command resumes. --set KEY=VALUE fixes a "
+                    "parameter in [base] (config.KEY=VALUE: in [config]). See docs/sweeps.md.")
+    p.add_argument("spec", help="sweep spec (TOML), e.g. sweeps/smoke.toml")
+    p.add_argument("--out", required=True, help="output folder (manifest, parts, results.parquet)")
+    p.add_argument("--chunk-size", type=int, default=None,
+                   help="scenarios per compiled call (default: the spec's chunk_size)")
+    p.add_argument("--devices", type=int, default=1,
+                   help="shard each chunk over D local JAX devices (CPU: D host devices)")
+    p.add_argument("--scheduler", default=None,
+                   help="Dask: local:W (LocalCluster of W processes) or tcp://host:port")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    p.set_defaults(func=run)
+
+
+def apply_sets(data: dict, sets: dict) -> dict:
+    """--set KEY=VALUE into [base]; config.KEY / sweep.KEY / dpmin.KEY into those sections."""
+    data = {k: dict(v) if isinstance(v, dict) else v for k, v in data.items()}
+    for key, value in sets.items():
+        section, _, name = key.rpartition(".")
+        section = section or "base"
+        if section not in ("base", "config", "sweep", "dpmin"):
+            from jaxflock.cli import UsageError
+
+            raise UsageError(f"--set {key}: section must be base, config, sweep or dpmin")
+        data.setdefault(section, {})[name] = value
+    return data
+
+
+def load_with_sets(path: str, sets: list[str]):
+    import tomllib
+
+    from jaxflock.cli import parse_sets
+    from jaxflock.sweep.spec import SpecError, parse_spec
+
+    if not os.path.isfile(path):
+        raise FileNotFoundError(2, "No such file", path)
+    with open(path, "rb") as fh:
+        try:
+            data = tomllib.load(fh)
+        except tomllib.TOMLDecodeError as exc:
+            raise SpecError(f"{path}: not valid TOML: {exc}") from None
+    return parse_spec(apply_sets(data, parse_sets(sets)), source=path)
+
+
+def run(args):
+    from jaxflock.cli import UsageError, emit
+    from jaxflock.sweep.cluster import ensure_cpu_devices
+
+    if args.devices < 1:
+        raise UsageError(f"--devices must be >= 1, got {args.devices}")
+    if args.chunk_size is not None and args.chunk_size < 1:
+        raise UsageError(f"--chunk-size must be >= 1, got {args.chunk_size}")
+    if args.devices > 1 and args.scheduler:
+        raise UsageError("--devices and --scheduler cannot be combined (a worker uses one device)")
+    ensure_cpu_devices(args.devices)  # before JAX starts its backend
+    from jaxflock.sweep.engine import run_sweep
+
+    spec = load_with_sets(args.spec, args.sets)
+    result = run_sweep(spec, args.out, chunk_size=args.chunk_size, devices=args.devices,
+                       scheduler=args.scheduler, progress=not args.no_progress)
+    emit(result, args)
+    return 0
