@@ -34,7 +34,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxflock import flocks
-from jaxflock.integrate import flock_rollout
+from jaxflock.integrate import as_dtype, flock_rollout
 from jaxflock.dynamics import acceleration_T, neighbour_matrix_T
 from jaxflock.params import FlockParams, ParameterError, parse_graph
 
@@ -165,23 +165,33 @@ def _shape_force(xflat, p, graph):
 
 
 @functools.partial(jax.jit, static_argnames=("graph",))
+def _evaluate_jit(xflat, p, graph):
+    # One compiled program per (n, graph) for everything the search and the analysis need:
+    # compile time, not arithmetic, dominates at these sizes.
+    n = xflat.shape[0] // 3
+    r = _shape_force(xflat, p, graph)
+    K = jax.jacfwd(_shape_force)(xflat, p, graph)
+    mean = jnp.mean(comoving_force(xflat, p, graph).reshape(3, n), axis=1)
+    G = jax.jacfwd(comoving_rhs)(jnp.concatenate([xflat, jnp.zeros_like(xflat)]), p, graph)
+    adj, d2 = neighbour_matrix_T(xflat.reshape(3, n), p, None, graph)
+    return dict(force=r, K=K, mean_force=mean, G=G, adj=adj, d2=d2)
+
+
+@functools.partial(jax.jit, static_argnames=("graph",))
 def _force_jit(xflat, p, graph):
     return _shape_force(xflat, p, graph)
 
 
-@functools.partial(jax.jit, static_argnames=("graph",))
-def _force_jac_jit(xflat, p, graph):
-    return jax.jacfwd(_shape_force)(xflat, p, graph)
+def _force(xflat, p, graph) -> np.ndarray:
+    return np.asarray(_force_jit(jnp.asarray(xflat), as_dtype(p, jnp.float64), graph), float)
 
 
-@functools.partial(jax.jit, static_argnames=("graph",))
-def _mean_force_jit(xflat, p, graph):
-    return jnp.mean(comoving_force(xflat, p, graph).reshape(3, -1), axis=1)
-
-
-@functools.partial(jax.jit, static_argnames=("graph",))
-def _jacobian_jit(z, p, graph):
-    return jax.jacfwd(comoving_rhs)(z, p, graph)
+def _evaluate(x_or_flat, p, graph) -> dict:
+    xflat = np.asarray(x_or_flat, float)
+    if xflat.ndim == 2:
+        xflat = _flat(xflat)
+    out = _evaluate_jit(jnp.asarray(xflat), as_dtype(p, jnp.float64), graph)
+    return {k: np.asarray(v) for k, v in out.items()}
 
 
 def _flat(x) -> np.ndarray:
@@ -205,9 +215,7 @@ def jacobian(x, p: FlockParams, graph: str = "undirected") -> np.ndarray:
     Returns:
       (6n, 6n) float NumPy array ``[[0, I], [-k_s A, -B]]``.
     """
-    x = np.asarray(x, float)
-    z = np.concatenate([_flat(x), np.zeros(x.size)])
-    return np.asarray(_jacobian_jit(jnp.asarray(z), p, graph), dtype=float)
+    return np.asarray(_evaluate(np.asarray(x, float), p, graph)["G"], dtype=float)
 
 
 def split_jacobian(G: np.ndarray, k_s: float) -> tuple[np.ndarray, np.ndarray]:
@@ -239,8 +247,7 @@ def closed_form_jacobian(x, p: FlockParams, graph: str = "undirected",
         raise ParameterError(f"form must be 'full' or 'eq10', got {form!r}")
     x = np.asarray(x, float)
     n = x.shape[0]
-    adj, _ = neighbour_matrix_T(jnp.asarray(x.T), p, None, graph)
-    adj = np.asarray(adj, bool)
+    adj = np.asarray(_evaluate(x, p, graph)["adj"], bool)
     k_s, k_a, k_g, R = (float(p.k_s), float(p.k_a), float(p.k_g), float(p.R_safe))
     K = np.zeros((3, n, 3, n))  # d a_i[c] / d x_j[c'] as K[c, i, c', j]
     L = np.zeros((n, n))
@@ -335,14 +342,14 @@ def _polish(x, p, graph, normal, iters=60, cap=None):
     otherwise; each step capped at ``cap`` m per coordinate and line-searched on ||force||."""
     cap = 0.1 * float(p.R_safe) if cap is None else cap
     xf = _flat(x)
-    f = lambda y: np.asarray(_force_jit(jnp.asarray(y), p, graph), float)  # noqa: E731
+    f = lambda y: _force(y, p, graph)  # noqa: E731
     r = f(xf)
     steps = 0
     target = RESIDUAL_RTOL * float(p.k_s) * float(p.R_safe)
     for _ in range(iters):
         if np.abs(r).max() <= 1e-3 * target:
             break
-        K = np.asarray(_force_jac_jit(jnp.asarray(xf), p, graph), float)
+        K = _evaluate(xf, p, graph)["K"]
         candidates = []
         if np.allclose(K, K.T, rtol=0, atol=1e-10 * np.abs(K).max()):
             w, V = np.linalg.eigh(-0.5 * (K + K.T))  # Hessian of the pair potential
@@ -436,7 +443,7 @@ def find_equilibrium(x0, p: FlockParams, graph: str = "undirected", t_relax: flo
             xr = xr - xr.mean(0)
             motion = _rigid_motion(xr, np.asarray(vr, float) - np.asarray(p.v_d, float))
             relax_time += t_relax
-            res_relax = float(np.abs(np.asarray(_force_jit(jnp.asarray(_flat(xr)), p, graph))).max())
+            res_relax = float(np.abs(_evaluate(xr, p, graph)["force"]).max())
             x, res, k = _polish(xr, p, graph, normal)
             newton += k
             if res <= target:
@@ -464,7 +471,7 @@ def find_equilibrium(x0, p: FlockParams, graph: str = "undirected", t_relax: flo
         x = x + 0.1 * R_safe * dx / np.abs(dx).max()
         kicks += 1
     planar, _, vt = _plane(x, R_safe)
-    drift = np.asarray(_mean_force_jit(jnp.asarray(_flat(x)), p, graph), float) / float(p.k_g)
+    drift = _evaluate(x, p, graph)["mean_force"] / float(p.k_g)
     return Equilibrium(x=x, residual=res, residual_relax=res_relax, converged=bool(res <= target),
                        planar=planar, normal=vt[2], relax_time=relax_time, newton_steps=newton,
                        kicks=kicks, drift=drift, motion=motion)
@@ -585,7 +592,8 @@ def analyse(x, p: FlockParams, graph: str = "undirected",
     x = np.asarray(x, float)
     n = x.shape[0]
     k_s, k_g, R_safe = float(p.k_s), float(p.k_g), float(p.R_safe)
-    G = jacobian(x, p, graph)
+    ev_all = _evaluate(x, p, graph)
+    G = np.asarray(ev_all["G"], float)
     A, B = split_jacobian(G, k_s)
     ev = np.linalg.eigvals(G)
     scale = float(np.abs(ev).max())
@@ -595,9 +603,8 @@ def analyse(x, p: FlockParams, graph: str = "undirected",
     messages: list[str] = []
 
     # graph facts
-    adj, d2 = neighbour_matrix_T(jnp.asarray(x.T), p, None, graph)
-    adj = np.asarray(adj, bool)
-    dist = np.sqrt(np.asarray(d2))
+    adj = np.asarray(ev_all["adj"], bool)
+    dist = np.sqrt(np.asarray(ev_all["d2"], float))
     components, strong = _components(adj)
     iu = np.triu_indices(n, 1)
     edges = int(adj.sum())
