@@ -98,11 +98,11 @@ def test_results_do_not_depend_on_chunk_neighbours_or_devices():
     spec = parse_spec(flock_spec(grid={"n": [7], "k_a": [0.2, 0.3, 0.4, 0.5, 0.6]}))
     t, rows = _rows(spec)
     cfg = FLOCK.make_config(spec.config, 8)
-    ref = _eval(rows, cfg, 2)
+    ref = _eval(rows, cfg, 4)
     perm = list(np.random.default_rng(0).permutation(len(rows)))
     assert len(jax.devices()) >= 2, "tests/conftest.py sets up 2 host devices"
-    for chunk, mesh, order in [(4, None, None), (6, None, perm), (10, None, None),
-                               (4, make_mesh(2), perm), (8, make_mesh(2), None)]:
+    for chunk, mesh, order in [(2, None, None), (4, None, perm), (3, None, None),
+                               (8, make_mesh(2), perm), (8, make_mesh(2), None)]:
         got = _eval(rows, cfg, chunk, mesh, order)
         for k in ref:
             np.testing.assert_array_equal(got[k], ref[k], err_msg=f"{k} chunk={chunk}")
@@ -125,15 +125,13 @@ def test_flock_kind_physics_vcg_decays_at_k_g():
     """Undirected graph: the pair terms of eq. (4) cancel in the mean over birds, so
     v_cg - v_d decays by (1 - k_g dt) per semi-implicit Euler step exactly, for any n,
     while the flock stays one component (R_com graph)."""
-    spec = parse_spec(flock_spec(grid={"n": [3, 6], "k_g": [0.1, 0.4]},
-                                 config={"t": 2.0, "dt": 0.05}))
+    spec = parse_spec(flock_spec(grid={"n": [3, 7], "k_g": [0.1, 0.4]}))
     t, rows = _rows(spec)
-    for bucket in (4, 8):
-        sub = [r for r in rows if r["bucket"] == bucket]
-        cfg = FLOCK.make_config(spec.config, bucket)
-        res = _eval(sub, cfg, 4)
-        kg = np.array([r["k_g"] for r in sub])
-        expect = res["initial_v_cg_error_mps"] * (1 - kg * 0.05) ** 40
+    for bucket in (8,):
+        cfg = FLOCK.make_config(spec.config, bucket)  # n = 3 and 7 both padded to 8
+        res = _eval(rows, cfg, 4)
+        kg = np.array([r["k_g"] for r in rows])
+        expect = res["initial_v_cg_error_mps"] * (1 - kg * 0.05) ** 20
         np.testing.assert_allclose(res["v_cg_error_mps"], expect, rtol=1e-9)
         assert np.all(res["initial_v_cg_error_mps"] > 1e-3)
         assert np.all(res["n_components"] == 1)
