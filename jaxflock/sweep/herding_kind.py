@@ -1,21 +1,26 @@
 """The herding scenario kind (the default of ``[sweep] kind``): one m-waypoint herding run
 (Algorithms 1-2 on the flock of eqs. 1-5) per scenario, through ``jaxflock.herding``.
 
-Parameters a spec may fix or vary:
+A row starts from a named preset (``preset``, default ``paper-fig17``; jaxflock.presets) and
+overrides any of its keys. Parameters a spec may fix or vary:
 
+- ``preset`` itself (e.g. a grid over paper-fig16 / paper-fig17);
 - the flock: every FlockParams field (``k_s k_a k_g k_p R_safe R_com R_fear R_agg``, ``v_d``);
 - the herder: every HerdParams field (``R_PZ s tau_e t_samp_max delta_w R_min eps_fly v_p_max``
   ...); ``R_min = "R_agg"`` ties the approach bound to the row's R_agg (Fig. 17-18);
-- the initial condition: ``n``, ``shape`` (dense | linear), ``start_distance`` (m),
-  ``lateral_offset`` (m), ``spacing`` (m), ``sigma`` (m), ``relax_t`` (s),
-  ``linear_angle_deg``, ``pursuer_ahead`` (m, pursuer start ahead of the CG along v_d).
+- the initial condition (the presets' scenario keys): ``n``, ``shape`` (dense | linear),
+  ``start_distance`` (m), ``lateral_offset``, ``altitude``, ``spacing``, ``sigma`` (m),
+  ``relax_t`` (s), ``linear_angle_deg``, ``pursuer_along``, ``pursuer_lateral``,
+  ``pursuer_up`` (m, pursuer start relative to the CG); the initial-condition seed is the
+  row's ``seed`` ([sweep] repeats/seeds).
 
 tau_f, the flight time between waypoints, is an outcome of the geometry and of the pursuer's
 speed, not an input: sweep it through ``v_p_max`` and ``tau_e`` and read the measured ratio
 ``tau_f_s / tau_e_s`` from the results.
 
 Config (static): the HerdConfig fields (``dt m n_samples block integrator graph frag_every``)
-and ``t_max`` (s; steps = t_max / dt). The trajectory is never recorded in a sweep.
+and ``t_max`` (s; steps = t_max / dt; default: as the presets, from the largest start distance).
+The trajectory is never recorded in a sweep.
 
 Building: the flock of a row is made once (perturbed with the row's ``seed``, relaxed) and cached
 by everything but the start distance; a row's start distance translates the cached flock and
@@ -33,23 +38,26 @@ import numpy as np
 from jaxflock.params import ParameterError, DEFAULT_V_D, PAPER_TABLE_I
 from jaxflock.sweep.kinds import FLOCK_FIELDS, check_flock_value, flock_params_from_row, _number
 
-__all__ = ["HerdingKind", "herding_available"]
+__all__ = ["HerdingKind", "herding_available", "resolve"]
 
-IC_KEYS = dict(n=16, shape="dense", start_distance=400.0, lateral_offset=0.0, spacing=0.0,
-               sigma=0.5, relax_t=-1.0, linear_angle_deg=0.0, pursuer_ahead=30.0)
+#: the preset a herding row starts from when the spec names none
+DEFAULT_PRESET = "paper-fig17"
 #: the reference start distance of the cached flock (a row translates it to its own)
 _D_REF = 100.0
+#: HerdConfig fields a spec may set in [config] (the rest are fixed by the engine)
+_CONFIG_SKIP = {"n_max", "stride", "steps", "progress"}
 
 
 def herding_available() -> str | None:
-    """None if ``jaxflock.herding`` provides the interface, else the reason it does not."""
+    """None if ``jaxflock.herding`` and ``jaxflock.presets`` provide the interface, else why not."""
     try:
         import jaxflock.herding as h
+        import jaxflock.presets  # noqa: F401
     except Exception as exc:  # noqa: BLE001 - report any import failure in one line
         return f"jaxflock.herding cannot be imported ({type(exc).__name__}: {exc})"
     missing = [n for n in ("HerdParams", "HerdConfig", "make_scenario", "herd") if not hasattr(h, n)]
     if missing:
-        return f"jaxflock.herding lacks {', '.join(missing)} (issue 3 not merged yet)"
+        return f"jaxflock.herding lacks {', '.join(missing)}"
     return None
 
 
@@ -62,24 +70,49 @@ def _herd():
     return h
 
 
+def _row_keys() -> tuple[str, ...]:
+    """Keys a herding row may set: preset, FlockParams, HerdParams, scenario (not seed/t_max)."""
+    from jaxflock import presets
+
+    h = _herd()
+    keys = ["preset"] + list(FLOCK_FIELDS) + ["v_d"] + list(h.HerdParams.field_names())
+    keys += [k for k in presets.SCENARIO_KEYS if k not in ("seed", "t_max")]
+    return tuple(dict.fromkeys(keys))
+
+
+def resolve(row: dict) -> dict[str, Any]:
+    """The full settings of a row: its preset's values, then the row's own (non-None) values;
+    ``R_min = "R_agg"`` becomes the row's R_agg. Includes ``seed``."""
+    from jaxflock import presets
+
+    name = row.get("preset") or DEFAULT_PRESET
+    vals = dict(presets.SCENARIO_DEFAULTS)
+    vals.update(presets.get(name))
+    for k, v in row.items():
+        if v is not None and k not in ("scenario_id", "bucket", "preset"):
+            vals[k] = v
+    if vals.get("R_min") == "R_agg":
+        vals["R_min"] = float(vals.get("R_agg", PAPER_TABLE_I["R_agg"]))
+    vals["preset"] = name
+    return vals
+
+
+def _freeze(v):
+    return tuple(v) if isinstance(v, list) else v
+
+
 @functools.lru_cache(maxsize=4096)
 def _base_scenario(frozen: tuple, n_max: int):
-    """make_scenario at the reference start distance, cached by the row minus start_distance."""
-    h = _herd()
-    row = dict(frozen)
-    p = flock_params_from_row(row)
-    hp = h.HerdParams.calibrated(**_herd_values(row, h))
-    kw = {}
-    if row["spacing"] > 0:
-        kw["spacing"] = float(row["spacing"])
-    if row["relax_t"] >= 0:
-        kw["relax_t"] = float(row["relax_t"])
-    sc = h.make_scenario(p, hp, n=int(row["n"]), shape=row["shape"], start_distance=_D_REF,
-                         seed=int(row["seed"]), cfg=h.HerdConfig(n_max=n_max),
-                         lateral_offset=float(row["lateral_offset"]), sigma=float(row["sigma"]),
-                         pursuer_offset=(float(row["pursuer_ahead"]), 0.0, 0.0),
-                         linear_angle_deg=float(row["linear_angle_deg"]), **kw)
-    return _as_numpy(sc)
+    """The preset's scenario at the reference start distance, cached by everything else."""
+    from jaxflock import presets
+
+    vals = {k: (list(v) if isinstance(v, tuple) else v) for k, v in frozen}
+    name = vals.pop("preset")
+    over = {k: v for k, v in vals.items()
+            if k in presets.all_keys() and k not in presets.CONFIG_KEYS and v is not None}
+    over.update(start_distance=_D_REF, t_max=1.0, n_max=int(n_max), stride=0)
+    scen, _, _ = presets.build(name, over)
+    return _as_numpy(scen)
 
 
 def _as_numpy(tree):
@@ -95,48 +128,42 @@ def _as_numpy(tree):
     return jax.tree_util.tree_map(conv, tree)
 
 
-def _herd_values(row: dict, h) -> dict[str, float]:
-    out = {}
-    for k in h.HerdParams.field_names():
-        if k in row:
-            v = row[k]
-            if k == "R_min" and v == "R_agg":
-                v = row.get("R_agg", PAPER_TABLE_I["R_agg"])
-            out[k] = float(v)
-    return out
-
-
 class HerdingKind:
     """One herding run per scenario (see the module docstring)."""
 
     name = "herding"
     supports_dpmin = True
 
-    def _fields(self):
-        h = _herd()
-        return h, tuple(h.HerdParams.field_names())
-
     def parameters(self) -> dict[str, str]:
-        h, herd_fields = self._fields()
-        d = {k: f"FlockParams.{k}" for k in FLOCK_FIELDS}
-        d["v_d"] = "preferred velocity (3,) m/s"
-        d.update({k: f"HerdParams.{k}" for k in herd_fields})
-        d.update({k: "initial condition" for k in IC_KEYS})
-        return d
+        h = _herd()
+        herd_fields = set(h.HerdParams.field_names())
+        out = {}
+        for k in _row_keys():
+            out[k] = ("named preset (jaxflock.presets)" if k == "preset" else
+                      f"FlockParams.{k}" if k in FLOCK_FIELDS or k == "v_d" else
+                      f"HerdParams.{k}" if k in herd_fields else "initial condition")
+        return out
 
     def defaults(self) -> dict[str, Any]:
-        h, herd_fields = self._fields()
-        d: dict[str, Any] = dict(PAPER_TABLE_I)
-        d["v_d"] = list(DEFAULT_V_D)
-        hp = h.HerdParams.calibrated()
-        d.update({k: float(np.asarray(getattr(hp, k))) for k in herd_fields})
-        d.update(IC_KEYS)
+        d = {k: None for k in _row_keys()}  # None: the preset's value
+        d["preset"] = DEFAULT_PRESET
         return d
 
     def coerce(self, key, value):
         return int(round(value)) if key == "n" else value
 
+    def n_of(self, row: dict) -> int:
+        """The row's flock size (its own n or its preset's)."""
+        return int(resolve(row)["n"])
+
     def check_value(self, key, value):
+        from jaxflock import presets
+
+        if key == "preset":
+            if not isinstance(value, str):
+                raise ParameterError("preset must be a name")
+            presets.get(value)  # unknown name: ParameterError listing the presets
+            return
         if check_flock_value(key, value):
             return
         if key == "R_min" and value == "R_agg":
@@ -145,51 +172,75 @@ class HerdingKind:
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ParameterError("n must be an integer >= 1")
         elif key == "shape":
-            if value not in ("dense", "linear"):
-                raise ParameterError("shape must be dense or linear")
+            if value not in _herd().SHAPES:
+                raise ParameterError(f"shape must be one of {', '.join(_herd().SHAPES)}")
         elif key == "start_distance":
             if _number(key, value) <= 0:
                 raise ParameterError("start_distance must be > 0 (m)")
-        elif key in IC_KEYS or key in self._fields()[1]:
+        else:
             _number(key, value)
 
     def check_config(self, config: dict) -> dict:
         h = _herd()
-        allowed = {f.name for f in dataclasses.fields(h.HerdConfig)} - {"n_max", "stride", "steps"}
+        allowed = {f.name for f in dataclasses.fields(h.HerdConfig)} - _CONFIG_SKIP
         allowed |= {"t_max"}
-        out = dict(config)
-        for k in out:
+        for k in config:
             if k not in allowed:
                 raise ParameterError(f"unknown key {k!r} (known: {', '.join(sorted(allowed))})")
-        out.setdefault("t_max", 1000.0)
-        if _number("t_max", out["t_max"]) <= 0:
+        if "t_max" in config and _number("t_max", config["t_max"]) <= 0:
             raise ParameterError("t_max must be > 0 (s)")
-        self.make_config(out, 8)  # HerdConfig validates the rest
-        return out
+        self.make_config(dict(config, t_max=config.get("t_max", 1.0)), 8)  # HerdConfig checks
+        return dict(config)
+
+    def finalize_config(self, config: dict, table, spec) -> dict:
+        """Fill ``t_max`` when the spec leaves it out, as the presets do: time for the CG to fly
+        past the PZ at 1.5x slower than ||v_d||, from the largest start distance of the sweep
+        (``[dpmin] hi`` in dpmin mode). The loop exits early once a batch of lanes is done."""
+        if "t_max" in config:
+            return config
+        worst = 0.0
+        for row in _distinct(table):
+            r = resolve(row)
+            d = spec.dpmin.hi if spec.mode == "dpmin" else float(r["start_distance"])
+            v_d = r.get("v_d", DEFAULT_V_D)
+            speed = math.hypot(float(v_d[0]), float(v_d[1]))
+            R_PZ = float(r.get("R_PZ", _herd().HerdParams.calibrated().R_PZ))
+            s = float(r.get("s", _herd().HerdParams.calibrated().s))
+            worst = max(worst, (d + R_PZ + R_PZ + s) / speed * 1.5)
+        return dict(config, t_max=float(math.ceil(worst)))
 
     def check_row(self, row: dict):
         h = _herd()
-        flock_params_from_row(row)
-        h.HerdParams.calibrated(**_herd_values(row, h))
+        r = resolve(row)
+        flock_params_from_row(r)
+        h.HerdParams.calibrated(**{k: float(r[k]) for k in h.HerdParams.field_names() if k in r})
 
     def make_config(self, config: dict, n_max: int):
+        from jaxflock import presets
+
         h = _herd()
-        kw = {k: v for k, v in config.items() if k != "t_max"}
+        common = {k: v for k, v in presets.PRESETS[DEFAULT_PRESET].items()
+                  if k in presets.CONFIG_KEYS and k not in _CONFIG_SKIP}
+        kw = dict(common)
+        kw.update({k: v for k, v in config.items() if k != "t_max"})
         dt = float(kw.get("dt", h.HerdConfig().dt))
-        return h.HerdConfig(n_max=int(n_max), steps=max(1, int(round(config["t_max"] / dt))),
+        return h.HerdConfig(n_max=int(n_max), steps=max(1, int(math.ceil(config["t_max"] / dt))),
                             stride=0, **kw)
 
     def R_div(self, row: dict) -> float:
         """R_div = R_PZ + s (Section II-C), m."""
-        return float(row["R_PZ"]) + float(row["s"])
+        r = resolve(row)
+        hp = _herd().HerdParams.calibrated()
+        return float(r.get("R_PZ", hp.R_PZ)) + float(r.get("s", hp.s))
 
     def build(self, row: dict, cfg):
-        keys = [k for k in self.defaults() if k != "start_distance"] + ["seed"]
-        frozen = tuple((k, tuple(row[k]) if isinstance(row[k], list) else row[k]) for k in keys)
+        r = resolve(row)
+        d = float(r.pop("start_distance"))
+        frozen = tuple(sorted((k, _freeze(v)) for k, v in r.items()))
         sc = _base_scenario(frozen, int(cfg.n_max))
         v_d = np.asarray(sc.flock.v_d, dtype=np.float64)
         vh = np.array([v_d[0], v_d[1], 0.0]) / math.hypot(v_d[0], v_d[1])
-        shift = (_D_REF - float(row["start_distance"])) * vh
+        shift = (_D_REF - d) * vh
         mask = np.asarray(sc.mask, bool)
         return sc.replace(x0=np.where(mask[:, None], sc.x0 + shift[None, :], 0.0),
                           x_p0=sc.x_p0 + shift)
@@ -200,3 +251,14 @@ class HerdingKind:
         h = _herd()
         summary, _ = h.herd(key, inputs, cfg)
         return {k: jnp.asarray(v) for k, v in summary.items() if jnp.ndim(v) == 0}
+
+
+def _distinct(table):
+    cols = [c for c in table.columns if c not in ("scenario_id", "seed", "bucket")]
+    seen, out = set(), []
+    for row in table.to_dict("records"):
+        key = tuple(_freeze(row[c]) for c in cols)
+        if key not in seen:
+            seen.add(key)
+            out.append(row)
+    return out

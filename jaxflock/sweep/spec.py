@@ -333,7 +333,7 @@ def parse_spec(data: Mapping[str, Any], source: str = "<spec>",
                      chunk_size=chunk_size, lanes=lanes, base=base, config=config, grid=grid, zip=zipped,
                      random=random, dpmin=dpmin, source=src)
     # The largest flock must fit the largest bucket; every row must build valid parameters.
-    table = scenario_table(spec)
+    table = scenario_table(spec, kind)
     n_big = int(table["n"].max())
     if n_big > buckets[-1]:
         raise _err(src, "[sweep] buckets", f"largest bucket {buckets[-1]} < largest n {n_big}")
@@ -346,6 +346,8 @@ def parse_spec(data: Mapping[str, Any], source: str = "<spec>",
             msg = exc.args[0] if exc.args else str(exc)
             vals = ", ".join(f"{k}={row[k]!r}" for k in spec.varied if k in row)
             raise _err(src, "scenario" + (f" ({vals})" if vals else ""), msg) from None
+    if hasattr(kind, "finalize_config"):
+        spec = dataclasses.replace(spec, config=kind.finalize_config(dict(config), table, spec))
     return spec
 
 
@@ -399,6 +401,9 @@ def scenario_table(spec: SweepSpec, kind=None) -> pd.DataFrame:
                     row.update(zip(rnd_keys, r))
                     row["seed"] = int(s)
                     records.append(row)
+    if hasattr(kind, "n_of"):  # n may come from elsewhere (a herding row's preset)
+        for row in records:
+            row["n"] = kind.n_of(row)
     df = pd.DataFrame.from_records(records)
     df.insert(0, "scenario_id", np.arange(len(df), dtype=np.int64))
     buckets = np.asarray(spec.buckets)
