@@ -499,6 +499,7 @@ class StabilityReport:
     null_space_form: bool
     stable: bool
     cg_modes: int
+    modes_slower_than_k_g: int
     timescale_ratio: float
     timescale_separated: bool
     components: int
@@ -576,7 +577,8 @@ def analyse(x, p: FlockParams, graph: str = "undirected",
       invariant with eigenvalues 0 (x3) and -k_g (x3); the internal spectrum is G on the
       quotient. ``slowest_rate`` = least decay rate -Re(lambda) over its non-zero eigenvalues
       (1/s); ``timescale_ratio`` = slowest_rate / k_g, ``timescale_separated`` = ratio > 1 (the
-      flock re-synchronises faster than its CG relaxes to v_d).
+      flock re-synchronises faster than its CG relaxes to v_d); ``modes_slower_than_k_g``
+      counts the internal non-zero modes that decay slower than the CG.
     * A planar equilibrium: G is rotated to (in-plane 1, in-plane 2, normal) coordinates, where
       it is block diagonal; ``in_plane`` and ``out_of_plane`` summarise the two blocks.
 
@@ -689,6 +691,7 @@ def analyse(x, p: FlockParams, graph: str = "undirected",
     ev_int = np.linalg.eigvals(W.T @ G @ W)
     int_nz = ev_int[np.abs(ev_int) > tol]
     slowest = float((-int_nz.real).min()) if int_nz.size else float("nan")
+    slower = int(np.sum(-int_nz.real < k_g))
     cg_modes = int(np.sum(np.abs(ev + k_g) <= 1e-6 * max(k_g, scale * 1e-8)))
     ratio = slowest / k_g
 
@@ -727,7 +730,10 @@ def analyse(x, p: FlockParams, graph: str = "undirected",
                         f"relative to v_d (non-rigid part {mo['nonrigid_m_s']:.2g} m/s)")
     if equilibrium is not None and not equilibrium.converged:
         messages.append(f"the equilibrium search did not converge (residual "
-                        f"{equilibrium.residual:.3g} m/s^2): the spectrum is of a near-equilibrium")
+                        f"{equilibrium.residual:.3g} m/s^2): the spectrum is of a near-equilibrium "
+                        f"and Assumptions 1-2, which are statements about an equilibrium, are "
+                        f"reported false")
+        assumption1 = assumption2 = False
     if stable and not ratio > 1:
         messages.append(f"no time-scale separation: the slowest internal mode decays at "
                         f"{slowest:.3g} 1/s, {ratio:.3g} times k_g = {k_g:g} 1/s")
@@ -738,6 +744,7 @@ def analyse(x, p: FlockParams, graph: str = "undirected",
         slowest_rate=slowest, assumption1=assumption1, assumption2=assumption2,
         zero_eigenvalues_A=zA, rigid_rank=rigid_rank, null_space_rigid=null_space_rigid,
         semisimple=semisimple, null_space_form=null_space_form, stable=stable, cg_modes=cg_modes,
+        modes_slower_than_k_g=slower,
         timescale_ratio=float(ratio), timescale_separated=bool(ratio > 1),
         components=components, strongly_connected=strong, planar=planar, collinear=collinear,
         zero_tol=float(tol), spectral_gap=gap, edges=edges, edges_compressed=compressed,

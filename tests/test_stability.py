@@ -80,12 +80,17 @@ def test_autodiff_G_equals_eq10_on_stress_free_tetrahedron():
     G = stability.jacobian(x, P)
     G_ref, A_ref = _reference_G(x, P, _adjacency(x, float(P.R_com)))
     np.testing.assert_allclose(G, G_ref, rtol=0, atol=1e-14)
-    # the spectrum of the stress-free tetrahedron: six rigid zeros, six stiff modes
-    evA = np.linalg.eigvalsh(A_ref)
-    assert np.sum(np.abs(evA) < 1e-12) == 6
+    # By hand: per edge (3 / R^2) e e^T = 3 e^ e^T, and a regular tetrahedron of unit springs has
+    # stiffness eigenvalues 4 (breathing), 2 (x3), 1 (x2): A has 0 (x6), 3, 3, 6, 6, 6, 12.
+    evA = np.sort(np.linalg.eigvalsh(A_ref))
+    np.testing.assert_allclose(evA, [0] * 6 + [3, 3, 6, 6, 6, 12], atol=1e-12)
     r = stability.analyse(x, P)
     assert r.zero_eigenvalues == 6 and r.assumption1 and r.assumption2
     assert r.max_real_nonzero < 0 and r.cg_modes == 3
+    # slowest mode: the softest stiffness 3 with damping k_g + k_a * 4 (K4 Laplacian), the slow
+    # root of s^2 + b s + 3 k_s = 0
+    b = float(P.k_g) + 4 * float(P.k_a)
+    assert r.slowest_rate == pytest.approx((b - np.sqrt(b * b - 12 * float(P.k_s))) / 2, rel=1e-9)
 
 
 def test_autodiff_G_equals_eq10_on_equilateral_triangle():
@@ -172,6 +177,17 @@ def test_planar_flock_in_plane_stable_out_of_plane_buckles():
     assert r.out_of_plane["zero_eigenvalues"] == 3
     assert r.out_of_plane["unstable"] > 0 and r.edges_compressed > 0
     assert r.zero_eigenvalues == 6 and r.assumption1 and not r.assumption2
+    # Why (docs/theory.md): force balance gives the virial sum_edges Q_ij e_ij e_ij^T = 0, so
+    # Q (increasing in |e|) averages <= 0 over the edges, and the out-of-plane stiffness, the
+    # Q-weighted Laplacian, has a negative direction unless every edge sits at R_safe.
+    x = r.equilibrium.x
+    e = x[None, :, :] - x[:, None, :]
+    d = np.linalg.norm(e, axis=-1)
+    edge = (d <= float(P.R_com)) & ~np.eye(16, dtype=bool)
+    Q = np.where(edge, 1 - float(P.R_safe) ** 3 / np.where(edge, d, 1.0) ** 3, 0.0)
+    virial = np.einsum("ij,ija,ijb->ab", Q, e, e)
+    assert np.abs(virial).max() < 1e-10
+    assert Q[edge].mean() < 0
 
 
 def test_planar_pentagon_buckling_rate_matches_nonlinear_simulation():
