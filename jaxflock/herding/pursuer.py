@@ -102,3 +102,45 @@ def engage_abort(x, mask, x_p, R_fear, R_com, abort_frac):
     d2 = jnp.sum(dd * dd, axis=-1)
     pair = in_np[:, None] & in_np[None, :] & (d2 <= R_com * R_com)
     return jnp.any(pair & (d2 > (abort_frac * R_com) ** 2))
+
+
+def _field(unit, d, mask, lo, hi):
+    """Direction away from the birds within ``hi`` and the largest (hi - d)/(hi - lo) weight."""
+    wi = jnp.where(mask, jnp.clip((hi - d) / jnp.maximum(hi - lo, 1e-3), 0.0, None), 0.0)
+    g = jnp.sum((wi * wi)[:, None] * unit, axis=0)
+    n_hat = g / jnp.maximum(_safe_norm(g), 1e-12)
+    w = jnp.max(wi)
+    return jnp.where(w > 0, 1.0, 0.0) * n_hat, w
+
+
+def command(x_p, target, x, mask, v_cg, hp, engaged):
+    """FLY or ENGAGE command in one pass over the birds (what the rollout calls).
+
+    Same result as ``engage(...)`` where ``engaged`` else ``fly(...)``; the bird-pursuer
+    geometry is computed once and shared by the sliding field and the repulsion.
+    """
+    r = x_p[None, :] - x
+    d = _safe_norm(r)
+    unit = r / jnp.maximum(d, 1e-6)[:, None]
+    n_rep, w_rep = _field(unit, d, mask, hp.R_min, hp.R_min + hp.engage_margin)
+    rep = hp.k_rep * w_rep * n_rep
+    u_eng = v_cg + hp.k_hold * (target - x_p) + rep
+    # FLY
+    e = target - x_p
+    dist = _safe_norm(e)
+    e_hat = e / jnp.maximum(dist, 1e-9)
+    dt_ = x - target[None, :]
+    d_t = jnp.sqrt(jnp.min(jnp.where(mask, jnp.sum(dt_ * dt_, axis=-1), jnp.inf)))
+    level = jnp.clip(d_t, hp.R_min, hp.R_min + hp.fly_margin)
+    n_hat, w = _field(unit, d, mask, level - _BAND, level)
+    inward = jnp.dot(e_hat, n_hat)
+    tang = jnp.cross(jnp.asarray([0.0, 0.0, 1.0], x_p.dtype), n_hat)
+    tang = tang * jnp.where(jnp.dot(tang, e_hat) >= 0, 1.0, -1.0)
+    slide = e_hat - jnp.minimum(inward, 0.0) * n_hat + jnp.where(inward < -0.95, 1.0, 0.0) * tang
+    d_hat = jnp.where(w > 0, slide, e_hat)
+    d_hat = d_hat / jnp.maximum(_safe_norm(d_hat), 1e-9)
+    vd = jnp.dot(v_cg, d_hat)
+    disc = jnp.maximum(vd * vd - jnp.dot(v_cg, v_cg) + hp.v_p_max ** 2, 0.0)
+    s = jnp.minimum(-vd + jnp.sqrt(disc), hp.k_arrive * dist)
+    u_fly = v_cg + s * d_hat + rep
+    return clip_speed(jnp.where(engaged, u_eng, u_fly), hp.v_p_max)

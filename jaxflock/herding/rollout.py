@@ -3,7 +3,10 @@
 One pure function of one scenario, ``herd(key, scenario, cfg)``; ``herd_batch`` vmaps it.
 
 Loop structure (performance; STYLE.md 5): an outer loop over planning blocks of ``cfg.block``
-steps, an inner ``lax.scan`` of dynamics steps. Alg. 2 runs once per block, at its start, on the
+steps; inside a block a scan over control periods of ``cfg.control_every`` steps (Alg. 1's state
+machine and the FLY/ENGAGE command run once per period, u_p is held over it: a 5 Hz guidance loop
+by default), and inside a period a scan of dynamics steps that also tracks the least PZ
+clearance and the least pursuer distance at every step. Alg. 2 runs once per block, at its start, on the
 block's initial flock (waypoints stored relative to x_cg); the per-step state machine of Alg. 1
 takes that fresh set only at the steps where it requests a refresh (after the last node, after
 t_samp_max, or when the current set is empty). So under vmap, where both branches of a cond run,
@@ -110,7 +113,8 @@ def herd(key, scenario: Scenario, cfg: HerdConfig):
     """Herd one flock with the m-waypoint algorithm.
 
     Args:
-      key: PRNG key (Alg. 2's samples; block b uses ``fold_in(key, b)``).
+      key: PRNG key of Alg. 2's samples: a (n_samples, 2|3) uniform table from
+        ``fold_in(key, 2**31 - 1)``, rotated at block b by a shift drawn from ``fold_in(key, b)``.
       scenario: Scenario (initial flock, FlockParams, HerdParams, pursuer start, pursuer_on).
       cfg: HerdConfig (static).
     Returns:
@@ -143,9 +147,12 @@ def herd(key, scenario: Scenario, cfg: HerdConfig):
     side = geometry.choose_side(x_cg0, v_d)
     sigma = geometry.sigma0(x_cg0, side, R_div, v_d)
     m = cfg.m
+    ce = cfg.control_every
+    dims = 3 if cfg.sample_3d else 2
+    U0 = jax.random.uniform(jax.random.fold_in(key, 2**31 - 1), (cfg.n_samples, dims), dtype=dt_)
     i32 = jnp.int32
 
-    def step(c: HerdState, W_new, Wv_new):
+    def step(c: HerdState, W_new, Wv_new, j):
         x_cg = _cg(c.xT, maskf, n)
         v_cg = _cg(c.vT, maskf, n)
         x = c.xT.T
@@ -164,15 +171,28 @@ def herd(key, scenario: Scenario, cfg: HerdConfig):
         mode = jnp.where(arrive, ENGAGE, mode)
         t_eng0 = jnp.where(arrive, c.t, c.t_eng0)
         n_eng = c.n_eng + arrive.astype(i32)
-        u_fly = pursuer.fly(c.x_p, target, x, mask, v_cg, hp)
-        u_eng = pursuer.engage(c.x_p, target, x, mask, v_cg, hp)
-        u_hold = pursuer.clip_speed(v_cg, hp.v_p_max)
         engaged = (mode == ENGAGE) & has
-        u_p = jnp.where(engaged, u_eng, jnp.where(has, u_fly, u_hold))
-        xT, vT, x_p = step_T(c.xT, c.vT, c.x_p, u_p, p_dyn, dt, mask, cfg.graph, cfg.integrator)
-        t = c.t + dt
-        # ENGAGE ends after tau_e or on the abort condition (Section V-C)
-        abort = pursuer.engage_abort(xT.T, mask, x_p, p.R_fear, p.R_com, hp.abort_frac)
+        u_cmd = pursuer.command(c.x_p, target, x, mask, v_cg, hp, engaged)
+        u_p = jnp.where(has, u_cmd, pursuer.clip_speed(v_cg, hp.v_p_max))
+
+        # the control period: u_p held (zero-order hold), eq. (4)-(5) stepped by integrate.step_T
+        def dyn(d, _):
+            xT, vT, x_p, t, mc, mpd = d
+            xT, vT, x_p = step_T(xT, vT, x_p, u_p, p_dyn, dt, mask, cfg.graph, cfg.integrator)
+            h2 = xT[0] * xT[0] + xT[1] * xT[1]
+            mc = jnp.minimum(mc, jnp.sqrt(jnp.min(jnp.where(mask, h2, jnp.inf))) - hp.R_PZ)
+            dp = xT - x_p[:, None]
+            mpd = jnp.minimum(mpd, jnp.sqrt(jnp.min(jnp.where(mask, jnp.sum(dp * dp, 0), jnp.inf))))
+            return (xT, vT, x_p, t + dt, mc, mpd), None
+
+        (xT, vT, x_p, t, min_clear, min_pd), _ = jax.lax.scan(
+            dyn, (c.xT, c.vT, c.x_p, c.t, c.min_clear, c.min_pd), None, length=ce, unroll=True)
+        # ENGAGE ends after tau_e or on the abort condition (Section V-C); the (n, n) abort test
+        # runs on a schedule (unbatched predicate: a real branch even under vmap)
+        abort = jax.lax.cond(
+            (j % cfg.abort_every) == 0,
+            lambda: pursuer.engage_abort(xT.T, mask, x_p, p.R_fear, p.R_com, hp.abort_frac),
+            lambda: jnp.asarray(False))
         eng_end = engaged & ((t - t_eng0 >= hp.tau_e - 0.5 * dt) | abort)
         node = node + eng_end.astype(i32)
         mode = jnp.where(eng_end, FLY, mode)
@@ -180,23 +200,24 @@ def herd(key, scenario: Scenario, cfg: HerdConfig):
         need = (eng_end & ((node >= cnt) | stale)) | ((mode == FLY) & stale) | ~has
         n_ref = c.n_ref + r.astype(i32)
         # metrics and termination on the new state
-        x_cg1, R_F, clear, pd = _bird_metrics(xT, maskf, mask, n, x_p, hp.R_PZ)
+        x_cg1 = _cg(xT, maskf, n)
+        dr = xT - x_cg1[:, None]
+        R_F = jnp.sqrt(jnp.max(jnp.where(mask, jnp.sum(dr * dr, axis=0), 0.0)))
         v_cg1 = _cg(vT, maskf, n)
         lat = geometry.lateral_to_line(x_cg1, side, R_div, v_d)
         dv = x_cg1 - geometry.x_div(side, R_div, v_d, x_cg1[2])
         crossed = (lat <= 0.0) | (dv[0] * dv[0] + dv[1] * dv[1] <= hp.eps_div ** 2)
-        entered = c.entered | (clear < 0.0)
+        entered = c.entered | (min_clear < 0.0)
         passed = jnp.dot(x_cg1, v_hat) > hp.R_PZ + R_div
         heading = jnp.arctan2(side * jnp.dot(v_cg1, v_perp), jnp.dot(v_cg1, v_hat))
         new = HerdState(
             xT=xT, vT=vT, x_p=x_p, t=t, W=W, Wv=Wv, node=node, mode=mode, t_eng0=t_eng0,
             t_last=t_last, need_refresh=need, done=c.done | crossed | entered | passed,
             crossed=crossed, entered=entered, passed=passed, fragmented=c.fragmented,
-            min_clear=jnp.minimum(c.min_clear, clear), R_max=jnp.maximum(c.R_max, R_F),
-            min_pd=jnp.minimum(c.min_pd, pd),
-            theta_sum=c.theta_sum + jnp.where(engaged, heading, 0.0),
-            eng_steps=c.eng_steps + engaged.astype(i32),
-            fly_steps=c.fly_steps + (has & ~engaged).astype(i32), n_eng=n_eng, n_ref=n_ref,
+            min_clear=min_clear, R_max=jnp.maximum(c.R_max, R_F), min_pd=min_pd,
+            theta_sum=c.theta_sum + jnp.where(engaged, ce * heading, 0.0),
+            eng_steps=c.eng_steps + ce * engaged.astype(i32),
+            fly_steps=c.fly_steps + ce * (has & ~engaged).astype(i32), n_eng=n_eng, n_ref=n_ref,
         )
         out = jax.tree_util.tree_map(lambda a, b: jnp.where(c.done, a, b), c, new)
         return out, None
@@ -204,11 +225,19 @@ def herd(key, scenario: Scenario, cfg: HerdConfig):
     def block(c: HerdState, b):
         x = c.xT.T
         x_cg = _cg(c.xT, maskf, n)
-        W_new, Wv_new, _ = select_waypoints(jax.random.fold_in(key, b), x, mask, x_cg, side,
-                                            sigma, p, hp, m, cfg.n_samples)
-        c, _ = jax.lax.scan(lambda cc, _: step(cc, W_new, Wv_new), c, None, length=cfg.block)
-        comps = metrics.n_components(c.xT.T, p.R_com, mask)
-        return c._replace(fragmented=c.fragmented | ((comps > 1) & ~c.done)), None
+        # uniforms of block b: one table per run, Cranley-Patterson rotated by a per-block
+        # random shift (each sample stays uniform in the box; 2-3 random numbers per block)
+        shift = jax.random.uniform(jax.random.fold_in(key, b), (dims,), dtype=dt_)
+        u = jnp.mod(U0 + shift[None, :], 1.0)
+        W_new, Wv_new, _ = select_waypoints(None, x, mask, x_cg, side, sigma, p, hp, m,
+                                            cfg.n_samples, cfg.sample_3d, u=u)
+        c, _ = jax.lax.scan(lambda cc, j: step(cc, W_new, Wv_new, j), c,
+                            jnp.arange(cfg.block // ce))
+        frag = jax.lax.cond(
+            (b % cfg.frag_every) == cfg.frag_every - 1,
+            lambda: metrics.n_components(c.xT.T, p.R_com, mask) > 1,
+            lambda: jnp.asarray(False))
+        return c._replace(fragmented=c.fragmented | (frag & ~c.done)), None
 
     zero = jnp.zeros((), dt_)
     c0 = HerdState(

@@ -123,7 +123,13 @@ class HerdConfig:
         0 or None records nothing (summary only).
       integrator, graph: as in ``SimConfig``.
       early_exit: stop the loop once the scenario (every scenario of a vmapped batch) is done.
-      frag_every: check fragmentation (R_com graph components) every this many blocks.
+      frag_every: check fragmentation (R_com graph components) every this many blocks (a real
+        conditional even under vmap: its predicate depends on the block index only).
+      sample_3d: Alg. 2 samples in 3-D (box grown by HerdParams.z_half vertically); False
+        samples at the flock's mean altitude.
+      abort_every: evaluate ENGAGE's abort test every this many control periods (an (n, n) pass).
+      control_every: steps per control period: Alg. 1's state machine and the pursuer's command
+        run once per period and u_p is held over it (4 steps of 0.05 s: 5 Hz guidance).
       progress: call back to the host after every recorded chunk (the CLI's progress bar;
         leave False under vmap).
     """
@@ -138,19 +144,26 @@ class HerdConfig:
     integrator: str = "euler"
     graph: str = "undirected"
     early_exit: bool = True
-    frag_every: int = 1
+    frag_every: int = 5
     progress: bool = False
+    sample_3d: bool = False
+    abort_every: int = 2
+    control_every: int = 4
 
     def __post_init__(self) -> None:
         from jaxflock.params import parse_graph
 
-        for name in ("n_max", "m", "n_samples", "block", "frag_every"):
+        for name in ("n_max", "m", "n_samples", "block", "frag_every", "abort_every",
+                     "control_every"):
             if int(getattr(self, name)) < 1:
                 raise ParameterError(f"{name} must be >= 1, got {getattr(self, name)}")
         if int(self.steps) < 1:
             raise ParameterError(f"steps must be >= 1, got {self.steps}")
         if not (math.isfinite(self.dt) and self.dt > 0):
             raise ParameterError(f"dt must be finite and > 0, got {self.dt}")
+        if int(self.block) % int(self.control_every):
+            raise ParameterError(
+                f"block ({self.block}) must be a multiple of control_every ({self.control_every})")
         if self.stride and int(self.stride) % int(self.block):
             raise ParameterError(
                 f"stride ({self.stride}) must be a multiple of block ({self.block})")

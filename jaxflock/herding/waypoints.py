@@ -27,50 +27,76 @@ from jaxflock.herding import geometry
 __all__ = ["sample_X_p", "select_waypoints"]
 
 
-def sample_X_p(key, x, mask, R_min, R_fear, n_samples: int, z_half=0.0):
+def _box(x, mask, R_fear, z_half):
+    big = jnp.asarray(1e9, x.dtype)
+    lo = jnp.min(jnp.where(mask[:, None], x, big), axis=0)
+    hi = jnp.max(jnp.where(mask[:, None], x, -big), axis=0)
+    grow = jnp.stack([jnp.asarray(R_fear, x.dtype), jnp.asarray(R_fear, x.dtype),
+                      jnp.asarray(z_half, x.dtype)])
+    return lo - grow, hi + grow
+
+
+def sample_X_p(key, x, mask, R_min, R_fear, n_samples: int, z_half=0.0, sample_3d: bool = False,
+               u=None):
     """Uniform candidates in a box around the flock and their X_p membership (eq. 13).
 
     Args:
       key: PRNG key. x: (n_max, 3) bird positions (m); mask: (n_max,) bool.
       R_min, R_fear: the bounds of eq. (13), m. n_samples: static sample count.
       z_half: vertical half-extent of the box beyond the flock's altitude range, m.
+      sample_3d: static; False puts every sample at the flock's mean altitude (planar herding,
+        2 random numbers per sample instead of 3).
+      u: optional (n_samples, 2 or 3) uniforms in [0, 1) to use instead of drawing from ``key``.
     Returns:
-      (samples (S, 3), in_X_p (S,) bool, d_min (S,) least distance to a bird in m).
+      (samples (S, 3), in_X_p (S,) bool, d2 (S, n_max) squared distances to the birds (inf for
+      padded birds)).
     """
-    big = jnp.asarray(1e9, x.dtype)
-    lo = jnp.min(jnp.where(mask[:, None], x, big), axis=0)
-    hi = jnp.max(jnp.where(mask[:, None], x, -big), axis=0)
-    grow = jnp.stack([jnp.asarray(R_fear, x.dtype), jnp.asarray(R_fear, x.dtype),
-                      jnp.asarray(z_half, x.dtype)])
-    z_mid = jnp.sum(jnp.where(mask, x[:, 2], 0.0)) / jnp.maximum(jnp.sum(mask), 1)
-    lo = lo - grow
-    hi = hi + grow
-    # z_half = 0: the samples lie in the flock's mean-altitude plane
-    lo = lo.at[2].set(jnp.where(z_half > 0, lo[2], z_mid))
-    hi = hi.at[2].set(jnp.where(z_half > 0, hi[2], z_mid))
-    u = jax.random.uniform(key, (n_samples, 3), dtype=x.dtype)
-    s = lo[None, :] + u * (hi - lo)[None, :]
-    d = s[:, None, :] - x[None, :, :]
-    d2 = jnp.where(mask[None, :], jnp.sum(d * d, axis=-1), jnp.inf)
-    dmin = jnp.sqrt(jnp.min(d2, axis=1))
-    ok = (dmin >= R_min) & (dmin <= R_fear)
-    return s, ok, dmin
+    lo, hi = _box(x, mask, R_fear, z_half)
+    if u is None:
+        u = jax.random.uniform(key, (n_samples, 3 if sample_3d else 2), dtype=x.dtype)
+    if sample_3d:
+        s = lo[None, :] + u * (hi - lo)[None, :]
+    else:
+        z_mid = jnp.sum(jnp.where(mask, x[:, 2], 0.0)) / jnp.maximum(jnp.sum(mask), 1)
+        s = jnp.concatenate([lo[None, :2] + u * (hi - lo)[None, :2],
+                             jnp.broadcast_to(z_mid, (n_samples, 1))], axis=1)
+    d2 = jnp.zeros((n_samples, x.shape[0]), x.dtype)
+    for c in range(3):  # (S, n) planes: no (S, n, 3) temporary
+        dc = x[None, :, c] - s[:, c:c + 1]
+        d2 = d2 + dc * dc
+    d2 = jnp.where(mask[None, :], d2, jnp.inf)
+    dmin2 = jnp.min(d2, axis=1)
+    ok = (dmin2 >= R_min * R_min) & (dmin2 <= R_fear * R_fear)
+    return s, ok, d2
 
 
-def select_waypoints(key, x, mask, x_cg, side, sigma, p, hp, m: int, n_samples: int):
+def select_waypoints(key, x, mask, x_cg, side, sigma, p, hp, m: int, n_samples: int,
+                     sample_3d: bool = False, u=None):
     """Algorithm 2 (see module docstring).
 
     Args:
       key: PRNG key; x: (n_max, 3); mask: (n_max,); x_cg: (3,) centroid (m).
       side: +-1 locus; sigma: +-1 sign of eq. (17) that deviates towards it.
       p: FlockParams; hp: HerdParams (R_min, R_PZ, s, delta_w, z_half).
-      m, n_samples: static.
+      m, n_samples, sample_3d: static.
+      u: optional uniforms replacing the draw from ``key`` (see ``sample_X_p``).
     Returns:
       (W_rel (m, 3) waypoints minus x_cg, valid (m,) bool, rho (m,) signed rho in m^2/s^2).
     """
-    s, ok, _ = sample_X_p(key, x, mask, hp.R_min, p.R_fear, n_samples, hp.z_half)
+    s, ok, d2 = sample_X_p(key, x, mask, hp.R_min, p.R_fear, n_samples, hp.z_half, sample_3d, u)
     R_div = hp.R_PZ + hp.s
-    r = sigma * geometry.rho(s, x, mask, x_cg, side, R_div, p.v_d, p.k_g, p.k_p, p.R_fear)
+    # eq. (14) at every sample, as if the pursuer arrives closing on the flock
+    on = d2 < p.R_fear * p.R_fear
+    inv = jax.lax.rsqrt(jnp.where(on, jnp.maximum(d2, 1e-6), 1.0))
+    w = jnp.where(on, inv * inv * inv, 0.0)
+    n = jnp.maximum(jnp.sum(mask), 1).astype(x.dtype)
+    gain = p.k_p / n
+    v_d = jnp.asarray(p.v_d, x.dtype)
+    F_x = gain * jnp.sum(w * (x[None, :, 0] - s[:, 0:1]), axis=1)
+    F_y = gain * jnp.sum(w * (x[None, :, 1] - s[:, 1:2]), axis=1)
+    rd = geometry.r_dc(x_cg, side, R_div, v_d)
+    # eq. (17), f = 0: k . (r_dc x (k_g v_d + F_p)), signed towards the chosen locus
+    r = sigma * (rd[0] * (p.k_g * v_d[1] + F_y) - rd[1] * (p.k_g * v_d[0] + F_x))
     score = jnp.where(ok & (r > 0.0), r, -jnp.inf)
     dw2 = hp.delta_w * hp.delta_w
 

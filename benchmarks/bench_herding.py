@@ -1,0 +1,91 @@
+"""Herding rollout throughput vs the bare flock rollout (issue 3's performance target).
+
+Both run n birds x B scenarios x S steps under vmap in one process, float32:
+  * bare:    ``integrate.flock_rollout`` (eq. 4-5, a pursuer at constant velocity), vmapped;
+  * herding: ``herding.herd_batch`` (eq. 4-5 + Algs. 1-2 + metrics), fixed-length scan
+             (early_exit=False, so it runs all S steps), no trajectory recorded.
+Compile time and run time are measured apart (block_until_ready, median of repeats).
+Target: herding throughput >= 50 % of bare.
+
+    python benchmarks/bench_herding.py [--n 16] [--batch 1024] [--steps 1000] [--repeats 3]
+"""
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--n", type=int, default=16)
+    ap.add_argument("--batch", type=int, default=1024)
+    ap.add_argument("--steps", type=int, default=1000)
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--block", type=int, default=20)
+    args = ap.parse_args()
+
+    from jaxflock import FlockParams
+    from jaxflock.herding import HerdConfig, HerdParams, herd_batch, make_scenario
+    from jaxflock.integrate import flock_rollout
+
+    n, B, S = args.n, args.batch, args.steps
+    dev = jax.devices()[0]
+    print(f"device: {dev.platform} {getattr(dev, 'device_kind', '')}  jax {jax.__version__}")
+    print(f"n={n} B={B} steps={S} block={args.block} float32")
+    cfg = HerdConfig(n_max=n, steps=S, dt=0.05, block=args.block, stride=None, early_exit=False)
+    fp = FlockParams.paper()
+    hp = HerdParams.calibrated(R_min=5.0)
+    sc = make_scenario(fp, hp, n=n, shape="dense", start_distance=500.0, seed=0, cfg=cfg)
+    f32 = lambda a: jnp.asarray(a, jnp.float32) if jnp.issubdtype(jnp.asarray(a).dtype, jnp.floating) else jnp.asarray(a)
+    sc = jax.tree_util.tree_map(f32, sc)
+    rng = np.random.default_rng(0)
+    # B different scenarios: lateral offsets and start distances vary
+    shift = np.zeros((B, 3), np.float32)
+    shift[:, 0] = rng.uniform(-100, 100, B)
+    shift[:, 1] = rng.uniform(-10, 10, B)
+    batch = jax.tree_util.tree_map(lambda a: jnp.broadcast_to(a, (B,) + jnp.shape(a)), sc)
+    m = jnp.asarray(sc.mask)[None, :, None]
+    batch = batch.replace(x0=jnp.where(m, batch.x0 + shift[:, None, :], 0.0),
+                          x_p0=batch.x_p0 + shift)
+    keys = jax.vmap(jax.random.PRNGKey)(jnp.arange(B))
+
+    x_p = batch.x_p0
+    v_p = jnp.zeros_like(x_p).at[:, 1].set(0.5)
+    bare = jax.jit(jax.vmap(lambda x, v, xp, vp, mk: flock_rollout(
+        x, v, fp, steps=S, dt=0.05, x_p=xp, v_p=vp, mask=mk)))
+
+    def first(fn, *a):
+        t0 = time.perf_counter()
+        jax.block_until_ready(fn(*a))
+        return time.perf_counter() - t0
+
+    def once(fn, *a):
+        t0 = time.perf_counter()
+        jax.block_until_ready(fn(*a))
+        return time.perf_counter() - t0
+
+    fb = lambda: bare(batch.x0, batch.v0, x_p, v_p, batch.mask)
+    fh = lambda: herd_batch(keys, batch, cfg)[0]
+    c_b, c_h = first(fb), first(fh)
+    # interleaved repeats: a shared machine's load affects both alike
+    rb, rh = [], []
+    for _ in range(args.repeats):
+        rb.append(once(fb))
+        rh.append(once(fh))
+    r_b, r_h = statistics.median(rb), statistics.median(rh)
+    thr_b = B * S / r_b
+    thr_h = B * S / r_h
+    print(f"bare flock rollout : compile+first {c_b:7.2f} s   run {r_b:7.3f} s   "
+          f"{thr_b / 1e6:8.3f} M scenario-steps/s")
+    print(f"herding rollout    : compile+first {c_h:7.2f} s   run {r_h:7.3f} s   "
+          f"{thr_h / 1e6:8.3f} M scenario-steps/s")
+    print(f"herding / bare throughput ratio: {thr_h / thr_b:.3f}  (target >= 0.50)")
+
+
+if __name__ == "__main__":
+    main()
