@@ -42,12 +42,12 @@ def run(args):
 def _run(args):
     from jaxflock import stability
     from jaxflock.cli import UsageError, emit
-    from jaxflock.commands.theory import PRESET_FLOCKS, load_flock_params
+    from jaxflock.commands.theory import load_flock_params, preset_flock
     from jaxflock.params import parse_graph
 
     p = load_flock_params(args.preset, args.sets)
     parse_graph(args.graph)
-    fig = PRESET_FLOCKS.get(args.preset)
+    fig = preset_flock(args.preset)
     n = args.n if args.n is not None else (fig[0] if fig else 16)
     shape = args.shape if args.shape is not None else (fig[1] if fig else "3d")
     if n < 2:

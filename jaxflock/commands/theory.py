@@ -18,18 +18,38 @@ PRESET_FLOCKS = {
 }
 
 
+def preset_table() -> dict[str, dict]:
+    """name -> preset dict: ``jaxflock.presets`` where it exists, else ``PRESET_FLOCKS``."""
+    try:
+        from jaxflock import presets
+    except ImportError:
+        return {name: ({} if fig is None else dict(n=fig[0], shape=fig[1]))
+                for name, fig in PRESET_FLOCKS.items()}
+    return {name: presets.get(name) for name in presets.names()}
+
+
+def preset_flock(preset: str) -> tuple[int, str] | None:
+    """(n, shape) of a figure preset for ``jaxflock stability``; None for 'paper'."""
+    return PRESET_FLOCKS.get(preset)
+
+
 def load_flock_params(preset: str, sets):
-    """FlockParams of ``preset`` with ``--set`` overrides; UsageError/ParameterError on bad input."""
+    """FlockParams of ``preset`` (its FlockParams keys over Table I) with ``--set`` overrides of
+    FlockParams fields; UsageError/ParameterError on bad input."""
     from jaxflock.cli import UsageError, parse_sets
     from jaxflock.params import FlockParams
 
-    if preset not in PRESET_FLOCKS:
-        raise UsageError(f"unknown preset {preset!r}; choose from {', '.join(PRESET_FLOCKS)}")
+    table = preset_table()
+    if preset not in table:
+        raise UsageError(f"unknown preset {preset!r}; choose from {', '.join(table)}")
+    fields = set(FlockParams.field_names())
+    values = {k: v for k, v in table[preset].items() if k in fields}
     overrides = parse_sets(sets)
     for key, value in overrides.items():
         if key != "v_d" and isinstance(value, (list, str, bool)):
             raise UsageError(f"--set {key} expects a number, got {value!r}")
-    return FlockParams.paper(**overrides)
+    values.update(overrides)
+    return FlockParams.paper(**values)
 
 
 def register(sub, parents):
