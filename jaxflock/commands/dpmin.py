@@ -51,9 +51,13 @@ def dpmin_spec(preset: str, seed: int, sets: dict, lo: float, hi: float, candida
     n = resolve(base)["n"]
     if isinstance(n, bool) or not isinstance(n, int) or n < 1:
         raise UsageError(f"n must be an integer >= 1, got {n!r}")
+    from jaxflock.sweep.spec import DEFAULT_BUCKETS
+
+    # the sweeps' bucket for n (so a sweep and this command share compiled programs)
+    bucket = next((b for b in DEFAULT_BUCKETS if b >= n), n)
     chunk = max(candidates, lanes)
     return {"sweep": {"kind": "herding", "mode": "dpmin", "seed": seed, "seeds": [seed],
-                      "buckets": [n], "chunk_size": chunk, "lanes": lanes},
+                      "buckets": [bucket], "chunk_size": chunk, "lanes": lanes},
             "base": base, "config": config,
             "dpmin": {"lo": lo, "hi": hi, "candidates": candidates, "tol": tol}}
 

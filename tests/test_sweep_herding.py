@@ -1,0 +1,110 @@
+"""The herding kind in the engine, the D_p,min search on real herding runs, `jaxflock dpmin`.
+
+Every test here shares one compiled program (bucket 8, lanes 4, chunks of 4, t_max 450 s), so
+the file costs one compilation."""
+import json
+import math
+
+import numpy as np
+import pytest
+
+pytest.importorskip("jaxflock.herding")
+
+from jaxflock.cli import main  # noqa: E402
+from jaxflock.sweep.dpmin import dpmin_search, theorem2  # noqa: E402
+from jaxflock.sweep.engine import KINDS, evaluate  # noqa: E402
+from jaxflock.sweep.herding_kind import resolve  # noqa: E402
+from jaxflock.sweep.spec import DpminSettings, parse_spec, scenario_table  # noqa: E402
+
+KIND = KINDS["herding"]
+CONFIG = {"t_max": 450.0}
+SPEC = {
+    "sweep": {"kind": "herding", "repeats": 2, "buckets": [8], "chunk_size": 4, "lanes": 4},
+    "base": {"preset": "paper-fig17"},
+    "config": CONFIG,
+    "grid": {"n": [3, 5], "start_distance": [60.0, 250.0]},
+}
+
+
+@pytest.fixture(scope="module")
+def cfg():
+    return KIND.make_config(CONFIG, 8)
+
+
+def _run(rows, cfg, order=None):
+    order = list(range(len(rows))) if order is None else list(order)
+    inputs = [KIND.build(rows[i], cfg) for i in order]
+    res = evaluate(KIND, cfg, inputs, [rows[i]["scenario_id"] for i in order], 0, 4, lanes=4)
+    back = np.argsort(order)
+    return {k: v[back] for k, v in res.items()}
+
+
+def test_herding_rows_follow_the_contract_and_ignore_their_neighbours(cfg):
+    rows = scenario_table(parse_spec(SPEC)).to_dict("records")
+    assert [r["n"] for r in rows] == [3, 3, 3, 3, 5, 5, 5, 5]
+    a = _run(rows, cfg)
+    b = _run(rows, cfg, order=[5, 2, 7, 0, 3, 6, 1, 4])  # every chunk gets new neighbours
+    for k in a:
+        np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+    # the start distance is where the row put the CG; success as CONTRACT.md defines it
+    np.testing.assert_allclose(a["start_distance_m"], [r["start_distance"] for r in rows],
+                               atol=1e-9)
+    assert np.all(a["success"] == (a["reached_line"] & ~a["entered_pz"] & ~a["fragmented"]))
+    # from 250 m every flock is herded (Fig. 17-18 herd within about 150-270 m); from 60 m,
+    # 2 R_div, far inside the cone of eq. (18), none is
+    far = np.array([r["start_distance"] == 250.0 for r in rows])
+    assert np.all(a["success"][far]) and not np.any(a["success"][~far])
+
+
+def test_dpmin_search_on_herding_is_consistent_with_single_runs(cfg):
+    spec = parse_spec(dict(SPEC, grid={}, base={"preset": "paper-fig17", "n": 5}))
+    rows = scenario_table(spec).to_dict("records")[:1]
+    settings = DpminSettings(lo=40.0, hi=250.0, candidates=4, tol=20.0)
+    out = dpmin_search(KIND, cfg, rows, [0], 0, settings, 4, lanes=4)
+    assert out["dpmin_status"][0] == "ok"
+    d, f = out["dpmin_m"][0], out["dpmin_lo_m"][0]
+    assert 40.0 < d <= 250.0 and 0 < d - f <= 20.0
+    # rerun the scenario (same key) at the two ends of the bracket: succeeds at d, fails at f
+    again = _run([dict(rows[0], start_distance=d), dict(rows[0], start_distance=f)], cfg)
+    assert list(again["success"]) == [True, False]
+    assert again["theta_rad"][0] == out["theta_rad"][0]
+    # Theorem 2 from the measured theta, tau_e, tau_f of the run at dpmin (eq. 20, R_div 30 m)
+    assert out["dpmin_theorem2_m"][0] == pytest.approx(
+        30.0 / math.tan(out["theta_rad"][0]) * (1 + out["tau_f_s"][0] / out["tau_e_s"][0]))
+    assert theorem2(30.0, out["theta_rad"][0], out["tau_e_s"][0], out["tau_f_s"][0]) > 0
+
+
+def test_dpmin_command_prints_contract_fields(capsys):
+    rc = main(["dpmin", "--preset", "paper-fig18", "--json", "--candidates", "4", "--lanes", "4",
+               "--lo", "40", "--hi", "250", "--tol", "20", "--set", "t_max=450"])
+    assert rc == 0
+    res = json.loads(capsys.readouterr().out)
+    for k in ("dpmin_m", "dpmin_theorem2_m", "theta_rad", "tau_e_s", "tau_f_s"):
+        assert isinstance(res[k], float) and math.isfinite(res[k]), k
+    assert res["n"] == resolve({"preset": "paper-fig18"})["n"] == 5
+    assert res["dpmin_lo_m"] < res["dpmin_m"] <= res["dpmin_lo_m"] + 20.0
+    assert res["dpmin_theorem2_m"] == pytest.approx(
+        res["R_div_m"] / math.tan(res["theta_rad"]) * (1 + res["tau_f_s"] / res["tau_e_s"]),
+        rel=1e-6)
+
+
+def test_dpmin_command_bad_input_is_one_line(capsys):
+    assert main(["dpmin", "--preset", "paper-fig99", "--json"]) == 2
+    assert "unknown preset" in capsys.readouterr().err
+    assert main(["dpmin", "--preset", "paper-fig17", "--set", "k_pp=3", "--json"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "k_pp" in err and len(err.splitlines()) == 1
+
+
+def test_shipped_specs_parse_and_cover_what_they_promise():
+    from jaxflock.sweep.spec import load_spec
+
+    specs = {name: load_spec(f"sweeps/{name}.toml") for name in
+             ("smoke", "dpmin_vs_n", "dpmin_quick", "theorem2", "kp_ragg")}
+    assert all(s.kind == "herding" for s in specs.values())
+    t = scenario_table(specs["dpmin_vs_n"])
+    assert specs["dpmin_vs_n"].mode == "dpmin" and t["n"].min() == 2 and t["n"].max() == 64
+    assert t.groupby("n")["seed"].nunique().min() >= 16
+    assert set(specs["theorem2"].varied) == {"k_p", "R_agg", "tau_e"}
+    assert set(specs["kp_ragg"].varied) == {"k_p", "R_agg"}
+    assert len(scenario_table(specs["smoke"])) <= 8
