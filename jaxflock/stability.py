@@ -52,9 +52,22 @@ __all__ = [
     "StabilityReport",
     "analyse",
     "certify",
+    "plot_spectrum",
 ]
 
 SHAPES = ("3d", "dense", "linear", "split")
+
+
+def _float64(fn):
+    """Run ``fn`` with float64 enabled: counting zero eigenvalues needs it (a float32 Jacobian
+    carries 1e-7 relative noise, the size of the slowest shape modes)."""
+
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        with jax.enable_x64(True):
+            return fn(*args, **kwargs)
+
+    return wrapper
 
 #: Relative tolerance for "zero": |lambda| <= ZERO_RTOL * max |lambda| (see ``analyse``).
 ZERO_RTOL = 1e-8
@@ -203,6 +216,7 @@ def _unflat(xflat) -> np.ndarray:
     return np.asarray(xflat, float).reshape(3, -1).T.copy()
 
 
+@_float64
 def jacobian(x, p: FlockParams, graph: str = "undirected") -> np.ndarray:
     """G of eq. (9) by ``jax.jacfwd`` of eq. (7) at ``[x~0, 0]``.
 
@@ -224,6 +238,7 @@ def split_jacobian(G: np.ndarray, k_s: float) -> tuple[np.ndarray, np.ndarray]:
     return -G[m:, :m] / float(k_s), -G[m:, m:]
 
 
+@_float64
 def closed_form_jacobian(x, p: FlockParams, graph: str = "undirected",
                          form: str = "full") -> np.ndarray:
     """G of eq. (9) by hand (NumPy), with the edges of the graph at ``x`` frozen.
@@ -397,6 +412,7 @@ def _rigid_motion(x, v_rel) -> dict:
                 nonrigid_m_s=float(np.abs(nonrigid).max()))
 
 
+@_float64
 def find_equilibrium(x0, p: FlockParams, graph: str = "undirected", t_relax: float = 1000.0,
                      dt: float = 0.05, rounds: int = 3, max_kicks: int = 4,
                      seed: int = 0) -> Equilibrium:
@@ -560,6 +576,7 @@ def _block_summary(G_block, tol, k_g=None):
     )
 
 
+@_float64
 def analyse(x, p: FlockParams, graph: str = "undirected",
             equilibrium: Equilibrium | None = None) -> StabilityReport:
     """Spectral certificate of Section III at the equilibrium ``x``.
@@ -754,6 +771,7 @@ def analyse(x, p: FlockParams, graph: str = "undirected",
     )
 
 
+@_float64
 def certify(n: int, p: FlockParams, graph: str = "undirected", shape: str = "3d", seed: int = 0,
             t_relax: float = 1000.0, dt: float = 0.05) -> StabilityReport:
     """``initial_flock`` -> ``find_equilibrium`` -> ``analyse`` for n birds (the CLI's path)."""
@@ -761,3 +779,35 @@ def certify(n: int, p: FlockParams, graph: str = "undirected", shape: str = "3d"
     x0 = initial_flock(shape, n, p, seed)
     eq = find_equilibrium(x0, p, graph, t_relax=t_relax, dt=dt)
     return analyse(eq.x, p, graph, equilibrium=eq)
+
+
+def plot_spectrum(report: StabilityReport, path: str, title: str | None = None) -> str:
+    """The eigenvalues of G in the complex plane (symlog real axis: the shape modes sit at
+    1e-4 - 1e-2 1/s, the velocity modes near -k_a n), zero eigenvalues and -k_g marked; PNG."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    ev = np.asarray(report.eigenvalues)
+    zero = np.abs(ev) <= report.zero_tol
+    fig, ax = plt.subplots(figsize=(6.4, 4.0))
+    ax.scatter(ev[~zero].real, ev[~zero].imag, s=12, color="C0", label="non-zero")
+    ax.scatter(np.zeros(int(zero.sum())), np.zeros(int(zero.sum())), s=40, marker="x",
+               color="C3", label=f"zero ({int(zero.sum())})")
+    ax.axvline(-report.k_g, color="0.5", ls="--", lw=0.8, label=f"-k_g = {-report.k_g:g} 1/s")
+    ax.axvline(0.0, color="k", lw=0.6)
+    ax.set_xscale("symlog", linthresh=1e-4)
+    re_max = float(np.abs(ev.real).max()) if ev.size else 1.0
+    ax.set_xlim(-2.0 * re_max, max(2.0 * float(ev.real.max()), 1e-3))
+    im_max = max(float(np.abs(ev.imag).max()) if ev.size else 0.0, 1e-3 * re_max)
+    ax.set_ylim(-1.2 * im_max, 1.2 * im_max)
+    ax.set_xlabel("Re lambda (1/s)")
+    ax.set_ylabel("Im lambda (1/s)")
+    shape = "planar" if report.planar else "3-D"
+    ax.set_title(title or f"Spectrum of G (eq. 9): {report.n} birds, {shape}, {report.graph}")
+    ax.legend(fontsize=7, loc="upper left")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path

@@ -84,3 +84,17 @@ def test_stability_knn_graph_complete_equals_undirected(capsys):
     assert d["graph"] == "knn:4"
     assert d["zero_eigenvalues"] == 6 and d["assumption1"] and d["assumption2"]
     assert d["slowest_rate"] == pytest.approx(0.008847, rel=1e-3)
+
+
+def test_stability_out_writes_spectrum(tmp_path, capsys):
+    out = tmp_path / "st"
+    d = _json(capsys, ["stability", "--n", "5", "--t-relax", "300", "--out", str(out), "--json"])
+    assert (out / "spectrum.png").stat().st_size > 1000
+    full = json.loads((out / "stability.json").read_text())
+    ev = full["eigenvalues"]
+    assert len(ev) == 30  # 6n
+    # the eigenvalue list agrees with the counts: six zeros within the tolerance
+    assert sum(abs(complex(*e)) <= full["zero_tol"] for e in ev) == d["zero_eigenvalues"] == 6
+    # the undirected Table I spectrum is real (every mode overdamped) and contains -k_g
+    assert max(abs(e[1]) for e in ev) < 1e-9
+    assert sum(abs(e[0] + 0.2) < 1e-9 for e in ev) >= 3

@@ -29,6 +29,8 @@ def register(sub, parents):
     p.add_argument("--dt", type=float, default=0.05, help="relaxation time step, s")
     p.add_argument("--spectrum", action="store_true",
                    help="also print every eigenvalue of G as [re, im]")
+    p.add_argument("--out", default=None,
+                   help="folder for spectrum.png and stability.json (with the eigenvalues)")
     p.set_defaults(func=run)
 
 
@@ -66,5 +68,18 @@ def _run(args):
     out.update(report.as_dict(spectrum=args.spectrum))
     for line in report.messages:
         print(f"jaxflock stability: {line}", file=sys.stderr)
+    if args.out:
+        import json
+        import os
+
+        from jaxflock.cli import _jsonable
+
+        os.makedirs(args.out, exist_ok=True)
+        fig = stability.plot_spectrum(report, os.path.join(args.out, "spectrum.png"))
+        full = dict(out)
+        full.update(report.as_dict(spectrum=True))
+        with open(os.path.join(args.out, "stability.json"), "w") as fh:
+            json.dump(_jsonable(full), fh, indent=1)
+        out["figures"] = [fig]
     emit(out, args)
     return 0
