@@ -118,5 +118,5 @@ def rho(x_p, x, mask, x_cg, side, R_div, v_d, k_g, k_p, R_fear, n=None):
     """
     rd = r_dc(x_cg, side, R_div, v_d)
     fp = jnp.vectorize(lambda xp: F_p(xp, x, mask, k_p, R_fear, n), signature="(3)->(3)")(x_p)
-    g = k_g * jnp.asarray(v_d, fp.dtype) + fp
+    g = jnp.broadcast_to(k_g * jnp.asarray(v_d, fp.dtype), fp.shape) + fp
     return rd[0] * g[..., 1] - rd[1] * g[..., 0]

@@ -22,7 +22,7 @@ import jax.numpy as jnp
 
 __all__ = ["fly", "engage", "engage_abort", "clip_speed", "repulsion"]
 
-#: width (m) of the band below the sliding level over which the FLY field builds up
+#: width (m) of the band above the sliding level over which the FLY field builds up
 _BAND = 1.0
 
 
@@ -54,6 +54,25 @@ def repulsion(x_p, x, mask, R_min, R_buf):
     return jnp.where(jnp.max(wi) > 0, 1.0, 0.0) * n_hat, jnp.max(wi)
 
 
+def _slide(e_hat, n_hat, w, dtype):
+    """Heading near the flock. ``w`` = (level + BAND - d) / BAND for the nearest birds: 0 above
+    the band, 1 at the sliding level, > 1 below it. The heading blends smoothly (no chattering
+    between two modes) from e_hat to its part tangent to the flock's boundary (the inward part
+    dropped); when the node is straight behind the flock (small tangent part) it turns
+    anticlockwise (k x n, a fixed orientation, so the pursuer never dithers); below the level an
+    outward term (w - 1) n brings it back up."""
+    inward = jnp.dot(e_hat, n_hat)
+    tang = jnp.cross(jnp.asarray([0.0, 0.0, 1.0], dtype), n_hat)
+    along = e_hat - jnp.minimum(inward, 0.0) * n_hat
+    na = _safe_norm(along)
+    bias = jnp.clip((0.5 - na) / 0.5, 0.0, 1.0)
+    along = along / jnp.maximum(na, 1e-9) * (1.0 - bias) + bias * tang
+    along = along / jnp.maximum(_safe_norm(along), 1e-9)
+    ws = jnp.clip(w, 0.0, 1.0)
+    d_hat = (1.0 - ws) * e_hat + ws * along + jnp.clip(w - 1.0, 0.0, 1.0) * n_hat
+    return d_hat / jnp.maximum(_safe_norm(d_hat), 1e-9)
+
+
 def fly(x_p, target, x, mask, v_cg, hp):
     """FLY: velocity command (3,) m/s towards ``target`` (3,) around the flock x (n_max, 3).
 
@@ -67,13 +86,8 @@ def fly(x_p, target, x, mask, v_cg, hp):
     dt_ = x - target[None, :]
     d_t = jnp.sqrt(jnp.min(jnp.where(mask, jnp.sum(dt_ * dt_, axis=-1), jnp.inf)))
     level = jnp.clip(d_t, hp.R_min, hp.R_min + hp.fly_margin)
-    n_hat, w = repulsion(x_p, x, mask, level - _BAND, level)
-    inward = jnp.dot(e_hat, n_hat)
-    # slide along the level: drop the inward part, bias tangentially when head-on
-    tang = jnp.cross(jnp.asarray([0.0, 0.0, 1.0], x_p.dtype), n_hat)
-    tang = tang * jnp.where(jnp.dot(tang, e_hat) >= 0, 1.0, -1.0)
-    slide = e_hat - jnp.minimum(inward, 0.0) * n_hat + jnp.where(inward < -0.95, 1.0, 0.0) * tang
-    d_hat = jnp.where(w > 0, slide, e_hat)
+    n_hat, w = repulsion(x_p, x, mask, level, level + _BAND)
+    d_hat = _slide(e_hat, n_hat, w, x_p.dtype)
     d_hat = d_hat / jnp.maximum(_safe_norm(d_hat), 1e-9)
     # fastest relative speed along d_hat with ||v_cg + s d_hat|| = v_p_max
     vd = jnp.dot(v_cg, d_hat)
@@ -132,12 +146,8 @@ def command(x_p, target, x, mask, v_cg, hp, engaged):
     dt_ = x - target[None, :]
     d_t = jnp.sqrt(jnp.min(jnp.where(mask, jnp.sum(dt_ * dt_, axis=-1), jnp.inf)))
     level = jnp.clip(d_t, hp.R_min, hp.R_min + hp.fly_margin)
-    n_hat, w = _field(unit, d, mask, level - _BAND, level)
-    inward = jnp.dot(e_hat, n_hat)
-    tang = jnp.cross(jnp.asarray([0.0, 0.0, 1.0], x_p.dtype), n_hat)
-    tang = tang * jnp.where(jnp.dot(tang, e_hat) >= 0, 1.0, -1.0)
-    slide = e_hat - jnp.minimum(inward, 0.0) * n_hat + jnp.where(inward < -0.95, 1.0, 0.0) * tang
-    d_hat = jnp.where(w > 0, slide, e_hat)
+    n_hat, w = _field(unit, d, mask, level, level + _BAND)
+    d_hat = _slide(e_hat, n_hat, w, x_p.dtype)
     d_hat = d_hat / jnp.maximum(_safe_norm(d_hat), 1e-9)
     vd = jnp.dot(v_cg, d_hat)
     disc = jnp.maximum(vd * vd - jnp.dot(v_cg, v_cg) + hp.v_p_max ** 2, 0.0)

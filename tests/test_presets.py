@@ -1,0 +1,78 @@
+"""Section VIII (Figs. 16-18): the three presets herd their flocks as the paper reports, and
+without the pursuer every one of them flies into the PZ (so the presets prove something).
+
+One batched run of the six scenarios (padded to 16 birds), float64, seed 0. The bands are
+regression bands around the calibrated values of docs/parameters.md (seed 0, float64:
+about 914 m, 190 m and 101 m); the paper's 700, 270 and 150 m are quoted there with the reasons
+for the differences.
+"""
+import jax
+import numpy as np
+import pytest
+
+from jaxflock import presets
+from jaxflock.herding import herd_batch, stack_scenarios
+from jaxflock.params import ParameterError
+
+NAMES = ("paper-fig16", "paper-fig17", "paper-fig18")
+
+
+@pytest.fixture(scope="module")
+def results():
+    scs, cfg = [], None
+    for on in (True, False):
+        for name in NAMES:
+            sc, c, _ = presets.build(name, dict(n_max=16, steps=24000, stride=0), pursuer_on=on)
+            scs.append(sc)
+            cfg = c
+    keys = jax.numpy.stack([jax.random.PRNGKey(0)] * len(scs))
+    s, _ = herd_batch(keys, stack_scenarios(scs), cfg)
+    s = jax.tree_util.tree_map(np.asarray, s)
+    return {(name, on): {k: v[i] for k, v in s.items()}
+            for i, (on, name) in enumerate([(o, n) for o in (True, False) for n in NAMES])}
+
+
+def test_presets_meet_the_herding_objectives(results):
+    for name, R_min in zip(NAMES, (8.0, 5.0, 5.0)):
+        s = results[(name, True)]
+        assert s["success"], name
+        assert not s["entered_pz"] and not s["fragmented"], name
+        assert s["min_pursuer_distance_m"] >= R_min - 0.5, name  # documented tolerance 0.5 m
+
+
+def test_herding_distances_order_and_bands(results):
+    d16, d17, d18 = (float(results[(n, True)]["herding_distance_m"]) for n in NAMES)
+    assert d16 > d17 > d18
+    assert 650.0 < d16 < 1100.0
+    assert 130.0 < d17 < 280.0
+    assert 60.0 < d18 < 170.0
+    assert 1.3 < d17 / d18 < 3.0  # paper 1.8
+    assert 2.0 < d16 / d17 < 6.5  # paper 2.6 (ours is larger: docs/parameters.md)
+
+
+def test_radius_behaviour(results):
+    for name in NAMES[:2]:  # bounded, no growth (Figs. 16-17)
+        s = results[(name, True)]
+        assert s["max_radius_m"] <= 1.05 * s["initial_radius_m"]
+        assert s["final_radius_m"] <= s["initial_radius_m"]
+    s = results[("paper-fig18", True)]  # the almost linear 5 birds close up (Fig. 18)
+    assert s["initial_radius_m"] > 12.0 and s["final_radius_m"] < 0.4 * s["initial_radius_m"]
+
+
+def test_no_pursuer_enters_the_pz(results):
+    for name in NAMES:
+        s = results[(name, False)]
+        assert s["entered_pz"] and not s["success"], name
+
+
+def test_preset_errors():
+    with pytest.raises(ParameterError, match="unknown preset"):
+        presets.build("paper-fig99")
+    with pytest.raises(ParameterError, match="unknown parameter"):
+        presets.build("paper-fig17", {"R_minn": 3})
+    with pytest.raises(ParameterError, match="R_min"):
+        presets.build("paper-fig17", {"R_min": -1.0})
+    with pytest.raises(ParameterError, match="start_distance"):
+        presets.build("paper-fig17", {"start_distance": 0})
+    with pytest.raises(ParameterError, match="n="):
+        presets.build("paper-fig17", {"n": 20, "n_max": 16})
