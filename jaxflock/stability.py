@@ -414,8 +414,7 @@ def _rigid_motion(x, v_rel) -> dict:
 
 @_float64
 def find_equilibrium(x0, p: FlockParams, graph: str = "undirected", t_relax: float = 1000.0,
-                     dt: float = 0.05, rounds: int = 3, max_kicks: int = 4,
-                     seed: int = 0) -> Equilibrium:
+                     dt: float = 0.05, rounds: int = 3, max_kicks: int = 4) -> Equilibrium:
     """An equilibrium of eq. (7) near ``x0``, stable in the directions the start allows.
 
     Relaxes ``x0`` for ``t_relax`` s with ``integrate.flock_rollout`` (eq. 4, no pursuer, semi-
@@ -432,12 +431,10 @@ def find_equilibrium(x0, p: FlockParams, graph: str = "undirected", t_relax: flo
       t_relax, dt: relaxation time and step, s.
       rounds: relax-and-polish rounds per kick.
       max_kicks: kicks off unstable equilibria.
-      seed: unused by the deterministic search; kept for reproducible extensions.
 
     Returns:
       Equilibrium.
     """
-    del seed
     parse_graph(graph)
     x = np.asarray(x0, float)
     if x.ndim != 2 or x.shape[1] != 3 or x.shape[0] < 2:
@@ -564,7 +561,7 @@ def _nullity(M: np.ndarray, rtol: float) -> tuple[int, np.ndarray]:
     return k, vh[M.shape[0] - k:].conj().T if k else np.zeros((M.shape[1], 0))
 
 
-def _block_summary(G_block, tol, k_g=None):
+def _block_summary(G_block, tol):
     ev = np.linalg.eigvals(G_block)
     zero = np.abs(ev) <= tol
     nz = ev[~zero]
