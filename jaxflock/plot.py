@@ -94,7 +94,7 @@ def herding_figure(traj, mask, path, *, R_PZ, R_div, side, v_d, title="herding",
     ax.set_ylabel("north (m)")
     # lateral axis stretched (not equal aspect): the 30 m deviation is what matters
     ax.legend(fontsize=6.5, loc="best")
-    ax.set_title(f"(a) {title}: snapshots (birds o, pursuer ^)")
+    ax.set_title(f"(a) {title}: snapshots (birds o, pursuer ^; east stretched)", fontsize=10)
     ax2.plot(t, R_F)
     ax2.set_xlabel("t (s)")
     ax2.set_ylabel("flock radius R_F (m)")
