@@ -34,7 +34,7 @@ import numpy as np
 from jaxflock.identify.tracks import BirdTracks, Smoothing, TrackError, derivatives
 from jaxflock.params import PAPER_TABLE_I, parse_graph
 
-__all__ = ["LstsqResult", "regressors", "fit_lstsq", "fit_lstsq_arrays", "THETA_NAMES"]
+__all__ = ["LstsqResult", "regressors", "engaged_samples", "fit_lstsq", "fit_lstsq_arrays", "THETA_NAMES"]
 
 THETA_NAMES = ("k_s", "k_a", "k_g", "b_x", "b_y", "b_z", "k_p")
 #: Fewest kept rows with H active for k_p to count as identifiable.
@@ -84,14 +84,20 @@ def regressors(x, v, x_p=None, v_p=None, R_safe=5.0, R_com=15.0, R_fear=10.0,
         X[:, :, c, 3 + c] = 1.0
     if x_p is not None:
         rp = x - x_p[:, None, :]
-        rpdot = v - v_p[:, None, :]
         dp2 = np.sum(rp * rp, -1)
-        on = (dp2 < R_fear**2) & (np.sum(rp * rpdot, -1) < 0)
+        on = engaged_samples(x, v, x_p, v_p, R_fear)
         dp = np.sqrt(np.maximum(dp2, (1e-2 * R_safe) ** 2))
         X[..., 6] = np.where(on[..., None], rp / dp[..., None] ** 3, 0.0)
     else:
         on = np.zeros((T, n), bool)
     return X, J, on
+
+
+def engaged_samples(x, v, x_p, v_p, R_fear):
+    """Eq. (5)'s gate on (T, n, 3) tracks and (T, 3) pursuer: (T, n) bool, H active."""
+    rp = x - x_p[:, None, :]
+    rpdot = v - v_p[:, None, :]
+    return (np.sum(rp * rp, -1) < R_fear**2) & (np.sum(rp * rpdot, -1) < 0)
 
 
 def _stable(ind, h):
@@ -190,9 +196,9 @@ def fit_lstsq_arrays(x, dt, x_p=None, smoothing: Smoothing | None = None,
         active[6] = False
     if not active[6]:
         messages.append(
-            "k_p not identifiable: the pursuer never engaged the flock (no usable sample with "
-            "||r_pi|| < R_fear and r_pi.rdot_pi < 0)" if x_p is not None or engaged_rows == 0
-            else "k_p not identifiable")
+            "k_p not identifiable: no pursuer track given" if x_p is None else
+            "k_p not identifiable: the pursuer never engaged the flock (fewer than "
+            f"{MIN_ENGAGED_ROWS} usable samples with ||r_pi|| < R_fear and r_pi.rdot_pi < 0)")
     for j in (0, 1):
         if not active[j]:
             messages.append(f"{names[j]} not identifiable: no bird has a neighbour within R_com")
