@@ -1,7 +1,7 @@
 """The herding kind in the engine, the D_p,min search on real herding runs, `jaxflock dpmin`.
 
-Every test here shares one compiled program (bucket 8, lanes 4, chunks of 4, t_max 450 s), so
-the file costs one compilation."""
+Every test here shares one compiled program (bucket 8, lanes 4, chunks of 4, t_max 525 s, the
+config of sweeps/smoke.toml), so the file costs one compilation."""
 import json
 import math
 
@@ -17,7 +17,7 @@ from jaxflock.sweep.herding_kind import resolve  # noqa: E402
 from jaxflock.sweep.spec import DpminSettings, parse_spec, scenario_table  # noqa: E402
 
 KIND = KINDS["herding"]
-CONFIG = {"t_max": 450.0}
+CONFIG = {"t_max": 525.0}  # = sweeps/smoke.toml's derived t_max: one compile for all
 SPEC = {
     "sweep": {"kind": "herding", "repeats": 2, "buckets": [8], "chunk_size": 4, "lanes": 4},
     "base": {"preset": "paper-fig17"},
@@ -76,7 +76,7 @@ def test_dpmin_search_on_herding_is_consistent_with_single_runs(cfg):
 
 def test_dpmin_command_prints_contract_fields(capsys):
     rc = main(["dpmin", "--preset", "paper-fig18", "--json", "--candidates", "4", "--lanes", "4",
-               "--lo", "40", "--hi", "250", "--tol", "20", "--set", "t_max=450"])
+               "--lo", "40", "--hi", "250", "--tol", "20", "--set", "t_max=525"])
     assert rc == 0
     res = json.loads(capsys.readouterr().out)
     for k in ("dpmin_m", "dpmin_theorem2_m", "theta_rad", "tau_e_s", "tau_f_s"):
@@ -94,6 +94,30 @@ def test_dpmin_command_bad_input_is_one_line(capsys):
     assert main(["dpmin", "--preset", "paper-fig17", "--set", "k_pp=3", "--json"]) == 2
     err = capsys.readouterr().err.strip()
     assert "k_pp" in err and len(err.splitlines()) == 1
+
+
+def test_smoke_sweep_cli_writes_contract_results(tmp_path, capsys):
+    from jaxflock.sweep.spec import load_spec
+
+    assert dict(load_spec("sweeps/smoke.toml").config) == CONFIG
+    out = str(tmp_path / "smoke")
+    assert main(["sweep", "sweeps/smoke.toml", "--out", out, "--json", "--no-progress"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert res["scenarios"] == res["completed"] == 8
+    import pandas as pd
+
+    df = pd.read_parquet(res["results"])
+    contract = ["scenario_id", "seed", "n", "start_distance", "success", "entered_pz",
+                "fragmented", "start_distance_m", "herding_distance_m", "min_pz_clearance_m",
+                "initial_radius_m", "max_radius_m", "final_radius_m", "min_pursuer_distance_m",
+                "sim_time_s", "theta_rad", "tau_e_s", "tau_f_s"]
+    assert [c for c in contract if c not in df.columns] == []
+    assert df["scenario_id"].tolist() == list(range(8))
+    np.testing.assert_allclose(df["start_distance_m"], df["start_distance"], atol=1e-9)
+    # a successful herd has a herding distance; the PZ was never entered
+    ok = df["success"].to_numpy(bool)
+    assert np.all(np.isfinite(df["herding_distance_m"][ok])) and not df["entered_pz"][ok].any()
+    assert np.all(df["min_pz_clearance_m"][ok] > 0)
 
 
 def test_shipped_specs_parse_and_cover_what_they_promise():
