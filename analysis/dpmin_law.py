@@ -134,9 +134,12 @@ def fit_law(n, d, model: str = "hinge", grid_points: int = 800) -> dict[str, Any
             r2, c2, s2 = prof(n, d, np.array([res.x]))
             best = (float(r2[0]), float(c2[0]), float(s2[0]), float(res.x))
     rss_b, c0_b, s_b, ns_b = best
+    # a breakpoint on the edge of the searched range means the data resolve no plateau (at the
+    # low end) or no linear regime (at the high end): the law's form is then not supported
+    edge = bool(min(ns_b - lo, hi - ns_b) <= 1e-3 * max(1.0, hi - lo))
     return dict(model=model, c0_m=c0_b, slope_m_per_bird=s_b, n_star=ns_b, rss=rss_b,
                 rmse_m=math.sqrt(max(rss_b, 0.0) / n.size), n_rows=int(n.size),
-                n_sizes=int(sizes.size))
+                n_sizes=int(sizes.size), n_star_at_edge=edge)
 
 
 def predict(fit: dict[str, Any], n) -> np.ndarray:
@@ -302,6 +305,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise LawError(f"--bootstrap must be >= 0, got {args.bootstrap}")
         out = law_from_table(args.results, args.model, args.bootstrap, args.seed, args.drop_nan,
                              args.x, args.y)
+        for name, fit in out["fits"].items():
+            if fit["n_star_at_edge"]:
+                out["notes"].append(
+                    f"{name}: the breakpoint n* = {fit['n_star']:.3g} sits on the edge of the "
+                    f"sizes swept: the data resolve no {'plateau' if fit['n_star'] < np.median(out['sizes']) else 'linear regime'}")
         for note in out["notes"]:
             print(f"dpmin_law: {note}", file=sys.stderr)
         if args.plot:

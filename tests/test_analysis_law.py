@@ -31,6 +31,7 @@ def test_hinge_recovers_slope_breakpoint_and_constant():
     assert fit["n_star"] == pytest.approx(9.0, abs=1.0)
     assert fit["c0_m"] == pytest.approx(150.0, abs=6.0)
     assert fit["rmse_m"] == pytest.approx(10.0, rel=0.2)  # the noise level
+    assert not fit["n_star_at_edge"]
     for key, value in truth.items():
         lo, hi = fit["ci"][key]
         assert lo <= value <= hi, (key, lo, hi)
@@ -58,6 +59,13 @@ def test_paper_form_recovers_proportional_law():
     for key, value in truth.items():
         lo, hi = fit["ci"][key]
         assert lo <= value <= hi, (key, lo, hi)
+
+
+def test_pure_line_puts_the_breakpoint_on_the_edge():
+    n = np.repeat(SIZES, 2)
+    fit = law.fit_law(n, 50.0 + 4.0 * n, "hinge")
+    assert fit["n_star_at_edge"] and fit["n_star"] == pytest.approx(SIZES[0])
+    assert fit["slope_m_per_bird"] == pytest.approx(4.0)
 
 
 def test_flat_data_gives_no_slope():
