@@ -178,10 +178,10 @@ def main():
                 loadavg_at_start=[round(x, 2) for x in load],
                 date=time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()))
     print(json.dumps(info), file=sys.stderr)
-    seeds, ns = (2, [5, 16]) if args.quick else (4, [5, 16, 32])
+    seeds, ns = (4, [5, 16]) if args.quick else (8, [5, 16, 32])
     thr = throughput(seeds, ns)
     print(json.dumps(thr), file=sys.stderr)
-    ov = overhead(16, 16 if args.quick else 32, 8, 4, args.repeats)
+    ov = overhead(16, 128 if args.quick else 256, 16, 4, args.repeats)
     print(json.dumps(ov), file=sys.stderr)
     small = rss(40 if args.quick else 64)
     big = rss(400 if args.quick else 640)

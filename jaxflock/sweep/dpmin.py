@@ -16,7 +16,8 @@ Search (for many scenarios at once; each scenario's result depends only on its o
 
 Reported: ``dpmin_m = s`` (the least start distance verified to succeed), ``dpmin_lo_m = f``,
 ``dpmin_status`` (``ok``; ``below_lo``: every candidate succeeded, D_p,min <= lo, reported as lo;
-``above_hi``: the largest candidate failed, NaN), and the summary metrics of the run at ``s``,
+``above_hi``: the largest candidate failed, NaN), and the summary metrics of the run at ``s``
+(as float64, NaN where there is none),
 including ``theta_rad``, ``tau_e_s``, ``tau_f_s`` and ``dpmin_theorem2_m`` (eq. 20 with
 R_div = R_PZ + s of the row).
 """
@@ -140,11 +141,8 @@ def dpmin_search(kind, cfg, rows: Sequence[dict], ids: Sequence[int], root_seed:
                               float(b["tau_f_s"]))
     out["dpmin_theorem2_m"] = th2
     for k in names:
-        col = []
-        for b in best:
-            col.append(b[k] if b is not None else np.nan)
-        arr = np.asarray(col)
-        if arr.dtype == object:  # bool/int metrics with NaN holes: keep as float
-            arr = np.asarray([np.nan if v is None else float(v) for v in col])
-        out[k] = arr
+        # float64 throughout (bools as 0/1): rows without a successful run hold NaN, and every
+        # part of a sweep must have the same column types
+        out[k] = np.asarray([float(b[k]) if b is not None else np.nan for b in best],
+                            dtype=np.float64)
     return out

@@ -186,10 +186,9 @@ def run_task(task: Task) -> pd.DataFrame:
     else:
         inputs = [kind.build(r, cfg) for r in task.rows]
         metrics = evaluate(kind, cfg, inputs, ids, task.root_seed, chunk, mesh, task.lanes)
-    df = pd.DataFrame({c: [r[c] for r in task.rows] for c in task.columns})
-    for k, v in metrics.items():
-        df[k] = v
-    return df
+    cols = {c: [r[c] for r in task.rows] for c in task.columns}
+    cols.update(metrics)
+    return pd.DataFrame(cols)
 
 
 def result_columns(spec) -> list[str]:
@@ -263,6 +262,10 @@ def run_sweep(spec, out: str, chunk_size: int | None = None, devices: int = 1,
                     jaxflock_version=jaxflock.__version__, jax_version=jax.__version__,
                     x64=bool(jax.config.read("jax_enable_x64")))
     store = ResultStore(out, manifest)
+    if store.manifest.get("x64", manifest["x64"]) != manifest["x64"]:
+        raise ParameterError(
+            f"{out} was written with jax_enable_x64={store.manifest.get('x64')}, this run has "
+            f"{manifest['x64']}; resume with the same precision or use a new --out folder")
     done = store.completed_ids() & set(table["scenario_id"].tolist())
     store.start_run(dict(device=_device_desc(devices), devices=devices, scheduler=scheduler,
                          chunk_size=chunk_size, resumed_with=len(done)))

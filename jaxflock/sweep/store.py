@@ -41,11 +41,14 @@ def _atomic_write_bytes(path: str, data: bytes) -> None:
     os.replace(tmp, path)
 
 
-def _atomic_write_table(path: str, df: pd.DataFrame) -> None:
+def _atomic_write_table(path: str, df: pd.DataFrame, fsync: bool = True) -> None:
+    """Write under a temporary name, then ``os.replace``: a killed process leaves the old file
+    or the new one, never part of one. ``fsync`` also guards against power loss."""
     tmp = os.path.join(os.path.dirname(path), f".tmp-{os.path.basename(path)}-{os.getpid()}")
     pq.write_table(pa.Table.from_pandas(df, preserve_index=False), tmp)
-    with open(tmp, "rb") as fh:
-        os.fsync(fh.fileno())
+    if fsync:
+        with open(tmp, "rb") as fh:
+            os.fsync(fh.fileno())
     os.replace(tmp, path)
 
 
@@ -117,7 +120,8 @@ class ResultStore:
         path = os.path.join(self.parts_dir, f"part-{bucket:05d}-{first:010d}.parquet")
         if os.path.exists(path):  # cannot happen: parts hold only finished, disjoint ids
             raise RuntimeError(f"part {path} exists already")
-        _atomic_write_table(path, df)
+        # no fsync per part (a killed process cannot leave half a part; see _atomic_write_table)
+        _atomic_write_table(path, df, fsync=False)
         return path
 
     def read_parts(self) -> pd.DataFrame:
