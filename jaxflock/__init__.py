@@ -7,11 +7,11 @@ algorithm (Algorithms 1-2), its analysis and parameter identification.
 __version__ = "0.1.0"
 
 from jaxflock.params import FlockParams, SimConfig, ParameterError  # noqa: E402
-from jaxflock import dynamics, integrate, metrics, flocks  # noqa: E402
+from jaxflock import dynamics, integrate, metrics, flocks, theory, stability  # noqa: E402
 from jaxflock.dynamics import acceleration  # noqa: E402
 from jaxflock.integrate import flock_rollout, rollout, Trajectory  # noqa: E402
 
 __all__ = [
     "FlockParams", "SimConfig", "ParameterError", "acceleration", "flock_rollout", "rollout",
-    "Trajectory", "dynamics", "integrate", "metrics", "flocks", "__version__",
+    "Trajectory", "dynamics", "integrate", "metrics", "flocks", "theory", "stability", "__version__",
 ]
