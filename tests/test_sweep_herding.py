@@ -132,3 +132,19 @@ def test_shipped_specs_parse_and_cover_what_they_promise():
     assert set(specs["theorem2"].varied) == {"k_p", "R_agg", "tau_e"}
     assert set(specs["kp_ragg"].varied) == {"k_p", "R_agg"}
     assert len(scenario_table(specs["smoke"])) <= 8
+
+
+@pytest.mark.slow
+def test_herding_results_do_not_depend_on_chunk_size_or_devices(cfg):
+    """The engine's invariance (tests/test_sweep.py, flock kind) on real herding runs: three
+    more compilations (chunk 8; 2 devices), so kept out of the default run."""
+    from jaxflock.sweep.engine import make_mesh
+
+    rows = scenario_table(parse_spec(SPEC)).to_dict("records")
+    ref = _run(rows, cfg)
+    inputs = [KIND.build(r, cfg) for r in rows]
+    ids = [r["scenario_id"] for r in rows]
+    for chunk, mesh in [(8, None), (8, make_mesh(2)), (16, make_mesh(2))]:
+        got = evaluate(KIND, cfg, inputs, ids, 0, chunk, mesh, lanes=4)
+        for k in ref:
+            np.testing.assert_array_equal(got[k], ref[k], err_msg=f"{k} chunk={chunk}")

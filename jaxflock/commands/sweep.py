@@ -38,7 +38,7 @@ def apply_sets(data: dict, sets: dict) -> dict:
 
 
 def load_with_sets(path: str, sets: list[str]):
-    import tomllib
+    from jaxflock.sweep.spec import tomllib
 
     from jaxflock.cli import parse_sets
     from jaxflock.sweep.spec import SpecError, parse_spec

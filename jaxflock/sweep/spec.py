@@ -50,7 +50,10 @@ import itertools
 import json
 import math
 import os
-import tomllib
+try:  # Python >= 3.11
+    import tomllib
+except ImportError:  # pragma: no cover - Python 3.10: the tomli backport
+    import tomli as tomllib
 from typing import Any, Mapping
 
 import numpy as np
@@ -59,7 +62,7 @@ import pandas as pd
 from jaxflock.params import ParameterError
 
 __all__ = ["SweepSpec", "SpecError", "load_spec", "parse_spec", "scenario_table",
-           "DEFAULT_BUCKETS", "DpminSettings"]
+           "DEFAULT_BUCKETS", "DpminSettings", "tomllib"]
 
 DEFAULT_BUCKETS = (8, 16, 32, 64)
 _SECTIONS = ("sweep", "base", "config", "grid", "zip", "random", "dpmin")
