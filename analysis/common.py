@@ -1,0 +1,124 @@
+"""Shared helpers of the analysis scripts: sibling loading, table loading, bootstrap intervals.
+
+The scripts in ``analysis/`` are plain files (not a package): each runs on its own
+(``python analysis/NAME.py ...``) and ``jaxflock report`` loads them by path. ``sibling(name)``
+loads another script of this folder the same way whichever of the two started it.
+"""
+from __future__ import annotations
+
+import importlib.util
+import os
+import sys
+from typing import Any, Callable, Sequence
+
+import numpy as np
+
+__all__ = ["AnalysisError", "sibling", "read_table", "require_columns", "bootstrap_ci",
+           "quantiles", "fmt_ci"]
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+
+
+class AnalysisError(ValueError):
+    """Bad input to an analysis (a script's command line prints it as one line, exit 2)."""
+
+
+def sibling(name: str):
+    """The module ``analysis/<name>.py`` (loaded once, cached in ``sys.modules``)."""
+    key = f"jaxflock_analysis_{name}"
+    if key in sys.modules:
+        return sys.modules[key]
+    path = os.path.join(HERE, f"{name}.py")
+    spec = importlib.util.spec_from_file_location(key, path)
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[key] = mod
+    try:
+        spec.loader.exec_module(mod)
+    except BaseException:
+        sys.modules.pop(key, None)
+        raise
+    return mod
+
+
+def read_table(path: str):
+    """A results table (.parquet or .csv) as a DataFrame.
+
+    Raises FileNotFoundError for a missing file, AnalysisError for an unreadable one."""
+    import pandas as pd
+
+    if not os.path.exists(path):
+        raise FileNotFoundError(2, "no such file", path)
+    try:
+        if str(path).endswith(".csv"):
+            return pd.read_csv(path)
+        return pd.read_parquet(path)
+    except Exception as exc:  # corrupt or not a table
+        raise AnalysisError(f"cannot read {path} as a results table: {exc}") from exc
+
+
+def require_columns(df, cols: Sequence[str], path: str = "table") -> None:
+    """AnalysisError naming the first missing column."""
+    for c in cols:
+        if c not in df.columns:
+            raise AnalysisError(f"{path} has no column {c!r} (columns: "
+                                f"{', '.join(map(str, df.columns))})")
+
+
+def bootstrap_ci(stat: Callable[[np.ndarray], np.ndarray], x: np.ndarray, B: int = 2000,
+                 seed: int = 0, level: float = 0.95, strata: np.ndarray | None = None):
+    """Percentile bootstrap interval of ``stat`` over the rows of ``x``.
+
+    Args:
+      stat: maps a (B, N, ...) array of resamples to (B,) statistics (vectorised), or, when
+        ``strata`` is given, is called once per resample on an (N, ...) array.
+      x: (N, ...) data.
+      B: resamples (0: no interval, returns None).
+      seed: seed of the resampling (numpy default_rng).
+      level: interval level in (0, 1).
+      strata: (N,) labels; resample within each label (a stratified bootstrap: every stratum
+        keeps its size), e.g. the flock size of a designed sweep.
+
+    Returns:
+      [lo, hi] or None when B == 0.
+    """
+    if not 0 < level < 1:
+        raise AnalysisError(f"level must be in (0, 1), got {level}")
+    if B < 0:
+        raise AnalysisError(f"bootstrap count must be >= 0, got {B}")
+    if B == 0:
+        return None
+    x = np.asarray(x)
+    rng = np.random.default_rng(seed)
+    if strata is None:
+        idx = rng.integers(0, len(x), (int(B), len(x)))
+        vals = np.asarray(stat(x[idx]), float)
+    else:
+        strata = np.asarray(strata)
+        groups = [np.flatnonzero(strata == s) for s in np.unique(strata)]
+        vals = np.empty(int(B))
+        for b in range(int(B)):
+            idx = np.concatenate([g[rng.integers(0, g.size, g.size)] for g in groups])
+            vals[b] = float(stat(x[idx]))
+    vals = vals[np.isfinite(vals)]
+    if vals.size == 0:
+        return None
+    q = [(1 - level) / 2 * 100, (1 + level) / 2 * 100]
+    return [float(v) for v in np.percentile(vals, q)]
+
+
+def quantiles(x: np.ndarray) -> dict[str, float]:
+    """Median, quartiles, IQR, min and max of a 1-D sample."""
+    x = np.asarray(x, float)
+    q25, med, q75 = np.percentile(x, [25, 50, 75])
+    return dict(median=float(med), q25=float(q25), q75=float(q75), iqr=float(q75 - q25),
+                min=float(x.min()), max=float(x.max()))
+
+
+def fmt_ci(value: float, ci: Any, digits: int = 2) -> str:
+    """``1.96 [1.90, 2.01]`` (or just the value without an interval)."""
+    if value is None or not np.isfinite(value):
+        return "n/a"
+    s = f"{value:.{digits}f}"
+    if ci:
+        s += f" [{ci[0]:.{digits}f}, {ci[1]:.{digits}f}]"
+    return s

@@ -1,0 +1,373 @@
+#!/usr/bin/env python
+"""Remark 1 tested on D_p,min(n) sweep results: independent of n for small flocks,
+proportional to n for large ones.
+
+Remark 1 (Section VI): for a small flock the pursuer engages every bird, F_p of eq. (14) does not
+depend on n and neither does D_p,min; for a large flock it engages a fixed number of boundary
+birds, ||F_p|| ~ 1/n, and D_p,min ~ n. Section VIII reads "about 150 m, then about 17 n, threshold
+near n = 9" off the simulations.
+
+The flock sizes are split at a breakpoint n* (default: the hinge fit of ``analysis/dpmin_law.py``,
+falling back to the paper's 150/17 = 8.8 when that fit puts n* on the edge of the sizes or leaves
+fewer than two sizes on a side) and each range is tested on its own:
+
+* **elasticity** e = d log D / d log n (least squares on log D vs log n): 0 means independent of
+  n, 1 means proportional. The verdicts are "independent" if the 95 % interval of e over the
+  small range contains 0, "proportional" if the interval over the large range contains 1;
+* the slope dD/dn (m per bird) in each range;
+* large range: the intercept b of D = a n + b (proportional: b = 0) and the slope of D/n against
+  n (proportional: 0);
+* small range: the ratio of the per-size medians of D at the largest and the smallest size
+  (independent: 1).
+
+Intervals: a stratified bootstrap (rows resampled within each flock size, so every size keeps
+its seed count; seeded), percentile 95 %.
+
+Python::
+
+    from analysis.remark1 import remark1, remark1_table
+    out = remark1(n, d)                     # dict: split, small, large, verdicts, findings
+
+Command line (bad input: one line on stderr, exit 2)::
+
+    python analysis/remark1.py RESULTS.parquet [--split auto|paper|N] [--bootstrap 2000]
+        [--seed 0] [--plot F.png] [--json]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+from typing import Any, Sequence
+
+import numpy as np
+
+
+def _load(name):
+    """analysis/<name>.py, loaded by path (this folder is not a package)."""
+    import importlib.util
+
+    key = f"jaxflock_analysis_{name}"
+    if key not in sys.modules:
+        spec = importlib.util.spec_from_file_location(
+            key, os.path.join(os.path.dirname(os.path.abspath(__file__)), f"{name}.py"))
+        mod = importlib.util.module_from_spec(spec)
+        sys.modules[key] = mod
+        try:
+            spec.loader.exec_module(mod)
+        except BaseException:
+            sys.modules.pop(key, None)
+            raise
+    return sys.modules[key]
+
+
+common = _load("common")
+
+__all__ = ["remark1", "remark1_table", "range_stats", "plot_remark1", "PAPER_SPLIT", "main"]
+
+#: the paper's threshold: 150 m = 17 n at n = 150 / 17
+PAPER_SPLIT = 150.0 / 17.0
+
+
+def _ols(x, y):
+    """(slope, intercept) of y ~ x, vectorised over a leading batch axis."""
+    x = np.asarray(x, float)
+    y = np.asarray(y, float)
+    xm = x.mean(-1, keepdims=True)
+    ym = y.mean(-1, keepdims=True)
+    sxx = ((x - xm) ** 2).sum(-1)
+    sxy = ((x - xm) * (y - ym)).sum(-1)
+    slope = np.where(sxx > 0, sxy / np.where(sxx > 0, sxx, 1.0), np.nan)
+    return slope, (ym[..., 0] - slope * xm[..., 0])
+
+
+def range_stats(n, d, B: int = 2000, seed: int = 0, level: float = 0.95) -> dict[str, Any]:
+    """Elasticity, slope, intercept, slope of D/n and the end-to-end median ratio over one
+    range of flock sizes, with stratified-bootstrap intervals.
+
+    Args:
+      n: (N,) flock sizes (>= 2 distinct). d: (N,) D_p,min, m (> 0).
+
+    Returns:
+      dict with ``sizes``, ``rows``, ``elasticity``, ``slope_m_per_bird``, ``intercept_m``,
+      ``slope_d_over_n`` (m per bird per bird), ``end_ratio`` (median D at the largest size over
+      the median at the smallest), each with ``*_ci``, and ``median_m`` per size.
+    """
+    n = np.asarray(n, float)
+    d = np.asarray(d, float)
+    sizes = np.unique(n)
+    if sizes.size < 2:
+        raise common.AnalysisError(f"a range needs at least 2 distinct flock sizes, got "
+                                   f"{sizes.tolist()}")
+    if np.any(d <= 0):
+        raise common.AnalysisError("D_p,min must be > 0 for the log-log elasticity")
+    X = np.column_stack([n, d])
+
+    def elast(s):
+        return _ols(np.log(s[:, 0]), np.log(s[:, 1]))[0]
+
+    def slope(s):
+        return _ols(s[:, 0], s[:, 1])[0]
+
+    def inter(s):
+        return _ols(s[:, 0], s[:, 1])[1]
+
+    def slope_dn(s):
+        return _ols(s[:, 0], s[:, 1] / s[:, 0])[0]
+
+    def end_ratio(s):
+        lo = s[s[:, 0] == sizes[0], 1]
+        hi = s[s[:, 0] == sizes[-1], 1]
+        return np.median(hi) / np.median(lo)
+
+    out: dict[str, Any] = dict(sizes=sizes.tolist(), rows=int(n.size),
+                               median_m=[float(np.median(d[n == s])) for s in sizes])
+    for name, fn in (("elasticity", elast), ("slope_m_per_bird", slope), ("intercept_m", inter),
+                     ("slope_d_over_n", slope_dn), ("end_ratio", end_ratio)):
+        out[name] = float(fn(X))
+        out[name + "_ci"] = common.bootstrap_ci(fn, X, B, seed, level, strata=n)
+    return out
+
+
+def _contains(ci, v) -> bool | None:
+    if not ci:
+        return None
+    return bool(ci[0] <= v <= ci[1])
+
+
+def _choose_split(n, d, split):
+    law = _load("dpmin_law")
+    fit = None
+    sizes = np.unique(n)
+    if isinstance(split, (int, float)) and not isinstance(split, bool):
+        value, source = float(split), "given"
+    elif split == "paper":
+        value, source = PAPER_SPLIT, "paper (150 m / 17 m per bird)"
+    elif split in (None, "auto"):
+        fit = law.fit_law(n, d, "hinge")
+        value, source = float(fit["n_star"]), "hinge fit (analysis/dpmin_law.py)"
+        small = sizes[sizes <= value]
+        large = sizes[sizes > value]
+        if fit["n_star_at_edge"] or small.size < 2 or large.size < 2:
+            why = ("on the edge of the sizes swept" if fit["n_star_at_edge"] else
+                   f"leaves {small.size} sizes below and {large.size} above")
+            source = (f"paper (150 m / 17 m per bird): the hinge fit's n* = {value:.3g} is "
+                      f"{why}")
+            value = PAPER_SPLIT
+    else:
+        raise common.AnalysisError(f"split must be 'auto', 'paper' or a number, got {split!r}")
+    return value, source, fit
+
+
+def remark1(n, d, split: Any = "auto", B: int = 2000, seed: int = 0,
+            level: float = 0.95) -> dict[str, Any]:
+    """Remark 1's two claims tested on (n, D_p,min) pairs.
+
+    Args:
+      n: (N,) flock sizes. d: (N,) D_p,min, m.
+      split: ``"auto"`` (hinge fit's n*, else the paper's 8.8), ``"paper"`` or a number: sizes
+        n <= split form the small range, n > split the large one.
+      B, seed, level: the stratified bootstrap.
+
+    Returns:
+      dict: ``split``, ``split_source``, ``hinge`` (the hinge fit, if used), ``small`` and
+      ``large`` (``range_stats``; None if a range has < 2 sizes), ``small_independent`` (0 in the
+      small range's elasticity interval), ``large_proportional`` (1 in the large range's
+      elasticity interval), ``large_intercept_zero`` (0 in the intercept interval),
+      ``findings`` (sentences).
+    """
+    n = np.asarray(n, float).reshape(-1)
+    d = np.asarray(d, float).reshape(-1)
+    if n.shape != d.shape:
+        raise common.AnalysisError(f"n and D have different lengths ({n.size}, {d.size})")
+    if not (np.all(np.isfinite(n)) and np.all(np.isfinite(d))):
+        raise common.AnalysisError("n and D must be finite")
+    if np.unique(n).size < 3:
+        raise common.AnalysisError(f"need at least 3 distinct flock sizes, got "
+                                   f"{np.unique(n).size}")
+    value, source, fit = _choose_split(n, d, split)
+    sm = n <= value
+    out: dict[str, Any] = dict(split=value, split_source=source, level=level, bootstrap=int(B),
+                               seed=seed, rows=int(n.size), sizes=np.unique(n).tolist())
+    if fit is not None:
+        out["hinge"] = {k: v for k, v in fit.items()}
+    out["small"] = range_stats(n[sm], d[sm], B, seed, level) if np.unique(n[sm]).size >= 2 \
+        else None
+    out["large"] = range_stats(n[~sm], d[~sm], B, seed, level) \
+        if np.unique(n[~sm]).size >= 2 else None
+    S, L = out["small"], out["large"]
+    out["small_independent"] = _contains(S["elasticity_ci"], 0.0) if S else None
+    out["small_not_proportional"] = (not _contains(S["elasticity_ci"], 1.0)) if S and \
+        S["elasticity_ci"] else None
+    out["large_proportional"] = _contains(L["elasticity_ci"], 1.0) if L else None
+    out["large_grows"] = bool(L["elasticity_ci"][0] > 0) if L and L["elasticity_ci"] else None
+    out["large_intercept_zero"] = _contains(L["intercept_m_ci"], 0.0) if L else None
+    out["findings"] = _findings(out)
+    return out
+
+
+def _findings(out) -> list[str]:
+    f = common.fmt_ci
+    lines = [f"split at n = {out['split']:.2f} ({out['split_source']})."]
+    S, L = out["small"], out["large"]
+    if S:
+        lines.append(
+            f"small flocks (n = {', '.join(f'{s:g}' for s in S['sizes'])}): elasticity "
+            f"d log D / d log n = {f(S['elasticity'], S['elasticity_ci'])}, slope "
+            f"{f(S['slope_m_per_bird'], S['slope_m_per_bird_ci'], 1)} m/bird, D(n_max)/D(n_min) "
+            f"= {f(S['end_ratio'], S['end_ratio_ci'])}: "
+            + ("consistent with independence of n (0 in the interval)."
+               if out["small_independent"] else
+               "NOT independent of n (0 outside the interval)."))
+    else:
+        lines.append("small flocks: fewer than 2 sizes below the split, not tested.")
+    if L:
+        lines.append(
+            f"large flocks (n = {', '.join(f'{s:g}' for s in L['sizes'])}): elasticity "
+            f"{f(L['elasticity'], L['elasticity_ci'])}, slope "
+            f"{f(L['slope_m_per_bird'], L['slope_m_per_bird_ci'], 1)} m/bird (paper 17), "
+            f"intercept {f(L['intercept_m'], L['intercept_m_ci'], 0)} m, slope of D/n "
+            f"{f(L['slope_d_over_n'], L['slope_d_over_n_ci'], 3)} m/bird^2: "
+            + ("consistent with D proportional to n (1 in the interval)."
+               if out["large_proportional"] else
+               "NOT proportional to n (1 outside the elasticity interval)"
+               + ("; D grows with n, more slowly than n." if out["large_grows"] and
+                  L["elasticity"] < 1 else "."))
+        )
+    else:
+        lines.append("large flocks: fewer than 2 sizes above the split, not tested.")
+    return lines
+
+
+def remark1_table(path: str, split: Any = "auto", B: int = 2000, seed: int = 0,
+                  drop_nan: bool = False) -> dict[str, Any]:
+    """Load a dpmin sweep's results with ``dpmin_law.load_rows`` and test Remark 1."""
+    law = _load("dpmin_law")
+    try:
+        n, d, notes = law.load_rows(path, drop_nan=drop_nan)
+    except law.LawError as exc:
+        raise common.AnalysisError(str(exc)) from exc
+    out = remark1(n, d, split, B, seed)
+    out["results"] = path
+    out["notes"] = notes
+    out["data"] = dict(n=n.tolist(), d=d.tolist())
+    return out
+
+
+def plot_remark1(out: dict[str, Any], path: str, title: str | None = None) -> str:
+    """(a) D_p,min against n on log-log axes with the power laws fitted in each range and
+    reference slopes 0 and 1; (b) D_p,min / n against n (flat where D is proportional)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    n = np.asarray(out["data"]["n"], float)
+    d = np.asarray(out["data"]["d"], float)
+    sizes = np.unique(n)
+    med = np.array([np.median(d[n == s]) for s in sizes])
+    fig, (ax, ax2) = plt.subplots(1, 2, figsize=(11, 4.3))
+    ax.scatter(n, d, s=10, color="0.5", alpha=0.4, label="per seed")
+    ax.plot(sizes, med, "ko", ms=4, label="median per n")
+    for key, col in (("small", "C0"), ("large", "C1")):
+        R = out.get(key)
+        if not R:
+            continue
+        s = np.asarray(R["sizes"], float)
+        g = np.geomspace(s.min(), s.max(), 50)
+        x, y = np.log(n[np.isin(n, s)]), np.log(d[np.isin(n, s)])
+        a, b = _ols(x, y)
+        ax.plot(g, np.exp(b) * g ** a, color=col,
+                label=f"{key}: elasticity {R['elasticity']:.2f}")
+    ax.plot(sizes, np.maximum(150.0, 17.0 * sizes), "r:", label="paper: max(150 m, 17 n)")
+    ax.axvline(out["split"], color="0.6", ls="--", lw=0.8, label=f"split n = {out['split']:.1f}")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("flock size n")
+    ax.set_ylabel("D_p,min (m)")
+    ax.set_title("(a) Remark 1: slope 0 (independent), 1 (proportional) on log-log", fontsize=9)
+    ax.legend(fontsize=7)
+    ax.grid(alpha=0.3, which="both")
+    ax2.scatter(n, d / n, s=10, color="0.5", alpha=0.4)
+    ax2.plot(sizes, med / sizes, "ko-", ms=4, label="median D_p,min / n")
+    ax2.axhline(17.0, color="r", ls=":", label="paper: 17 m per bird")
+    ax2.axvline(out["split"], color="0.6", ls="--", lw=0.8)
+    ax2.set_xscale("log")
+    ax2.set_yscale("log")
+    ax2.set_xlabel("flock size n")
+    ax2.set_ylabel("D_p,min / n (m per bird)")
+    ax2.set_title("(b) D_p,min / n: flat where D is proportional to n", fontsize=9)
+    ax2.legend(fontsize=7)
+    ax2.grid(alpha=0.3, which="both")
+    if title:
+        fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def _jsonable(obj):
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if hasattr(obj, "item") and np.ndim(obj) == 0:
+        obj = obj.item()
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
+
+
+def _split_arg(text: str):
+    if text in ("auto", "paper"):
+        return text
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected auto, paper or a number, got {text!r}")
+    if not math.isfinite(v):
+        raise argparse.ArgumentTypeError(f"split must be finite, got {text!r}")
+    return v
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="remark1.py",
+                                 description="Remark 1 on D_p,min(n): independent of n for "
+                                             "small flocks, proportional for large ones.")
+    ap.add_argument("results", help="a dpmin sweep's results.parquet (or .csv), columns n, dpmin_m")
+    ap.add_argument("--split", type=_split_arg, default="auto",
+                    help="auto (hinge fit's n*), paper (8.8) or a number")
+    ap.add_argument("--bootstrap", type=int, default=2000, help="resamples (0: no intervals)")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--drop-nan", action="store_true", help="leave out non-finite rows")
+    ap.add_argument("--plot", default=None, help="write the figure to this PNG")
+    ap.add_argument("--json", action="store_true", help="print one JSON object")
+    args = ap.parse_args(argv)
+    try:
+        if args.bootstrap < 0:
+            raise common.AnalysisError(f"--bootstrap must be >= 0, got {args.bootstrap}")
+        out = remark1_table(args.results, args.split, args.bootstrap, args.seed, args.drop_nan)
+        for note in out["notes"]:
+            print(f"remark1: {note}", file=sys.stderr)
+        if args.plot:
+            out["figure"] = plot_remark1(out, args.plot)
+    except FileNotFoundError as exc:
+        print(f"remark1: error: file not found: {exc.filename or exc}", file=sys.stderr)
+        return 2
+    except common.AnalysisError as exc:
+        print(f"remark1: error: {exc}", file=sys.stderr)
+        return 2
+    if args.json:
+        print(json.dumps(_jsonable({k: v for k, v in out.items() if k != "data"})))
+    else:
+        for line in out["findings"]:
+            print(line)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
