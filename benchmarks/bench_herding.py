@@ -26,7 +26,7 @@ def main():
     ap.add_argument("--batch", type=int, default=1024)
     ap.add_argument("--steps", type=int, default=1000)
     ap.add_argument("--repeats", type=int, default=3)
-    ap.add_argument("--block", type=int, default=20)
+    ap.add_argument("--block", type=int, default=40)
     args = ap.parse_args()
 
     from jaxflock import FlockParams

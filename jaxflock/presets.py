@@ -25,7 +25,7 @@ SCENARIO_KEYS = tuple(SCENARIO_DEFAULTS)
 #: HerdConfig keys that a preset or --set may change
 CONFIG_KEYS = ("dt", "m", "n_samples", "block", "stride", "integrator", "graph", "n_max")
 
-_COMMON: dict[str, Any] = dict(dt=0.05, m=5, n_samples=200, block=20, stride=20)
+_COMMON: dict[str, Any] = dict(dt=0.05, m=5, n_samples=200, block=40, stride=40)
 
 PRESETS: dict[str, dict[str, Any]] = {
     # Fig. 16: 16 birds, conservative approach bound 8 m

@@ -139,8 +139,8 @@ class HerdConfig:
     dt: float = 0.05
     m: int = 5
     n_samples: int = 200
-    block: int = 20
-    stride: int | None = 20
+    block: int = 40
+    stride: int | None = 40
     integrator: str = "euler"
     graph: str = "undirected"
     early_exit: bool = True

@@ -48,7 +48,7 @@ def sample_X_p(key, x, mask, R_min, R_fear, n_samples: int, z_half=0.0, sample_3
         2 random numbers per sample instead of 3).
       u: optional (n_samples, 2 or 3) uniforms in [0, 1) to use instead of drawing from ``key``.
     Returns:
-      (samples (S, 3), in_X_p (S,) bool, d2 (S, n_max) squared distances to the birds (inf for
+      (samples (S, 3), in_X_p (S,) bool, d2 (S, n_max) squared distances to the birds (huge for
       padded birds)).
     """
     lo, hi = _box(x, mask, R_fear, z_half)
@@ -60,11 +60,18 @@ def sample_X_p(key, x, mask, R_min, R_fear, n_samples: int, z_half=0.0, sample_3
         z_mid = jnp.sum(jnp.where(mask, x[:, 2], 0.0)) / jnp.maximum(jnp.sum(mask), 1)
         s = jnp.concatenate([lo[None, :2] + u * (hi - lo)[None, :2],
                              jnp.broadcast_to(z_mid, (n_samples, 1))], axis=1)
-    d2 = jnp.zeros((n_samples, x.shape[0]), x.dtype)
-    for c in range(3):  # (S, n) planes: no (S, n, 3) temporary
-        dc = x[None, :, c] - s[:, c:c + 1]
-        d2 = d2 + dc * dc
-    d2 = jnp.where(mask[None, :], d2, jnp.inf)
+    # padded birds are moved far away instead of masking (S, n) planes
+    xf = jnp.where(mask[:, None], x, 1e4)
+    if sample_3d:
+        d2 = jnp.zeros((n_samples, x.shape[0]), x.dtype)
+        for c in range(3):  # (S, n) planes: no (S, n, 3) temporary
+            dc = xf[None, :, c] - s[:, c:c + 1]
+            d2 = d2 + dc * dc
+    else:  # all samples at z_mid: the vertical part is one (n,) vector
+        dz = xf[:, 2] - z_mid
+        dx = xf[None, :, 0] - s[:, 0:1]
+        dy = xf[None, :, 1] - s[:, 1:2]
+        d2 = dx * dx + dy * dy + (dz * dz)[None, :]
     dmin2 = jnp.min(d2, axis=1)
     ok = (dmin2 >= R_min * R_min) & (dmin2 <= R_fear * R_fear)
     return s, ok, d2
@@ -87,7 +94,7 @@ def select_waypoints(key, x, mask, x_cg, side, sigma, p, hp, m: int, n_samples: 
     R_div = hp.R_PZ + hp.s
     # eq. (14) at every sample, as if the pursuer arrives closing on the flock
     on = d2 < p.R_fear * p.R_fear
-    inv = jax.lax.rsqrt(jnp.where(on, jnp.maximum(d2, 1e-6), 1.0))
+    inv = jax.lax.rsqrt(jnp.maximum(d2, 1e-6))
     w = jnp.where(on, inv * inv * inv, 0.0)
     n = jnp.maximum(jnp.sum(mask), 1).astype(x.dtype)
     gain = p.k_p / n
