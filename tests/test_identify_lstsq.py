@@ -60,3 +60,17 @@ def test_directed_knn_graph():
     assert max(_rel(res).values()) < 0.02
     wrong = fit_lstsq_arrays(f.x, 0.1, x_p=f.x_p, graph="undirected")
     assert wrong.r_squared < res.r_squared
+
+
+@pytest.mark.slow
+def test_noisy_tracks_defeat_equation_error_least_squares():
+    """Honest limit (docs/identification.md): with 0.1 m noise at 10 Hz, least squares on
+    differenced tracks attenuates the gains far beyond 15 %, whatever the smoothing; the
+    gradient (output-error) fit is the method for noisy tracks."""
+    f = synthetic.flock_tracks(seed=0, n=16, duration=60.0)
+    x = synthetic.add_noise(f.x, 0.1, seed=1)
+    xp = synthetic.add_noise(f.x_p, 0.1, seed=2)
+    for w in (None, 11, 21):
+        res = fit_lstsq_arrays(x, 0.1, x_p=xp, smoothing=Smoothing(w, 3) if w else None)
+        assert max(_rel(res).values()) > 0.5
+        assert res.r_squared < 0.1  # the acceleration noise swamps the model
