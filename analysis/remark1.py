@@ -151,9 +151,9 @@ def _choose_split(n, d, split):
         small = sizes[sizes <= value]
         large = sizes[sizes > value]
         if fit["n_star_at_edge"] or small.size < 2 or large.size < 2:
-            why = ("on the edge of the sizes swept" if fit["n_star_at_edge"] else
+            why = ("is on the edge of the sizes swept" if fit["n_star_at_edge"] else
                    f"leaves {small.size} sizes below and {large.size} above")
-            source = (f"paper (150 m / 17 m per bird): the hinge fit's n* = {value:.3g} is "
+            source = (f"paper (150 m / 17 m per bird): the hinge fit's n* = {value:.3g} "
                       f"{why}")
             value = PAPER_SPLIT
     else:
