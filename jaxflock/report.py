@@ -18,8 +18,8 @@ on the page, with the reason; the others still run):
 
 Every figure carries the command that made it. ``quick=True`` runs a tiny D_p,min sweep (4 sizes
 x 2 seeds, 25 m tolerance, one compiled bucket) and takes Theorem 2's statistics from its rows;
-the full run uses ``sweeps/dpmin_quick.toml`` and ``sweeps/theorem2.toml`` with 2 seeds (or
-existing results passed as ``dpmin_results`` / ``theorem2_results``). Sweeps are written under
+the full run uses ``sweeps/dpmin_quick.toml`` and ``sweeps/theorem2.toml`` (or existing
+results passed as ``dpmin_results`` / ``theorem2_results``, e.g. of ``sweeps/dpmin_vs_n.toml``). Sweeps are written under
 DIR/sweeps/ and resume when the report is run again into the same DIR.
 """
 from __future__ import annotations
@@ -194,9 +194,11 @@ def _load_spec_file(name: str) -> tuple[dict, str]:
         return tomllib.load(fh), path
 
 
-def _run_spec(data: dict, out: str, name: str, progress: bool) -> tuple[str, str]:
+def _run_spec(data: dict, out: str, name: str, progress: bool,
+              source: str | None = None) -> tuple[str, str]:
     """Write DIR/sweeps/NAME.toml, run (or resume) it into DIR/sweeps/NAME; returns
-    (results path, the command line)."""
+    (results path, the command line; ``source``, the repository's spec file it copies, is the
+    one named in the command)."""
     try:
         from jaxflock.sweep.engine import run_sweep
         from jaxflock.sweep.spec import load_spec
@@ -209,7 +211,7 @@ def _run_spec(data: dict, out: str, name: str, progress: bool) -> tuple[str, str
     res_dir = os.path.join(sdir, name)
     _log(f"sweep {name}: {spec_path} -> {res_dir}")
     res = run_sweep(spec, res_dir, progress=progress)
-    rel_spec = os.path.relpath(spec_path, out)
+    rel_spec = source or os.path.relpath(spec_path, out)
     rel_dir = os.path.relpath(res_dir, out)
     return res["results"], f"jaxflock sweep {rel_spec} --out {rel_dir}"
 
@@ -370,7 +372,8 @@ def _dpmin_results(ctx) -> tuple[str, str]:
         val = _run_spec(quick_dpmin_spec(), ctx["out"], "report_quick_dpmin", ctx["progress"])
     else:
         data, _ = _load_spec_file("dpmin_quick.toml")
-        val = _run_spec(data, ctx["out"], "dpmin_quick", ctx["progress"])
+        val = _run_spec(data, ctx["out"], "dpmin_quick", ctx["progress"],
+                        source="sweeps/dpmin_quick.toml")
     ctx["cache"]["dpmin"] = val
     return val
 
@@ -464,12 +467,9 @@ def section_theorem2(ctx) -> Section:
         source = "the rows of the D_p,min(n) sweep above (--quick: no separate Theorem 2 sweep)"
     else:
         data, _ = _load_spec_file("theorem2.toml")
-        data = {k: dict(v) for k, v in data.items()}
-        data["sweep"].pop("repeats", None)
-        data["sweep"]["seeds"] = [0, 1]
-        data["sweep"]["name"] = "theorem2_2seeds"
-        path, cmd = _run_spec(data, out, "theorem2_2seeds", ctx["progress"])
-        source = "sweeps/theorem2.toml with 2 seeds (k_p x R_agg x tau_e)"
+        path, cmd = _run_spec(data, out, "theorem2", ctx["progress"],
+                              source="sweeps/theorem2.toml")
+        source = "sweeps/theorem2.toml (k_p x R_agg x tau_e, 4 seeds)"
     B = ctx["bootstrap"]
     res = t2.check_table(path, B=B, seed=0)
     fig = t2.plot_check(res, os.path.join(out, "fig", "theorem2.png"),
