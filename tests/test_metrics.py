@@ -7,21 +7,33 @@ from jaxflock import flocks, metrics, FlockParams
 import reference_numpy as ref
 
 
+N_MAX = 44
+centroid = jax.jit(metrics.centroid)
+radius = jax.jit(metrics.radius)
+n_components = jax.jit(metrics.n_components)
+least_pair_distance = jax.jit(metrics.least_pair_distance)
+
+
 def test_centroid_radius_components_match_reference():
     rng = np.random.default_rng(5)
+    counts = set()
     for k in range(40):
         n = int(rng.integers(1, 40))
         x = rng.uniform(-30, 30, (n, 3)) * rng.uniform(0.2, 1.0)
-        pad = int(rng.integers(0, 6))
-        xp = np.concatenate([x, rng.normal(0, 50, (pad, 3))])
-        mask = np.arange(n + pad) < n
+        xp = np.concatenate([x, rng.normal(0, 50, (N_MAX - n, 3))])  # junk padding rows
+        perm = rng.permutation(N_MAX)  # padding anywhere on the axis
+        mask = (np.arange(N_MAX) < n)[perm]
+        xp = xp[perm]
         cg, R = ref.centroid_radius(x)
-        np.testing.assert_allclose(metrics.centroid(xp, mask), cg, rtol=1e-12, atol=1e-12)
-        np.testing.assert_allclose(metrics.radius(xp, mask), R, rtol=1e-12, atol=1e-12)
-        assert int(metrics.n_components(xp, 15.0, mask)) == ref.n_components(x, 15.0)
+        np.testing.assert_allclose(centroid(xp, mask), cg, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(radius(xp, mask), R, rtol=1e-12, atol=1e-12)
+        c = ref.n_components(x, 15.0)
+        counts.add(c)
+        assert int(n_components(xp, 15.0, mask)) == c
         if n >= 2:
             d = np.min([np.linalg.norm(x[i] - x[j]) for i in range(n) for j in range(n) if i != j])
-            np.testing.assert_allclose(metrics.least_pair_distance(xp, mask), d, rtol=1e-12)
+            np.testing.assert_allclose(least_pair_distance(xp, mask), d, rtol=1e-12)
+    assert len(counts) >= 3  # the cases cover connected and fragmented flocks
 
 
 def test_components_of_a_chain_and_a_split():
