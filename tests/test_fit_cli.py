@@ -69,6 +69,17 @@ def test_lstsq_json(capsys, files, name):
     assert r["k_p_identifiable"] is True
 
 
+def test_lstsq_with_measured_velocities(capsys, files, tmp_path):
+    f = synthetic.flock_tracks(seed=0, n=6, duration=20.0)
+    birds_to_frame(f.t, f.x, v=f.v).to_csv(tmp_path / "tv.csv", index=False)
+    rc, out, _ = _run(capsys, ["fit", "lstsq", str(tmp_path / "tv.csv"), "--pursuer",
+                               str(files / "pursuer.csv"), "--velocities", "--json"])
+    r = json.loads(out)
+    assert rc == 0 and r["k_p"] == pytest.approx(synthetic.TRUE_PARAMS["k_p"], rel=0.02)
+    rc, out, err = _run(capsys, ["fit", "lstsq", str(files / "tracks.csv"), "--velocities"])
+    assert rc == 2 and "vx, vy, vz" in err
+
+
 def test_lstsq_without_pursuer_reports_k_p_null(capsys, files):
     rc, out, err = _run(capsys, ["fit", "lstsq", str(files / "tracks.csv"), "--json"])
     r = json.loads(out)

@@ -107,6 +107,8 @@ def _track_args(p):
                    help="Savitzky-Golay window (odd, samples) before differencing; default: "
                         "none (5-point central differences)")
     p.add_argument("--order", type=int, default=3, help="Savitzky-Golay order (default 3)")
+    p.add_argument("--velocities", action="store_true",
+                   help="use the file's vx, vy, vz instead of differenced velocities")
 
 
 def _x64():
@@ -142,6 +144,10 @@ def _load(args):
     if args.pursuer:
         x_p = resample_point(load_point(args.pursuer), birds.t, name=args.pursuer)
     sm = Smoothing(window=args.smooth, order=args.order).check(len(birds.t))
+    if args.velocities and birds.v is None:
+        from jaxflock.cli import UsageError
+
+        raise UsageError(f"{args.tracks}: --velocities needs columns vx, vy, vz")
     return birds, dt, x_p, sm
 
 
@@ -183,7 +189,8 @@ def run_lstsq(args):
     birds, dt, x_p, sm = _load(args)
     res = fit_lstsq_arrays(birds.x, dt, x_p=x_p, smoothing=sm, R_safe=r["R_safe"],
                            R_com=r["R_com"], R_fear=r["R_fear"], graph=args.graph,
-                           drop_switches=not args.keep_switches)
+                           drop_switches=not args.keep_switches,
+                           v=birds.v if args.velocities else None)
     for m in res.messages:
         print(f"jaxflock fit lstsq: {m}", file=sys.stderr)
     out = res.as_dict()
@@ -214,7 +221,7 @@ def run_gradient(args):
     birds, dt, x_p, sm = _load(args)
     radii = tuple(r[k] for k in RADII)
     data = G.make_shooting_data(birds.x, dt, x_p=x_p, segment=args.segment, smoothing=sm,
-                                radii=radii)
+                                radii=radii, v=birds.v if args.velocities else None)
     xs, vs, _, _ = derivatives(birds.x, dt, sm)
     n_eng = 0
     if x_p is not None:
