@@ -23,9 +23,9 @@ SCENARIO_DEFAULTS: dict[str, Any] = dict(
 )
 SCENARIO_KEYS = tuple(SCENARIO_DEFAULTS)
 #: HerdConfig keys that a preset or --set may change
-CONFIG_KEYS = ("dt", "m", "n_samples", "block", "stride", "integrator", "graph", "n_max")
+CONFIG_KEYS = ("dt", "m", "n_samples", "n_eval", "block", "stride", "integrator", "graph", "n_max")
 
-_COMMON: dict[str, Any] = dict(dt=0.05, m=5, n_samples=200, block=40, stride=40)
+_COMMON: dict[str, Any] = dict(dt=0.05, m=5, n_samples=200, n_eval=64, block=40, stride=40)
 
 PRESETS: dict[str, dict[str, Any]] = {
     # Fig. 16: 16 birds, conservative approach bound 8 m
@@ -114,7 +114,9 @@ def build(name: str, overrides: dict[str, Any] | None = None, pursuer_on: bool =
     if stride and stride % block:
         stride = block * max(1, round(stride / block))
     cfg = HerdConfig(n_max=int(values.get("n_max", n)), steps=steps, dt=dt, m=_int(values, "m"),
-                     n_samples=_int(values, "n_samples"), block=block, stride=stride or None,
+                     n_samples=_int(values, "n_samples"),
+                     n_eval=_int(values, "n_eval") if values.get("n_eval") else None,
+                     block=block, stride=stride or None,
                      integrator=str(values.get("integrator", "euler")),
                      graph=str(values.get("graph", "undirected")))
     shape = str(sc["shape"])

@@ -230,7 +230,7 @@ def herd(key, scenario: Scenario, cfg: HerdConfig):
         shift = jax.random.uniform(jax.random.fold_in(key, b), (dims,), dtype=dt_)
         u = jnp.mod(U0 + shift[None, :], 1.0)
         W_new, Wv_new, _ = select_waypoints(None, x, mask, x_cg, side, sigma, p, hp, m,
-                                            cfg.n_samples, cfg.sample_3d, u=u)
+                                            cfg.n_samples, cfg.sample_3d, u=u, n_eval=cfg.n_eval)
         c, _ = jax.lax.scan(lambda cc, j: step(cc, W_new, Wv_new, j), c,
                             jnp.arange(cfg.block // ce))
         frag = jax.lax.cond(

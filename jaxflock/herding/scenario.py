@@ -117,6 +117,8 @@ class HerdConfig:
       dt: time step, s.
       m: number of waypoints (Alg. 2).
       n_samples: MaxSampleNumber of Alg. 2.
+      n_eval: rho is evaluated at the first ``n_eval`` samples that fall in X_p (a uniform
+        subset of them; None or >= n_samples: all). rho is Alg. 2's expensive part.
       block: planning-block length in steps: Alg. 2 runs once per block (its result is used at
         the steps of the block where Alg. 1 requests a refresh).
       stride: record the trajectory every ``stride`` steps (a multiple of ``block``);
@@ -139,6 +141,7 @@ class HerdConfig:
     dt: float = 0.05
     m: int = 5
     n_samples: int = 200
+    n_eval: int | None = 64
     block: int = 40
     stride: int | None = 40
     integrator: str = "euler"

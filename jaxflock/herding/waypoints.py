@@ -78,7 +78,7 @@ def sample_X_p(key, x, mask, R_min, R_fear, n_samples: int, z_half=0.0, sample_3
 
 
 def select_waypoints(key, x, mask, x_cg, side, sigma, p, hp, m: int, n_samples: int,
-                     sample_3d: bool = False, u=None):
+                     sample_3d: bool = False, u=None, n_eval: int | None = None):
     """Algorithm 2 (see module docstring).
 
     Args:
@@ -87,11 +87,19 @@ def select_waypoints(key, x, mask, x_cg, side, sigma, p, hp, m: int, n_samples: 
       p: FlockParams; hp: HerdParams (R_min, R_PZ, s, delta_w, z_half).
       m, n_samples, sample_3d: static.
       u: optional uniforms replacing the draw from ``key`` (see ``sample_X_p``).
+      n_eval: static; evaluate rho only at the first ``n_eval`` samples that lie in X_p
+        (None: at all of them).
     Returns:
       (W_rel (m, 3) waypoints minus x_cg, valid (m,) bool, rho (m,) signed rho in m^2/s^2).
     """
     s, ok, d2 = sample_X_p(key, x, mask, hp.R_min, p.R_fear, n_samples, hp.z_half, sample_3d, u)
     R_div = hp.R_PZ + hp.s
+    if n_eval is not None and n_eval < n_samples:
+        # keep the first n_eval samples that lie in X_p (a uniform subset of the accepted
+        # ones): rho, the expensive part, is then evaluated n_eval times instead of n_samples
+        idx = jnp.arange(n_samples)
+        _, keep = jax.lax.top_k(jnp.where(ok, n_samples - idx, -idx), n_eval)
+        s, ok, d2 = s[keep], ok[keep], d2[keep]
     # eq. (14) at every sample, as if the pursuer arrives closing on the flock
     on = d2 < p.R_fear * p.R_fear
     inv = jax.lax.rsqrt(jnp.maximum(d2, 1e-6))
@@ -108,13 +116,16 @@ def select_waypoints(key, x, mask, x_cg, side, sigma, p, hp, m: int, n_samples: 
     dw2 = hp.delta_w * hp.delta_w
 
     def pick(score, _):
-        j = jnp.argmax(score)
-        good = score[j] > -jnp.inf
-        w = s[j]
+        # the best remaining candidate, selected by a one-hot mask (vectorises under vmap,
+        # where an indexed gather would not)
+        best = jnp.max(score)
+        good = best > -jnp.inf
+        hot = (score == best) & (jnp.cumsum(score == best) == 1)
+        w = jnp.sum(jnp.where(hot[:, None], s, 0.0), axis=0)
         dd = s - w[None, :]
         near = jnp.sum(dd * dd, axis=-1) <= dw2
         score = jnp.where(near | ~good, -jnp.inf, score)
-        return score, (w, good, jnp.where(good, r[j], 0.0))
+        return score, (w, good, jnp.where(good, best, 0.0))
 
     _, (W, valid, rv) = jax.lax.scan(pick, score, None, length=m)
     W_rel = jnp.where(valid[:, None], W - x_cg[None, :], 0.0)
