@@ -65,7 +65,8 @@ def _load(name):
 
 common = _load("common")
 
-__all__ = ["remark1", "remark1_table", "range_stats", "plot_remark1", "PAPER_SPLIT", "main"]
+__all__ = ["remark1", "remark1_table", "range_stats", "mechanism", "plot_remark1", "PAPER_SPLIT",
+           "main"]
 
 #: the paper's threshold: 150 m = 17 n at n = 150 / 17
 PAPER_SPLIT = 150.0 / 17.0
@@ -241,9 +242,79 @@ def _findings(out) -> list[str]:
     return lines
 
 
+def mechanism(df, split: float, B: int = 2000, seed: int = 0,
+              level: float = 0.95) -> dict[str, Any] | None:
+    """Remark 1's mechanism, measured: how the push and the flock scale with n.
+
+    Below eq. (19), tan(theta) = ||F_p|| / (k_g ||v_d||), so the measured mean heading during
+    ENGAGE (``theta_rad``) gives ||F_p|| up to a constant, and n tan(theta) ~ sum over engaged
+    birds of |H| (eq. 14: F_p = (k_p / n) sum H). Remark 1's large-flock regime is "a fixed number
+    of boundary birds engaged": ||F_p|| ~ 1/n, elasticity of tan(theta) = -1. Also the relaxed
+    flock's radius (``initial_radius_m``) against n: while R_F stays below about R_fear, a
+    pursuer at the approach bound reaches a fixed *fraction* of the flock, not a fixed number.
+
+    Args:
+      df: results with ``n``, ``dpmin_m``, ``theta_rad`` (and ``initial_radius_m``, optional).
+      split: the flock-size split of ``remark1``.
+
+    Returns:
+      dict per range (``small``, ``large``) of ``tan_theta`` and ``radius`` elasticities with
+      intervals and per-size medians, or None without a ``theta_rad`` column.
+    """
+    if "theta_rad" not in df.columns:
+        return None
+    ok = np.ones(len(df), bool)
+    if "dpmin_status" in df.columns:
+        ok &= df["dpmin_status"].astype(str).to_numpy() == "ok"
+    n = df["n"].to_numpy(float)
+    th = df["theta_rad"].to_numpy(float)
+    ok &= np.isfinite(n) & np.isfinite(th) & (th > 0) & (th < np.pi / 2)
+    out: dict[str, Any] = {}
+    for key, sel in (("small", n <= split), ("large", n > split)):
+        m = ok & sel
+        if np.unique(n[m]).size < 2:
+            out[key] = None
+            continue
+        entry = dict(tan_theta=range_stats(n[m], np.tan(th[m]), B, seed, level))
+        if "initial_radius_m" in df.columns:
+            R = df["initial_radius_m"].to_numpy(float)
+            mm = m & np.isfinite(R) & (R > 0)
+            if np.unique(n[mm]).size >= 2:
+                entry["radius"] = range_stats(n[mm], R[mm], B, seed, level)
+        out[key] = entry
+    sizes = np.unique(n[ok])
+    out["per_size"] = [dict(n=float(s), tan_theta=float(np.median(np.tan(th[ok & (n == s)]))),
+                            n_tan_theta=float(s * np.median(np.tan(th[ok & (n == s)]))),
+                            radius_m=(float(np.median(df["initial_radius_m"].to_numpy(float)[ok & (n == s)]))
+                                      if "initial_radius_m" in df.columns else None))
+                       for s in sizes]
+    return out
+
+
+def _mechanism_findings(mech) -> list[str]:
+    lines = []
+    f = common.fmt_ci
+    for key in ("small", "large"):
+        e = mech.get(key) if mech else None
+        if not e:
+            continue
+        t = e["tan_theta"]
+        line = (f"{key} flocks: tan(theta) ~ ||F_p|| has elasticity "
+                f"{f(t['elasticity'], t['elasticity_ci'])} in n (Remark 1's fixed number of engaged "
+                f"birds: -1)")
+        if "radius" in e:
+            r = e["radius"]
+            line += (f"; the relaxed flock radius has elasticity "
+                     f"{f(r['elasticity'], r['elasticity_ci'])} ({r['median_m'][0]:.1f} m at "
+                     f"n = {r['sizes'][0]:g}, {r['median_m'][-1]:.1f} m at n = {r['sizes'][-1]:g})")
+        lines.append(line + ".")
+    return lines
+
+
 def remark1_table(path: str, split: Any = "auto", B: int = 2000, seed: int = 0,
                   drop_nan: bool = False) -> dict[str, Any]:
-    """Load a dpmin sweep's results with ``dpmin_law.load_rows`` and test Remark 1."""
+    """Load a dpmin sweep's results with ``dpmin_law.load_rows`` and test Remark 1 (and its
+    mechanism, ``mechanism``, when the results have ``theta_rad``)."""
     law = _load("dpmin_law")
     try:
         n, d, notes = law.load_rows(path, drop_nan=drop_nan)
@@ -253,6 +324,8 @@ def remark1_table(path: str, split: Any = "auto", B: int = 2000, seed: int = 0,
     out["results"] = path
     out["notes"] = notes
     out["data"] = dict(n=n.tolist(), d=d.tolist())
+    out["mechanism"] = mechanism(common.read_table(path), out["split"], B, seed)
+    out["findings"] += _mechanism_findings(out["mechanism"])
     return out
 
 

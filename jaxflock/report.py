@@ -131,6 +131,16 @@ def _write_table(out: str, name: str, header: list[str], rows: list[list[Any]]) 
     return [csv, md]
 
 
+def _shown(path: str, out: str) -> str:
+    """A results path as the page shows it: relative to DIR when inside it."""
+    a, o = os.path.abspath(path), os.path.abspath(out)
+    return os.path.relpath(a, o) if a.startswith(o + os.sep) else path
+
+
+def _then(cmd: str, more: str) -> str:
+    return f"{cmd}; {more}" if cmd else more
+
+
 def _fmt(v, digits=1):
     if v is None:
         return "n/a"
@@ -367,7 +377,7 @@ def _dpmin_results(ctx) -> tuple[str, str]:
         path = ctx["dpmin_results"]
         if not os.path.isfile(path):
             raise FileNotFoundError(2, "no such file", path)
-        val = (os.path.abspath(path), f"(existing results: {path})")
+        val = (os.path.abspath(path), "")
     elif ctx["quick"]:
         val = _run_spec(quick_dpmin_spec(), ctx["out"], "report_quick_dpmin", ctx["progress"])
     else:
@@ -389,11 +399,11 @@ def section_dpmin(ctx) -> Section:
     n, d, notes = law.load_rows(path)
     fig = law.plot_law(n, d, res["fits"], os.path.join(out, "fig", "dpmin_law.png"),
                        title="D_p,min against flock size: fitted laws and the paper's")
-    rel = os.path.relpath(path, out)
+    rel = _shown(path, out)
     s.figures.append(dict(path=fig, caption="D_p,min(n): per-seed searches, medians, the fitted "
                                             "hinge and max(c0, k n) laws, the paper's max(150 m, 17 n)",
-                          command=f"{cmd}; python analysis/dpmin_law.py {rel} --model both "
-                                  f"--bootstrap {B} --plot fig/dpmin_law.png"))
+                          command=_then(cmd, f"python analysis/dpmin_law.py {rel} --model both "
+                                             f"--bootstrap {B} --plot fig/dpmin_law.png")))
     rows = []
     for name, f in res["fits"].items():
         ci = f.get("ci") or {}
@@ -417,8 +427,7 @@ def section_dpmin(ctx) -> Section:
     for note in notes + res.get("notes", []):
         s.body.append(f"Note: {note}.")
     # Remark 1
-    rem = r1.remark1(n, d, "auto", B=B, seed=0)
-    rem["data"] = dict(n=n.tolist(), d=d.tolist())
+    rem = r1.remark1_table(path, "auto", B=B, seed=0)
     rfig = r1.plot_remark1(rem, os.path.join(out, "fig", "remark1.png"),
                            title="Remark 1: independent of n (small), proportional to n (large)")
     s.figures.append(dict(path=rfig, caption="Remark 1 on log-log axes and D_p,min / n",
@@ -439,6 +448,15 @@ def section_dpmin(ctx) -> Section:
           "D(n_max) / D(n_min)"]
     s.tables += _write_table(out, "remark1", rh, rrows)
     s.body.append(_md_table(rh, rrows))
+    mech = rem.get("mechanism")
+    if mech and mech.get("per_size"):
+        mh = ["n", "median tan θ (∝ ‖F_p‖)", "n tan θ (∝ engaged Σ|H|)", "relaxed radius R_F (m)"]
+        mrows = [[f"{m['n']:g}", f"{m['tan_theta']:.3f}", f"{m['n_tan_theta']:.2f}",
+                  _fmt(m["radius_m"], 2)] for m in mech["per_size"]]
+        s.tables += _write_table(out, "remark1_mechanism", mh, mrows)
+        s.body.append("Remark 1's mechanism, measured (θ: mean heading during ENGAGE in the run "
+                      "at D_p,min; tan θ = ‖F_p‖ / (k_g ‖v_d‖) below eq. 19):\n\n"
+                      + _md_table(mh, mrows))
     s.body.append(
         "Remark 1 predicts elasticity 0 below the threshold and 1 above it; the paper reads "
         "max(150 m, 17 n) with n* near 9 off its simulations. Our herder is calibrated on "
@@ -460,7 +478,7 @@ def section_theorem2(ctx) -> Section:
         path = ctx["theorem2_results"]
         if not os.path.isfile(path):
             raise FileNotFoundError(2, "no such file", path)
-        cmd = f"(existing results: {path})"
+        cmd = ""
         source = "the given Theorem 2 sweep"
     elif ctx["quick"]:
         path, cmd = _dpmin_results(ctx)
@@ -476,12 +494,12 @@ def section_theorem2(ctx) -> Section:
                         title="Theorem 2 (eq. 20) against the simulated D_p,min")
     files = t2.write_outputs(res, os.path.join(out, "tables", "theorem2"), figure=False)
     s.tables += [files["json"], files["groups_csv"], files["groups_md"], files["rows_csv"]]
-    rel = os.path.relpath(path, out)
+    rel = _shown(path, out)
     s.figures.append(dict(path=fig, caption="(a) eq. (20) vs simulated D_p,min, with the "
                                             "lag-corrected prediction; (b) the ratio against "
                                             "the first-order CG-lag factor L",
-                          command=f"{cmd}; python analysis/theorem2_check.py {rel} --bootstrap "
-                                  f"{B} --out tables/theorem2"))
+                          command=_then(cmd, f"python analysis/theorem2_check.py {rel} "
+                                             f"--bootstrap {B} --out tables/theorem2")))
     s.body.append(f"Data: {source}; {res['rows']} of {res['rows_total']} rows usable.")
     s.body.append("\n".join(f"- {line}" for line in res["findings"]))
     o, c, L = res["overall"], res["lag_corrected"], res["lag"]
