@@ -85,3 +85,19 @@ def test_cli_reads_a_results_table_and_exits_2_on_bad_input(tmp_path):
     r = subprocess.run([sys.executable, _PATH, str(tmp_path / "few.parquet")],
                        capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and "distinct" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_mechanism_recovers_the_scaling_of_the_push_and_the_radius():
+    # Remark 1's large-flock regime: a fixed number of engaged birds, ||F_p|| ~ tan(theta) ~ 1/n;
+    # small flocks: every bird engaged, tan(theta) independent of n; radius ~ sqrt(n)
+    n, d = _data(lambda n: np.maximum(150.0, 17.0 * n), seeds=4, noise=0.01)
+    rng = np.random.default_rng(3)
+    tan = np.where(n <= 150 / 17, 0.3, 0.3 * (150 / 17) / n) * np.exp(0.01 * rng.standard_normal(n.size))
+    df = pd.DataFrame(dict(n=n, dpmin_m=d, theta_rad=np.arctan(tan),
+                           initial_radius_m=2.0 * np.sqrt(n), dpmin_status="ok"))
+    mech = r1.mechanism(df, 150 / 17, B=200)
+    assert mech["large"]["tan_theta"]["elasticity"] == pytest.approx(-1.0, abs=0.02)
+    assert abs(mech["small"]["tan_theta"]["elasticity"]) < 0.02
+    assert mech["large"]["radius"]["elasticity"] == pytest.approx(0.5, abs=1e-9)
+    assert mech["per_size"][-1]["n_tan_theta"] == pytest.approx(0.3 * 150 / 17, rel=0.02)
+    assert r1.mechanism(df.drop(columns=["theta_rad"]), 9.0) is None
