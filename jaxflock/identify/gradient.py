@@ -1,24 +1,31 @@
 """Gradient-based fitting of eq. (4)'s gains through the differentiable simulator (optax).
 
 Multiple shooting. The track is cut into S segments of K samples. Each segment starts from the
-observed state (positions, and velocities estimated by differencing or Savitzky-Golay) and is
-rolled out with the model -- ``jaxflock.dynamics.acceleration_T`` inside a semi-implicit Euler
-or RK4 step, ``substeps`` steps per sample, the pursuer moving linearly between its observed
-samples -- and the loss is the mean squared position error over the segments (m^2):
+observed state (positions, and velocities estimated by differencing or Savitzky-Golay) plus a
+fitted correction z (``free_initial``), and is rolled out with the model --
+``jaxflock.integrate.step_T`` (semi-implicit Euler or RK4, ``substeps`` steps per sample; the
+pursuer moving linearly between its observed samples) -- and the loss is the mean squared
+position error over the segments (m^2):
 
-    L(phi) = mean_{s, k, i, c} (x_model[s, k, i, c] - x_obs[s, k, i, c])^2.
+    L(phi, z) = mean_{s, k, i, c} (x_model[s, k, i, c] - x_obs[s, k, i, c])^2.
 
 Short segments keep the loss landscape close to quadratic and the gradients well conditioned
 (one long rollout of a flock is chaotic at the scale of minutes); the switching of eq. (5) only
 moves a few samples of a few segments.
 
 Parameters phi = (log k_s, log k_a, log k_g, log k_p, v_d): positivity through log-parameters;
-the radii R_safe, R_com, R_fear are known (as in ``lstsq``). Optimiser: optax Adam with a cosine
-learning-rate decay and global-norm gradient clipping, then (``polish`` > 0) a few
-Levenberg-Marquardt steps on the same residuals, which also give the Gauss-Newton covariance
-cov(phi) = s^2 (J^T J)^-1, s^2 = RSS / (N - 7), reported as standard errors on the natural scale
+the radii R_safe, R_com, R_fear are known (as in ``lstsq``). Optimiser: optax Adam (cosine
+learning-rate decay, global-norm gradient clipping) on phi with z = 0, then (``polish`` > 0)
+Levenberg-Marquardt iterations jointly over phi and z (a bundle adjustment: the per-segment
+blocks of z are eliminated by the Schur complement, so the cost is S small solves and one 7 x 7
+one). The Gauss-Newton covariance at the optimum, cov(phi) = s^2 (J^T J)^-1 with z
+marginalised, s^2 = RSS / (N - #free), is reported as standard errors on the natural scale
 (k se(log k)). Residuals of neighbouring samples are correlated, so these errors are a lower
 bound; ``bootstrap_segments`` gives a resampling alternative.
+
+Why z: with noisy tracks the observed segment-start velocities are wrong, and larger k_a and k_g
+"repair" wrong initial velocities faster, so fixed starts bias the gains upwards (errors in
+variables; measured in docs/identification.md).
 
 Smooth relaxation (``relax_width`` > 0, a named option, off by default): the neighbourhood
 cut-off ||r_ij|| <= R_com, the fear radius ||r_pi|| < R_fear and the approach condition
@@ -251,7 +258,7 @@ def _segment_jacobians(phi, z, data: ShootingData, cfg: GradientConfig):
         p = to_params(ph, data.radii)
         pred = _segment(x0 + Z_SCALE[0] * zs[0], v0 + Z_SCALE[1] * zs[1], xp, p, data.mask,
                         data.has_pursuer, cfg)
-        return ((pred - xo) * jnp.sqrt(w * w_bird)[None]).reshape(-1)
+        return ((pred - xo) * jnp.sqrt(w * w_bird)).reshape(-1)
 
     args = (data.x0, data.v0, data.x_p, data.x_obs, data.seg_w)
     r = jax.vmap(seg_res, in_axes=(None, 0, 0, 0, 0, 0, 0))(phi, z, *args)
