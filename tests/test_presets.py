@@ -3,7 +3,7 @@ without the pursuer every one of them flies into the PZ (so the presets prove so
 
 One batched run of the six scenarios (padded to 16 birds), float64, seed 0. The bands are
 regression bands around the calibrated values of docs/parameters.md (seed 0, float64:
-about 914 m, 190 m and 101 m); the paper's 700, 270 and 150 m are quoted there with the reasons
+about 808 m, 186 m and 106 m); the paper's 700, 270 and 150 m are quoted there with the reasons
 for the differences.
 """
 import jax
@@ -76,3 +76,25 @@ def test_preset_errors():
         presets.build("paper-fig17", {"start_distance": 0})
     with pytest.raises(ParameterError, match="n="):
         presets.build("paper-fig17", {"n": 20, "n_max": 16})
+
+
+@pytest.mark.slow
+def test_presets_over_seeds():
+    """Seeds 1-3: every preset still succeeds, keeps the approach bound and the ordering."""
+    scs, lab, cfg = [], [], None
+    for seed in (1, 2, 3):
+        for name in NAMES:
+            sc, cfg, _ = presets.build(name, dict(n_max=16, steps=24000, stride=0, seed=seed))
+            scs.append(sc)
+            lab.append((name, seed))
+    keys = jax.numpy.stack([jax.random.PRNGKey(seed) for _, seed in lab])
+    s, _ = herd_batch(keys, stack_scenarios(scs), cfg)
+    s = jax.tree_util.tree_map(np.asarray, s)
+    d = {}
+    for i, (name, seed) in enumerate(lab):
+        assert s["success"][i] and not s["entered_pz"][i], (name, seed)
+        R_min = 8.0 if name == "paper-fig16" else 5.0
+        assert s["min_pursuer_distance_m"][i] >= R_min - 0.5, (name, seed)
+        d[(name, seed)] = float(s["herding_distance_m"][i])
+    for seed in (1, 2, 3):
+        assert d[("paper-fig16", seed)] > d[("paper-fig17", seed)] > d[("paper-fig18", seed)]

@@ -35,7 +35,10 @@ def register(sub, parents):
 
 
 def _load_config(path):
-    import tomllib
+    try:
+        import tomllib
+    except ImportError:  # Python 3.10
+        import tomli as tomllib
 
     from jaxflock.cli import UsageError
 
