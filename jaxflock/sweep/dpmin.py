@@ -68,7 +68,7 @@ def _update(cands: np.ndarray, succ: np.ndarray, f: float, s: float):
 
 
 def dpmin_search(kind, cfg, rows: Sequence[dict], ids: Sequence[int], root_seed: int, settings,
-                 chunk_size: int, mesh=None, lanes: int = 8) -> dict[str, np.ndarray]:
+                 chunk_size: int, mesh=None, lanes: int = 4) -> dict[str, np.ndarray]:
     """D_p,min for each row (see the module docstring). Returns {column: (len(rows),)}.
 
     Args:

@@ -92,7 +92,7 @@ def round_chunk(chunk_size: int, lanes: int, devices: int) -> int:
 
 
 def evaluate(kind, cfg, inputs: Sequence[Any], ids: Sequence[int], root_seed: int,
-             chunk_size: int, mesh=None, lanes: int = 8) -> dict[str, np.ndarray]:
+             chunk_size: int, mesh=None, lanes: int = 4) -> dict[str, np.ndarray]:
     """Run ``kind.run`` for each (input, id) in fixed-size chunks; returns {metric: (len,)}.
 
     Args:
@@ -163,7 +163,7 @@ class Task:
     root_seed: int
     chunk_size: int
     devices: int = 1
-    lanes: int = 8
+    lanes: int = 4
     x64: bool | None = None
 
 
@@ -233,8 +233,8 @@ def run_sweep(spec, out: str, chunk_size: int | None = None, devices: int = 1,
     Args:
       spec: a validated SweepSpec.
       out: output folder (manifest.json, parts/, results.parquet).
-      chunk_size: scenarios per compiled call (default: the spec's); rounded up to a multiple
-        of ``devices``.
+      chunk_size: scenarios per task/part (default: the spec's); each compiled call runs a
+        multiple of ``lanes x devices`` rollouts (rounded up).
       devices: local JAX devices to shard each chunk over (a 1-D Mesh).
       scheduler: Dask address (``local:W`` or ``tcp://host:port``); None runs in-process.
       progress: a tqdm bar on stderr (scenarios done, scenarios/s, ETA).

@@ -12,7 +12,7 @@ FlockParams, herder parameters, initial condition: ``n``, ``shape``, ``start_dis
     repeats = 4               # initial-condition seeds 0..3 (or: seeds = [3, 7])
     buckets = [8, 16, 32, 64] # n is padded up to the smallest bucket >= n
     chunk_size = 16           # default scenarios per compiled call (--chunk-size wins)
-    lanes = 8                 # vmap width inside the compiled program (chunk: a multiple)
+    lanes = 4                 # vmap width inside the compiled program (chunk: a multiple)
 
     [base]                    # fixed values
     k_p = 10.0
@@ -211,7 +211,7 @@ def parse_spec(data: Mapping[str, Any], source: str = "<spec>",
         raise _err(src, "[sweep] buckets", f"must be a non-empty list of integers >= 1, "
                    f"got {buckets!r}")
     buckets = tuple(sorted(set(buckets)))
-    lanes = sw.get("lanes", 8)
+    lanes = sw.get("lanes", 4)
     if not (isinstance(lanes, int) and not isinstance(lanes, bool) and 1 <= lanes <= 1024):
         raise _err(src, "[sweep] lanes", f"must be an integer in [1, 1024], got {lanes!r}")
     chunk_size = sw.get("chunk_size", 16)
