@@ -71,3 +71,12 @@ def test_sigkill_mid_run_then_resume_equals_uninterrupted(tmp_path):
     pd.testing.assert_frame_equal(a, b, check_exact=True)
     man = json.load(open(os.path.join(killed, "manifest.json")))
     assert man["runs"][-1]["resumed_with"] == 2 * len(done)  # it resumed, not restarted
+    # --devices 2 in a process that was started with one host device: the command raises the
+    # host device count before JAX starts its backend; the numbers do not change
+    two = str(tmp_path / "two")
+    r3 = subprocess.run(_cmd(str(spec), two) + ["--devices", "2", "--chunk-size", "4"],
+                        capture_output=True, text=True, env=_env(), timeout=300)
+    assert r3.returncode == 0, r3.stderr
+    pd.testing.assert_frame_equal(pd.read_parquet(json.loads(r3.stdout)["results"]), b,
+                                  check_exact=True)
+    assert json.load(open(os.path.join(two, "manifest.json")))["runs"][-1]["device"].endswith("x2")
