@@ -25,3 +25,19 @@ def test_local_cluster_of_two_processes_equals_in_process(tmp_path):
     assert db["scenario_id"].tolist() == list(range(8))
     pd.testing.assert_frame_equal(da, db, check_exact=True)
     assert da["final_radius_m"].nunique() == 8  # distinct scenarios, distinct numbers
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(300)
+def test_joining_a_running_scheduler_by_tcp_address(tmp_path):
+    from dask.distributed import LocalCluster
+
+    spec = parse_spec(SPEC)
+    a = run_sweep(spec, str(tmp_path / "local"), progress=False)
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                      dashboard_address=None) as cluster:
+        assert cluster.scheduler_address.startswith("tcp://")
+        b = run_sweep(spec, str(tmp_path / "tcp"), scheduler=cluster.scheduler_address,
+                      progress=False)
+    pd.testing.assert_frame_equal(pd.read_parquet(a["results"]), pd.read_parquet(b["results"]),
+                                  check_exact=True)
