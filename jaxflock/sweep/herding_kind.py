@@ -212,7 +212,9 @@ class HerdingKind:
     def check_row(self, row: dict):
         h = _herd()
         r = resolve(row)
-        flock_params_from_row(r)
+        p = flock_params_from_row(r)
+        if math.hypot(float(p.v_d[0]), float(p.v_d[1])) <= 0:
+            raise ParameterError("v_d must have a horizontal component (the flock's heading)")
         h.HerdParams.calibrated(**{k: float(r[k]) for k in h.HerdParams.field_names() if k in r})
 
     def make_config(self, config: dict, n_max: int):
