@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 OUT ?= out
 
-.PHONY: install run test test-slow bench clean
+.PHONY: install run report test test-slow bench clean
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -15,9 +15,17 @@ $(STAMP): pyproject.toml
 
 install: $(STAMP)
 
-# The flagship demo: writes its figures and summaries under $(OUT)/.
+# The flagship demo: the Fig. 17 herding run, then a quick D_p,min(n) study (a few minutes on
+# 2 cores; rerunning resumes it) with its plot and table. Everything lands under $(OUT)/.
 run: $(STAMP)
-	$(VENV)/bin/jaxflock flock --preset dense16 --t 120 --out $(OUT)/flock
+	$(VENV)/bin/jaxflock simulate --preset paper-fig17 --out $(OUT)/fig17
+	$(VENV)/bin/jaxflock sweep sweeps/dpmin_quick.toml --out $(OUT)/dpmin_quick
+	$(PY) -m jaxflock.sweep.plots $(OUT)/dpmin_quick
+	@echo "figures: $(OUT)/fig17/ and $(OUT)/dpmin_quick/"
+
+# A full paper-reproduction page (<= 15 min on 2 cores): $(OUT)/report/index.*
+report: $(STAMP)
+	$(VENV)/bin/jaxflock report --out $(OUT)/report
 
 # Default suite (slow studies excluded). pytest's exit code 5 (no tests ran) is a failure.
 test: $(STAMP)
@@ -27,7 +35,9 @@ test-slow: $(STAMP)
 	$(PY) -m pytest -q -m slow
 
 bench: $(STAMP)
-	$(PY) benchmarks/bench_dynamics.py
+	$(PY) benchmarks/bench_dynamics.py --md benchmarks/out-dynamics.md
+	$(PY) benchmarks/bench_herding.py
+	$(PY) benchmarks/bench_sweep.py
 
 clean:
 	rm -rf $(OUT) .pytest_cache
