@@ -35,7 +35,7 @@ test-slow: $(STAMP)
 	$(PY) -m pytest -q -m slow
 
 bench: $(STAMP)
-	$(PY) benchmarks/bench_dynamics.py --md benchmarks/out-dynamics.md
+	$(PY) benchmarks/bench_dynamics.py --md benchmarks/out/dynamics.md
 	$(PY) benchmarks/bench_herding.py
 	$(PY) benchmarks/bench_sweep.py
 

@@ -190,6 +190,7 @@ def main(argv=None):
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"\npeak RSS {rss:.0f} MiB", flush=True)
     if args.md:
+        os.makedirs(os.path.dirname(os.path.abspath(args.md)), exist_ok=True)
         with open(args.md, "w") as fh:
             fh.write(f"device: {dev.device_kind} ({dev.platform}), {os.cpu_count()} CPUs, "
                      f"jax {jax.__version__}, numpy {np.__version__}; peak RSS {rss:.0f} MiB\n\n")
