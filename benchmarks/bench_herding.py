@@ -41,7 +41,10 @@ def main():
     fp = FlockParams.paper()
     hp = HerdParams.calibrated(R_min=5.0)
     sc = make_scenario(fp, hp, n=n, shape="dense", start_distance=500.0, seed=0, cfg=cfg)
-    f32 = lambda a: jnp.asarray(a, jnp.float32) if jnp.issubdtype(jnp.asarray(a).dtype, jnp.floating) else jnp.asarray(a)
+    def f32(a):
+        a = jnp.asarray(a)
+        return a.astype(jnp.float32) if jnp.issubdtype(a.dtype, jnp.floating) else a
+
     sc = jax.tree_util.tree_map(f32, sc)
     rng = np.random.default_rng(0)
     # B different scenarios: lateral offsets and start distances vary

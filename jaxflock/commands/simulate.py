@@ -66,7 +66,8 @@ def run(args):
     from jaxflock.params import ParameterError
 
     if args.preset not in presets.names():
-        raise UsageError(f"unknown preset {args.preset!r}; choose from {', '.join(presets.names())}")
+        raise UsageError(
+            f"unknown preset {args.preset!r}; choose from {', '.join(presets.names())}")
     if args.animate and not args.out:
         raise UsageError("--animate needs --out DIR")
     overrides = {}

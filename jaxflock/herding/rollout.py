@@ -6,12 +6,12 @@ Loop structure (performance; STYLE.md 5): an outer loop over planning blocks of 
 steps; inside a block a scan over control periods of ``cfg.control_every`` steps (Alg. 1's state
 machine and the FLY/ENGAGE command run once per period, u_p is held over it: a 5 Hz guidance loop
 by default), and inside a period a scan of dynamics steps that also tracks the least PZ
-clearance and the least pursuer distance at every step. Alg. 2 runs once per block, at its start, on the
-block's initial flock (waypoints stored relative to x_cg); the per-step state machine of Alg. 1
+clearance and the least pursuer distance at every step. Alg. 2 runs once per block, at its start,
+on the block's initial flock (waypoints stored relative to x_cg); the state machine of Alg. 1
 takes that fresh set only at the steps where it requests a refresh (after the last node, after
 t_samp_max, or when the current set is empty). So under vmap, where both branches of a cond run,
-resampling costs one Alg. 2 per block instead of one per step; the set it delivers is at most one
-block old. The outer loop is a ``lax.while_loop`` that stops once every scenario is done
+resampling costs one Alg. 2 per block instead of one per step; the set it delivers is at most
+one block old. The outer loop is a ``lax.while_loop`` that stops once every scenario is done
 (``cfg.early_exit``) or a fixed-length ``lax.scan``; a ``done`` flag freezes finished scenarios
 either way, so results do not depend on the batch a scenario runs in.
 
@@ -312,7 +312,8 @@ def herd(key, scenario: Scenario, cfg: HerdConfig):
         sim_time_s=c.t,
         reached_line=c.crossed,
         side=side,
-        theta_rad=jnp.where((c.eng_steps > 0) & (on > 0), c.theta_sum / jnp.maximum(c.eng_steps, 1), nan),
+        theta_rad=jnp.where((c.eng_steps > 0) & (on > 0),
+                            c.theta_sum / jnp.maximum(c.eng_steps, 1), nan),
         tau_e_s=jnp.where((c.n_eng > 0) & (on > 0), c.eng_steps * dt / n_e, nan),
         tau_f_s=jnp.where((c.n_eng > 0) & (on > 0), c.fly_steps * dt / n_e, nan),
         n_engagements=jnp.where(on > 0, c.n_eng, 0),
