@@ -11,8 +11,9 @@ Search (for many scenarios at once; each scenario's result depends only on its o
    ``(f, s]`` -- "herding beyond this distance succeeds" (the paper's meaning), so a success
    below a failure does not count.
 3. Refine: ``candidates`` points evenly inside ``(f, s)``, again one batch, new ``(f, s)`` as in 2;
-   repeat while ``s - f > tol``. Each round divides the bracket by ``candidates + 1`` (bisection is
-   ``candidates = 1``).
+   repeat while ``s - f > tol``. Each round divides the bracket by ``candidates + 1``: a
+   (candidates+1)-section search, bisection generalised to a vmapped batch of points per round
+   (the initial bracket needs ``candidates >= 2``).
 
 Reported: ``dpmin_m = s`` (the least start distance verified to succeed), ``dpmin_lo_m = f``,
 ``dpmin_status`` (``ok``; ``below_lo``: every candidate succeeded, D_p,min <= lo, reported as lo;
