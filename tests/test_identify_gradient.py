@@ -93,7 +93,16 @@ def test_soft_relaxation_tends_to_the_exact_model():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("integrator, substeps", [("euler", 4), ("rk4", 1)])
+def test_rk4_model_noise_free_recovery(flock):
+    """The RK4 path of the fit (about 8x slower than Euler x4 on CPU; same accuracy here)."""
+    data = G.make_shooting_data(flock.x, 0.1, x_p=flock.x_p, segment=20)
+    cfg = G.GradientConfig(dt=0.1, steps=60, substeps=1, integrator="rk4", polish=4)
+    res = G.fit_jit(_phi_paper(flock.x, 0.1), data, cfg)
+    assert _rel(res.phi).max() < 0.05
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("integrator, substeps", [("euler", 4)])
 def test_noisy_recovery_within_15_percent(integrator, substeps):
     """16 birds, 60 s at 10 Hz, 0.1 m position noise on birds and pursuer: Savitzky-Golay
     (21 samples, order 3) for the segment-start estimates, free segment-start states."""
