@@ -132,3 +132,19 @@ def test_fixed_initial_states_are_biased_under_noise():
                            free_initial=False)
     res = G.fit_jit(_phi_paper(x, 0.1), data, cfg)
     assert _rel(res.phi).max() > 0.15
+
+
+@pytest.mark.slow
+def test_bootstrap_over_segments_spreads_around_the_fit():
+    f = synthetic.flock_tracks(seed=5, n=4, duration=20.0)
+    x = synthetic.add_noise(f.x, 0.05, seed=6)
+    data = G.make_shooting_data(x, 0.1, x_p=f.x_p, segment=10)
+    cfg = G.GradientConfig(dt=0.1, steps=40, substeps=2, integrator="euler", polish=3)
+    phi0 = _phi_paper(x, 0.1)
+    best = G.fit_jit(phi0, data, cfg)
+    boots = np.asarray(G.bootstrap_segments(jax.random.PRNGKey(0), phi0, data, cfg, n_boot=6))
+    assert boots.shape == (6, 7) and np.all(np.isfinite(boots))
+    spread = boots.std(0)
+    assert np.all(spread[:4] > 0)  # resampling segments changes the estimates
+    # the bootstrap centre is near the full-data fit (within 4 bootstrap spreads)
+    assert np.all(np.abs(boots.mean(0) - np.asarray(best.phi)) < 4 * spread + 1e-6)
