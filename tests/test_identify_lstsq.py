@@ -74,3 +74,4 @@ def test_noisy_tracks_defeat_equation_error_least_squares():
         res = fit_lstsq_arrays(x, 0.1, x_p=xp, smoothing=Smoothing(w, 3) if w else None)
         assert max(_rel(res).values()) > 0.5
         assert res.r_squared < 0.1  # the acceleration noise swamps the model
+    assert any("not a valid gain" in m for m in res.messages)  # SG 21 gives k_s, k_a < 0

@@ -242,6 +242,11 @@ def fit_lstsq_arrays(x, dt, x_p=None, smoothing: Smoothing | None = None,
                             f"0: v_d = b / k_g is not identifiable (cf. the loons, Sec. VII-B)")
             v_d = None
             stderr["v_d"] = None
+    for j in (0, 1, 2, 6):
+        if active[j] and theta[j] < 0:
+            messages.append(f"{names[j]} = {theta[j]:.3g} < 0 is not a valid gain of eq. (4): "
+                            "the differenced accelerations are probably dominated by noise "
+                            "(see docs/identification.md; try jaxflock fit gradient)")
     ss_tot = float(np.sum((y - y.mean()) ** 2))
     r2 = 1.0 - float(resid @ resid) / ss_tot if ss_tot > 0 else float("nan")
     return LstsqResult(k_s=val(0), k_a=val(1), k_g=k_g, k_p=val(6), v_d=v_d, stderr=stderr,
