@@ -38,6 +38,7 @@ bench: $(STAMP)
 	$(PY) benchmarks/bench_dynamics.py --md benchmarks/out/dynamics.md
 	$(PY) benchmarks/bench_herding.py
 	$(PY) benchmarks/bench_sweep.py
+	$(PY) benchmarks/bench_identify.py
 
 clean:
 	rm -rf $(OUT) .pytest_cache

@@ -10,13 +10,13 @@ from jaxflock.params import FlockParams, SimConfig, ParameterError  # noqa: E402
 from jaxflock import dynamics, integrate, metrics, flocks, theory, stability  # noqa: E402
 from jaxflock.dynamics import acceleration  # noqa: E402
 from jaxflock.integrate import flock_rollout, rollout, Trajectory  # noqa: E402
-from jaxflock import herding, presets  # noqa: E402
+from jaxflock import herding, presets, identify  # noqa: E402
 from jaxflock.herding import (  # noqa: E402
     HerdParams, HerdConfig, Scenario, make_scenario, herd, herd_batch,
 )
 
 __all__ = [
     "FlockParams", "SimConfig", "ParameterError", "acceleration", "flock_rollout", "rollout",
-    "Trajectory", "herding", "presets", "HerdParams", "HerdConfig", "Scenario", "make_scenario",
+    "Trajectory", "herding", "presets", "identify", "HerdParams", "HerdConfig", "Scenario", "make_scenario",
     "herd", "herd_batch", "dynamics", "integrate", "metrics", "flocks", "theory", "stability", "__version__",
 ]
