@@ -374,6 +374,20 @@ def plot_remark1(out: dict[str, Any], path: str, title: str | None = None) -> st
     ax2.set_title("(b) D_p,min / n: flat where D is proportional to n", fontsize=9)
     ax2.legend(fontsize=7)
     ax2.grid(alpha=0.3, which="both")
+    from matplotlib.ticker import FixedLocator, NullFormatter, ScalarFormatter
+
+    ticks = [t for t in (1, 2, 3, 5, 8, 10, 16, 24, 32, 48, 64, 100, 128, 256)
+             if sizes.min() <= t <= sizes.max()]
+    for a in (ax, ax2):
+        a.xaxis.set_major_locator(FixedLocator(ticks))
+        a.xaxis.set_major_formatter(ScalarFormatter())
+        a.xaxis.set_minor_formatter(NullFormatter())
+        a.yaxis.set_minor_formatter(NullFormatter())
+        a.yaxis.set_major_formatter(ScalarFormatter())
+    dn = d / n
+    ax2.yaxis.set_major_locator(FixedLocator(
+        [t for t in (1, 2, 3, 5, 10, 17, 20, 30, 50, 100, 200)
+         if dn.min() / 1.2 <= t <= dn.max() * 1.2]))
     if title:
         fig.suptitle(title, fontsize=10)
     fig.tight_layout()

@@ -356,10 +356,15 @@ def section_herding(ctx) -> Section:
         "Float32, seed 0, the calibrated herder of docs/parameters.md. The three presets run "
         f"with `n_max = {HERDING_N_MAX}` and `t_max = {HERDING_T_MAX:g} s` so that one compiled "
         "program serves all of them (padding and a longer limit do not change a run: it ends "
-        "when the flock reaches the line). The Fig. 17 : Fig. 18 ratio is the paper's; "
-        "Fig. 16 : Fig. 17 is not: at an 8 m bound the pursuer reaches only two or three birds "
-        "of the relaxed flock inside R_fear, at 5 m most of its front half, so F_p differs by "
-        "about 1.8 x (8/5)^2 (docs/parameters.md).")
+        "when the flock reaches the line). " + " ".join(
+            f"{lab}: {ours:.2f} against the paper's {paper:.2f} "
+            + ("(within 20 %)." if abs(ours / paper - 1) <= 0.2 else
+               f"(off by {100 * (ours / paper - 1):+.0f} %).")
+            for lab, ours, paper in (("Fig. 16 : Fig. 17", r1617, 700 / 270),
+                                     ("Fig. 17 : Fig. 18", r1718, 270 / 150)))
+        + " Why Fig. 16 : Fig. 17 comes out larger than the paper's: at an 8 m bound the "
+        "pursuer reaches only two or three birds of the relaxed flock inside R_fear, at 5 m "
+        "most of its front half, so F_p differs by about 1.8 x (8/5)^2 (docs/parameters.md).")
     s.data = dict(presets=res, ratio_16_17=r1617, ratio_17_18=r1718,
                   paper_ratio_16_17=700 / 270, paper_ratio_17_18=270 / 150)
     if not all(v["success"] for v in res.values()):
