@@ -249,12 +249,11 @@ def render(r) -> str:
         f"| plain jit(vmap(herd)) over each chunk (no lanes) | {o['plain_vmap_s']:.2f} | "
         f"{o['plain_vmap_scenarios_per_s']:.1f} |", "",
         f"**Overhead: {o['overhead_pct']:+.1f} % in wall time** (best runs; target <= 10 %), "
-        f"{o['overhead_median_pct']:+.1f} % between the medians. In CPU time of this process "
-        f"(all threads) the engine used {o['overhead_cpu_pct']:+.1f} % more (bare "
-        f"{o['cpu_bare_s']:.2f} s, engine {o['cpu_engine_s']:.2f} s): it dispatches chunk i+1 "
-        f"before it collects chunk i, so host work (building, stacking, Parquet) overlaps the "
-        f"rollouts instead of adding to the wall time; which part of the extra CPU is that work "
-        f"and which is XLA's thread pool waiting, this benchmark does not separate. "
+        f"{o['overhead_median_pct']:+.1f} % between the medians; in CPU time of this process "
+        f"(all threads) {o['overhead_cpu_pct']:+.1f} % (bare {o['cpu_bare_s']:.2f} s, engine "
+        f"{o['cpu_engine_s']:.2f} s). The engine keeps up to 3 chunks dispatched ahead "
+        f"(run_sweep's pipeline), so building the next chunks and writing the last part "
+        f"overlap the rollouts; the bare path dispatches all its chunks at once. "
         f"Compile "
         f"{o['compile_s']:.1f} s; building the {o['scenarios']} flocks cold (relaxation, "
         f"cached afterwards) {o['build_cold_s']:.1f} s.", "",

@@ -24,7 +24,8 @@ from jaxflock.sweep.kinds import FlockKind
 from jaxflock.sweep.herding_kind import HerdingKind
 
 __all__ = ["KINDS", "DEFAULT_KIND", "evaluate", "run_sweep", "Task", "run_task", "TRACE_COUNT",
-           "make_mesh", "compiled", "sweep_tasks", "round_chunk"]
+           "make_mesh", "compiled", "sweep_tasks", "round_chunk", "dispatch", "gather",
+           "start_task"]
 
 #: Scenario kinds by name (spec ``[sweep] kind``).
 KINDS: dict[str, Any] = {"herding": HerdingKind(), "flock": FlockKind()}
@@ -109,6 +110,18 @@ def evaluate(kind, cfg, inputs: Sequence[Any], ids: Sequence[int], root_seed: in
         (measured: last-ulp differences), and results must not depend on the device count.
       lanes: vmap width of the compiled program (see ``compiled``).
     """
+    pending = dispatch(kind, cfg, inputs, ids, root_seed, chunk_size, mesh, lanes, depth=2)
+    return gather(pending)
+
+
+def dispatch(kind, cfg, inputs: Sequence[Any], ids: Sequence[int], root_seed: int,
+             chunk_size: int, mesh=None, lanes: int = 4, depth: int | None = None) -> list:
+    """Dispatch the chunks of ``evaluate`` asynchronously; ``gather`` fetches the results.
+
+    With ``depth`` set, at most ``depth`` chunks are in flight: the oldest is fetched (to the
+    host, as NumPy) before the next is dispatched, which bounds device memory; None dispatches
+    every chunk at once (a task of one chunk, pipelined by ``run_sweep``).
+    """
     import jax
 
     fn = compiled(kind, cfg, lanes)
@@ -118,19 +131,8 @@ def evaluate(kind, cfg, inputs: Sequence[Any], ids: Sequence[int], root_seed: in
     per = chunk_size // D
     roots = [jax.random.PRNGKey(int(root_seed)) if d is None
              else jax.device_put(jax.random.PRNGKey(int(root_seed)), d) for d in devices]
-    out: dict[str, list] = collections.defaultdict(list)
     pending: list = []
-
-    def collect():
-        for real, parts in pending:
-            merged = {k: np.concatenate([np.asarray(p[k]) for p in parts])[:real]
-                      for k in parts[0]}
-            for k, v in merged.items():
-                out[k].append(v)
-        pending.clear()
-
-    total = len(inputs)
-    for start in range(0, total, chunk_size):
+    for start in range(0, len(inputs), chunk_size):
         chunk = list(inputs[start:start + chunk_size])
         cid = list(ids[start:start + chunk_size])
         real = len(chunk)
@@ -143,10 +145,25 @@ def evaluate(kind, cfg, inputs: Sequence[Any], ids: Sequence[int], root_seed: in
             if d is not None:
                 batch, id_arr = jax.device_put((batch, id_arr), d)
             parts.append(fn(roots[j], id_arr, batch))  # asynchronous
-        collect()  # the previous chunk's results, while this one runs
         pending.append((real, parts))
-    collect()
-    return {k: np.concatenate(v) for k, v in out.items()}
+        if depth is not None:
+            in_flight = [i for i, p in enumerate(pending) if not isinstance(p, dict)]
+            if len(in_flight) > depth:
+                i = in_flight[0]
+                pending[i] = _fetch(*pending[i])
+    return pending
+
+
+def _fetch(real: int, parts: list) -> dict[str, np.ndarray]:
+    return {k: np.concatenate([np.asarray(p[k]) for p in parts])[:real] for k in parts[0]}
+
+
+def gather(pending: list) -> dict[str, np.ndarray]:
+    """The results of ``dispatch``: {metric: (rollouts,)} in input order."""
+    done = [p if isinstance(p, dict) else _fetch(*p) for p in pending]
+    if not done:
+        return {}
+    return {k: np.concatenate([d[k] for d in done]) for k in done[0]}
 
 
 @dataclasses.dataclass
@@ -167,8 +184,10 @@ class Task:
     x64: bool | None = None
 
 
-def run_task(task: Task) -> pd.DataFrame:
-    """Run one task (in this process or a Dask worker); returns its result rows."""
+def start_task(task: Task) -> Callable[[], pd.DataFrame]:
+    """Begin a task: in simulate mode build and dispatch its chunks (asynchronously) and return
+    a function that fetches them into the result rows; a dpmin task runs its whole search here
+    (its rounds depend on the previous rounds' results)."""
     import jax
 
     if task.x64 is not None and bool(jax.config.read("jax_enable_x64")) != task.x64:
@@ -183,12 +202,38 @@ def run_task(task: Task) -> pd.DataFrame:
 
         metrics = dpmin_search(kind, cfg, task.rows, ids, task.root_seed, task.dpmin, chunk, mesh,
                                task.lanes)
+        fetch = lambda: metrics  # noqa: E731
     else:
         inputs = [kind.build(r, cfg) for r in task.rows]
-        metrics = evaluate(kind, cfg, inputs, ids, task.root_seed, chunk, mesh, task.lanes)
-    cols = {c: [r[c] for r in task.rows] for c in task.columns}
-    cols.update(metrics)
-    return pd.DataFrame(cols)
+        pending = dispatch(kind, cfg, inputs, ids, task.root_seed, chunk, mesh, task.lanes,
+                           depth=2)
+        fetch = lambda: gather(pending)  # noqa: E731
+
+    def finish() -> pd.DataFrame:
+        cols = {c: [r[c] for r in task.rows] for c in task.columns}
+        cols.update(fetch())
+        return pd.DataFrame(cols)
+
+    return finish
+
+
+def run_task(task: Task) -> pd.DataFrame:
+    """Run one task (in this process or a Dask worker); returns its result rows."""
+    return start_task(task)()
+
+
+def _pipelined(tasks: Sequence[Task], depth: int = 3):
+    """Yield (task, rows) in order, keeping up to ``depth`` tasks dispatched ahead, so that
+    building the next chunks and writing the last part overlap the rollouts."""
+    queue: collections.deque = collections.deque()
+    for t in tasks:
+        queue.append((t, start_task(t)))
+        if len(queue) >= depth:
+            t0, finish = queue.popleft()
+            yield t0, finish()
+    while queue:
+        t0, finish = queue.popleft()
+        yield t0, finish()
 
 
 def result_columns(spec) -> list[str]:
@@ -278,7 +323,7 @@ def run_sweep(spec, out: str, chunk_size: int | None = None, devices: int = 1,
     try:
         results: Iterable[tuple[Task, pd.DataFrame]]
         if scheduler is None:
-            results = ((t, run_task(t)) for t in tasks)
+            results = _pipelined(tasks)
         else:
             from jaxflock.sweep.cluster import run_tasks_dask
 
