@@ -7,6 +7,7 @@ loads another script of this folder the same way whichever of the two started it
 from __future__ import annotations
 
 import importlib.util
+import math
 import os
 import sys
 from typing import Any, Callable, Sequence
@@ -122,3 +123,16 @@ def fmt_ci(value: float, ci: Any, digits: int = 2) -> str:
     if ci:
         s += f" [{ci[0]:.{digits}f}, {ci[1]:.{digits}f}]"
     return s
+
+
+def jsonable(obj):
+    """Plain-JSON form of nested results: NumPy scalars to Python, non-finite floats to None."""
+    if isinstance(obj, dict):
+        return {str(k): jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [jsonable(v) for v in obj]
+    if hasattr(obj, "item") and np.ndim(obj) == 0:
+        obj = obj.item()
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj

@@ -397,16 +397,7 @@ def plot_remark1(out: dict[str, Any], path: str, title: str | None = None) -> st
     return path
 
 
-def _jsonable(obj):
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if hasattr(obj, "item") and np.ndim(obj) == 0:
-        obj = obj.item()
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    return obj
+_jsonable = common.jsonable
 
 
 def _split_arg(text: str):

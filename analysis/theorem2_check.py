@@ -440,16 +440,7 @@ def _atomic_text(path: str, text: str) -> None:
     os.replace(tmp, path)
 
 
-def _jsonable(obj):
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if hasattr(obj, "item") and np.ndim(obj) == 0:
-        obj = obj.item()
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    return obj
+_jsonable = common.jsonable
 
 
 def main(argv: Sequence[str] | None = None) -> int:
