@@ -72,3 +72,34 @@ def test_no_valid_waypoint_when_the_push_cannot_win():
     _, valid, _ = waypoints.select_waypoints(jax.random.PRNGKey(0), x, mask, x_cg, 1.0, 1.0, P,
                                              hp, 5, 400)
     assert not np.asarray(valid).any()
+
+
+def test_n_eval_keeps_the_first_accepted_samples_in_order():
+    """Alg. 2 with n_eval equals Alg. 2 run on exactly the first n_eval samples that lie in X_p."""
+    import numpy as np
+    import jax.numpy as jnp
+    from jaxflock import FlockParams, flocks
+    from jaxflock.herding import HerdParams, geometry
+    from jaxflock.herding.waypoints import sample_X_p, select_waypoints
+
+    p, hp = FlockParams.paper(), HerdParams.calibrated()
+    R_div = hp.R_PZ + hp.s
+    rng = np.random.default_rng(11)
+    checked = 0
+    for _ in range(6):
+        x, m = flocks.dense(int(rng.integers(5, 16)), 5.0, n_max=16)
+        x = x + rng.normal(0, 1.0, x.shape) + np.array([-300.0, rng.uniform(-20, 20), 0.0])
+        cg = x[m].mean(0)
+        side = float(geometry.choose_side(jnp.asarray(cg), jnp.asarray(p.v_d)))
+        sig = float(geometry.sigma0(jnp.asarray(cg), side, R_div, jnp.asarray(p.v_d)))
+        u = rng.uniform(size=(200, 2))
+        _, ok, _ = sample_X_p(None, x, m, hp.R_min, p.R_fear, 200, hp.z_half, False, u=u)
+        first = np.flatnonzero(np.asarray(ok))[:20]
+        if len(first) < 20:
+            continue
+        a = select_waypoints(None, x, m, cg, side, sig, p, hp, 5, 200, False, u=u, n_eval=20)
+        b = select_waypoints(None, x, m, cg, side, sig, p, hp, 5, 20, False, u=u[first], n_eval=None)
+        for aa, bb in zip(a, b):
+            np.testing.assert_array_equal(np.asarray(aa), np.asarray(bb))
+        checked += int(np.sum(np.asarray(a[1])))
+    assert checked >= 6  # real waypoints were compared, not empty sets

@@ -36,6 +36,17 @@ def _box(x, mask, R_fear, z_half):
     return lo - grow, hi + grow
 
 
+def _dist2(s, x, mask):
+    """(S, n_max) squared distances from samples s (S, 3) to the birds, built from (S, n) planes
+    (no (S, n, 3) temporary); padded birds are moved far away instead of masking the planes."""
+    xf = jnp.where(mask[:, None], x, 1e4)
+    d2 = jnp.zeros((s.shape[0], x.shape[0]), x.dtype)
+    for c in range(3):
+        dc = xf[None, :, c] - s[:, c:c + 1]
+        d2 = d2 + dc * dc
+    return d2
+
+
 def sample_X_p(key, x, mask, R_min, R_fear, n_samples: int, z_half=0.0, sample_3d: bool = False,
                u=None):
     """Uniform candidates in a box around the flock and their X_p membership (eq. 13).
@@ -60,18 +71,7 @@ def sample_X_p(key, x, mask, R_min, R_fear, n_samples: int, z_half=0.0, sample_3
         z_mid = jnp.sum(jnp.where(mask, x[:, 2], 0.0)) / jnp.maximum(jnp.sum(mask), 1)
         s = jnp.concatenate([lo[None, :2] + u * (hi - lo)[None, :2],
                              jnp.broadcast_to(z_mid, (n_samples, 1))], axis=1)
-    # padded birds are moved far away instead of masking (S, n) planes
-    xf = jnp.where(mask[:, None], x, 1e4)
-    if sample_3d:
-        d2 = jnp.zeros((n_samples, x.shape[0]), x.dtype)
-        for c in range(3):  # (S, n) planes: no (S, n, 3) temporary
-            dc = xf[None, :, c] - s[:, c:c + 1]
-            d2 = d2 + dc * dc
-    else:  # all samples at z_mid: the vertical part is one (n,) vector
-        dz = xf[:, 2] - z_mid
-        dx = xf[None, :, 0] - s[:, 0:1]
-        dy = xf[None, :, 1] - s[:, 1:2]
-        d2 = dx * dx + dy * dy + (dz * dz)[None, :]
+    d2 = _dist2(s, x, mask)
     dmin2 = jnp.min(d2, axis=1)
     ok = (dmin2 >= R_min * R_min) & (dmin2 <= R_fear * R_fear)
     return s, ok, d2
@@ -97,9 +97,14 @@ def select_waypoints(key, x, mask, x_cg, side, sigma, p, hp, m: int, n_samples: 
     if n_eval is not None and n_eval < n_samples:
         # keep the first n_eval samples that lie in X_p (a uniform subset of the accepted
         # ones): rho, the expensive part, is then evaluated n_eval times instead of n_samples
-        idx = jnp.arange(n_samples)
-        _, keep = jax.lax.top_k(jnp.where(ok, n_samples - idx, -idx), n_eval)
-        s, ok, d2 = s[keep], ok[keep], d2[keep]
+        # compaction by a scatter of the accepted samples to their rank (a vmapped top_k and
+        # gather cost about twice the rest of Alg. 2 on CPU); distances are recomputed for the
+        # kept samples only. Slots beyond the accepted count stay invalid.
+        rank = jnp.cumsum(ok) - 1
+        pos = jnp.where(ok & (rank < n_eval), rank, n_eval)
+        s = jnp.zeros((n_eval + 1, 3), s.dtype).at[pos].set(s, mode="drop")[:n_eval]
+        ok = jnp.arange(n_eval) < jnp.sum(ok)
+        d2 = _dist2(s, x, mask)
     # eq. (14) at every sample, as if the pursuer arrives closing on the flock
     on = d2 < p.R_fear * p.R_fear
     inv = jax.lax.rsqrt(jnp.maximum(d2, 1e-6))
