@@ -1,44 +1,23 @@
-"""Shared helpers of the analysis scripts: sibling loading, table loading, bootstrap intervals.
+"""Shared helpers of the analysis scripts: table loading, bootstrap intervals, JSON output.
 
 The scripts in ``analysis/`` are plain files (not a package): each runs on its own
-(``python analysis/NAME.py ...``) and ``jaxflock report`` loads them by path. ``sibling(name)``
-loads another script of this folder the same way whichever of the two started it.
+(``python analysis/NAME.py ...``) and ``jaxflock report`` loads them by path, all through
+``jaxflock.analysis_loader.load_analysis``.
 """
 from __future__ import annotations
 
-import importlib.util
 import math
 import os
-import sys
 from typing import Any, Callable, Sequence
 
 import numpy as np
 
-__all__ = ["AnalysisError", "sibling", "read_table", "require_columns", "bootstrap_ci",
-           "quantiles", "fmt_ci"]
-
-HERE = os.path.dirname(os.path.abspath(__file__))
+__all__ = ["AnalysisError", "read_table", "require_columns", "bootstrap_ci",
+           "quantiles", "fmt_ci", "jsonable"]
 
 
 class AnalysisError(ValueError):
     """Bad input to an analysis (a script's command line prints it as one line, exit 2)."""
-
-
-def sibling(name: str):
-    """The module ``analysis/<name>.py`` (loaded once, cached in ``sys.modules``)."""
-    key = f"jaxflock_analysis_{name}"
-    if key in sys.modules:
-        return sys.modules[key]
-    path = os.path.join(HERE, f"{name}.py")
-    spec = importlib.util.spec_from_file_location(key, path)
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[key] = mod
-    try:
-        spec.loader.exec_module(mod)
-    except BaseException:
-        sys.modules.pop(key, None)
-        raise
-    return mod
 
 
 def read_table(path: str):

@@ -46,21 +46,10 @@ import numpy as np
 
 
 def _load(name):
-    """analysis/<name>.py, loaded by path (this folder is not a package)."""
-    import importlib.util
+    """analysis/<name>.py beside this script (this folder is not a package)."""
+    from jaxflock.analysis_loader import load_analysis
 
-    key = f"jaxflock_analysis_{name}"
-    if key not in sys.modules:
-        spec = importlib.util.spec_from_file_location(
-            key, os.path.join(os.path.dirname(os.path.abspath(__file__)), f"{name}.py"))
-        mod = importlib.util.module_from_spec(spec)
-        sys.modules[key] = mod
-        try:
-            spec.loader.exec_module(mod)
-        except BaseException:
-            sys.modules.pop(key, None)
-            raise
-    return sys.modules[key]
+    return load_analysis(name, os.path.dirname(os.path.abspath(__file__)))
 
 
 common = _load("common")

@@ -58,17 +58,10 @@ import numpy as np
 
 
 def _load_common():
-    """analysis/common.py, loaded by path (this folder is not a package)."""
-    import importlib.util
+    """analysis/common.py beside this script (this folder is not a package)."""
+    from jaxflock.analysis_loader import load_analysis
 
-    key = "jaxflock_analysis_common"
-    if key not in sys.modules:
-        spec = importlib.util.spec_from_file_location(
-            key, os.path.join(os.path.dirname(os.path.abspath(__file__)), "common.py"))
-        mod = importlib.util.module_from_spec(spec)
-        sys.modules[key] = mod
-        spec.loader.exec_module(mod)
-    return sys.modules[key]
+    return load_analysis("common", os.path.dirname(os.path.abspath(__file__)))
 
 
 common = _load_common()

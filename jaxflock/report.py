@@ -25,7 +25,6 @@ DIR/sweeps/ and resume when the report is run again into the same DIR.
 from __future__ import annotations
 
 import dataclasses
-import importlib.util
 import json
 import math
 import os
@@ -83,21 +82,12 @@ def _repo_root() -> str:
 
 def _analysis(name: str):
     """analysis/<name>.py of the source tree (not installed with the package)."""
-    key = f"jaxflock_analysis_{name}"
-    if key in sys.modules:
-        return sys.modules[key]
-    path = os.path.join(_repo_root(), "analysis", f"{name}.py")
-    if not os.path.isfile(path):
-        raise Missing(f"analysis/{name}.py not found (run from a source checkout)")
-    spec = importlib.util.spec_from_file_location(key, path)
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[key] = mod
+    from jaxflock.analysis_loader import load_analysis
+
     try:
-        spec.loader.exec_module(mod)
-    except BaseException:
-        sys.modules.pop(key, None)
-        raise
-    return mod
+        return load_analysis(name, os.path.join(_repo_root(), "analysis"))
+    except FileNotFoundError:
+        raise Missing(f"analysis/{name}.py not found (run from a source checkout)") from None
 
 
 def _log(msg: str) -> None:
