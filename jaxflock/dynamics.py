@@ -26,6 +26,8 @@ __all__ = [
     "neighbour_matrix_T",
     "evasion_T",
     "DISTANCE_FLOOR",
+    "as_dtype",
+    "prepare_inputs",
 ]
 
 #: Distances below DISTANCE_FLOOR * R_safe are floored (keeps coincident birds finite).
@@ -167,14 +169,28 @@ def acceleration(x, v, x_p, v_p, p: FlockParams, mask=None, graph: str = "undire
     Returns:
       (n, 3) accelerations, m/s^2.
     """
+    x, v, p, x_p, v_p, mask = prepare_inputs(x, v, p, x_p, v_p, mask)
+    return _acceleration_jit(x.T, v.T, x_p, v_p, p, mask, graph).T
+
+
+def as_dtype(p: FlockParams, dtype) -> FlockParams:
+    """FlockParams with every leaf an array of ``dtype`` (avoids retraces on weak types)."""
+    return jax.tree_util.tree_map(lambda a: jnp.asarray(a, dtype=dtype), p)
+
+
+def prepare_inputs(x, v, p, x_p=None, v_p=None, mask=None):
+    """The public API's coercions: float positions, v / pursuer / params in x's dtype, v_p = 0
+    when only x_p is given, a bool mask. Returns (x, v, p, x_p, v_p, mask)."""
     x = jnp.asarray(x)
+    if not jnp.issubdtype(x.dtype, jnp.floating):
+        x = x.astype(jnp.result_type(float))
     v = jnp.asarray(v, dtype=x.dtype)
     if x_p is not None:
         x_p = jnp.asarray(x_p, dtype=x.dtype)
         v_p = jnp.zeros(3, x.dtype) if v_p is None else jnp.asarray(v_p, dtype=x.dtype)
     if mask is not None:
         mask = jnp.asarray(mask, dtype=bool)
-    return _acceleration_jit(x.T, v.T, x_p, v_p, p, mask, graph).T
+    return x, v, as_dtype(p, x.dtype), x_p, v_p, mask
 
 
 _acceleration_jit = jax.jit(acceleration_T, static_argnames=("graph",))

@@ -12,7 +12,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from jaxflock.dynamics import acceleration_T
+from jaxflock.dynamics import acceleration_T, as_dtype, prepare_inputs
 from jaxflock.params import FlockParams, SimConfig
 
 __all__ = ["step_T", "flock_rollout", "rollout", "Trajectory", "as_dtype", "TRACE_COUNT"]
@@ -28,11 +28,6 @@ class Trajectory(NamedTuple):
     x: jnp.ndarray  # (R, n, 3) m
     v: jnp.ndarray  # (R, n, 3) m/s
     x_p: jnp.ndarray  # (R, 3) m (pursuer; zeros without one)
-
-
-def as_dtype(p: FlockParams, dtype) -> FlockParams:
-    """FlockParams with every leaf an array of ``dtype`` (avoids retraces on weak types)."""
-    return jax.tree_util.tree_map(lambda a: jnp.asarray(a, dtype=dtype), p)
 
 
 def step_T(xT, vT, x_p, v_p, p, dt, mask=None, graph="undirected", integrator="euler"):
@@ -67,19 +62,6 @@ def step_T(xT, vT, x_p, v_p, p, dt, mask=None, graph="undirected", integrator="e
     return xT, vT, x_p
 
 
-def _prepare(x, v, p, x_p, v_p, mask):
-    x = jnp.asarray(x)
-    if not jnp.issubdtype(x.dtype, jnp.floating):
-        x = x.astype(jnp.result_type(float))
-    v = jnp.asarray(v, dtype=x.dtype)
-    if x_p is not None:
-        x_p = jnp.asarray(x_p, dtype=x.dtype)
-        v_p = jnp.zeros(3, x.dtype) if v_p is None else jnp.asarray(v_p, dtype=x.dtype)
-    if mask is not None:
-        mask = jnp.asarray(mask, dtype=bool)
-    return x, v, as_dtype(p, x.dtype), x_p, v_p, mask
-
-
 @functools.partial(jax.jit, static_argnames=("steps", "dt", "graph", "integrator"))
 def _flock_rollout(x, v, p, x_p, v_p, mask, *, steps, dt, graph, integrator):
     TRACE_COUNT["flock_rollout"] += 1
@@ -104,7 +86,7 @@ def flock_rollout(x, v, p: FlockParams, steps: int, dt: float, x_p=None, v_p=Non
       mask: optional (n,) bool of real birds; padded rows stay where they are with v = 0.
       graph, integrator: see ``SimConfig``.
     """
-    x, v, p, x_p, v_p, mask = _prepare(x, v, p, x_p, v_p, mask)
+    x, v, p, x_p, v_p, mask = prepare_inputs(x, v, p, x_p, v_p, mask)
     return _flock_rollout(x, v, p, x_p, v_p, mask, steps=int(steps), dt=float(dt), graph=graph,
                           integrator=integrator)
 
@@ -146,5 +128,5 @@ def rollout(x, v, p: FlockParams, cfg: SimConfig, x_p=None, v_p=None, mask=None)
     Returns ``(x, v, traj)``: the final (n, 3) state and a ``Trajectory`` whose memory is
     O(steps / stride). vmap-able over ``p``, the initial state and the pursuer.
     """
-    x, v, p, x_p, v_p, mask = _prepare(x, v, p, x_p, v_p, mask)
+    x, v, p, x_p, v_p, mask = prepare_inputs(x, v, p, x_p, v_p, mask)
     return _rollout(x, v, p, x_p, v_p, mask, cfg=cfg)
