@@ -1,7 +1,6 @@
 """``jaxflock sweep SPEC.toml --out DIR``: run (or resume) a batched scenario sweep."""
 from __future__ import annotations
 
-import os
 
 
 def register(sub, parents):
@@ -38,19 +37,11 @@ def apply_sets(data: dict, sets: dict) -> dict:
 
 
 def load_with_sets(path: str, sets: list[str]):
-    from jaxflock.sweep.spec import tomllib
-
     from jaxflock.cli import parse_sets
-    from jaxflock.sweep.spec import SpecError, parse_spec
+    from jaxflock.sweep.spec import load_spec
 
-    if not os.path.isfile(path):
-        raise FileNotFoundError(2, "No such file", path)
-    with open(path, "rb") as fh:
-        try:
-            data = tomllib.load(fh)
-        except tomllib.TOMLDecodeError as exc:
-            raise SpecError(f"{path}: not valid TOML: {exc}") from None
-    return parse_spec(apply_sets(data, parse_sets(sets)), source=path)
+    overrides = parse_sets(sets)
+    return load_spec(path, edit=lambda data: apply_sets(data, overrides))
 
 
 def run(args):

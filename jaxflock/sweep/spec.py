@@ -54,7 +54,7 @@ try:  # Python >= 3.11
     import tomllib
 except ImportError:  # pragma: no cover - Python 3.10: the tomli backport
     import tomli as tomllib
-from typing import Any, Mapping
+from typing import Callable, Any, Mapping
 
 import numpy as np
 import pandas as pd
@@ -145,8 +145,10 @@ def _is_number(v) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(float(v))
 
 
-def load_spec(path: str | os.PathLike, kinds: Mapping[str, Any] | None = None) -> SweepSpec:
-    """Read and validate a TOML spec. Raises FileNotFoundError or SpecError."""
+def load_spec(path: str | os.PathLike, kinds: Mapping[str, Any] | None = None,
+              edit: Callable[[dict], dict] | None = None) -> SweepSpec:
+    """Read and validate a TOML spec; ``edit`` may change the raw table first (the CLI's
+    ``--set`` overrides). Raises FileNotFoundError or SpecError."""
     path = os.fspath(path)
     if not os.path.isfile(path):
         raise FileNotFoundError(2, "No such file", path)
@@ -155,6 +157,8 @@ def load_spec(path: str | os.PathLike, kinds: Mapping[str, Any] | None = None) -
             data = tomllib.load(fh)
         except tomllib.TOMLDecodeError as exc:
             raise SpecError(f"{path}: not valid TOML: {exc}") from None
+    if edit is not None:
+        data = edit(data)
     return parse_spec(data, source=path, kinds=kinds)
 
 
