@@ -3,8 +3,9 @@
 Public functions take positions and velocities as ``(n, 3)`` arrays, as CONTRACT.md says.
 Internally everything runs on the birds-last layout ``(3, n)`` (``*_T`` functions), which the
 rollout keeps through its whole scan. For the default metric graph the pair sums of eq. (4) run
-partner by partner (one elementwise pass over (3, n) per partner j, no (n, n) temporary); the
-directed knn graph needs the ranks of all pairs and goes through the (n, n) adjacency.
+partner by partner (one elementwise pass over (3, n) per partner j, no (n, n) temporary); a
+knn graph (directed or symmetrised) needs the ranks of all pairs and goes through the (n, n)
+adjacency.
 benchmarks/RESULTS.md records what each layout gave.
 
 Gradient safety: pair and pursuer distances enter through ``rsqrt(max(d^2, d_floor^2))`` with
@@ -18,7 +19,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from jaxflock.params import FlockParams, parse_graph
+from jaxflock.params import FlockParams, graph_spec
 
 __all__ = [
     "acceleration",
@@ -46,6 +47,7 @@ def neighbour_matrix_T(xT, p: FlockParams, mask=None, graph: str = "undirected")
 
     ``undirected``: J_i = N_i of eq. (1), j != i and ||r_ij|| <= R_com.
     ``knn:K``: J_i = the K nearest birds of N_i (directed; fewer if N_i has fewer than K).
+    ``sknn:K``: j in J_i if j is in i's knn set or i in j's (undirected).
     Padded birds (mask False) are in no neighbourhood and have none.
     """
     n = xT.shape[-1]
@@ -54,12 +56,14 @@ def neighbour_matrix_T(xT, p: FlockParams, mask=None, graph: str = "undirected")
     valid = not_self & (d2 <= jnp.asarray(p.R_com) ** 2)
     if mask is not None:
         valid = valid & mask[:, None] & mask[None, :]
-    k = parse_graph(graph)
+    k, symmetric = graph_spec(graph)
     if k is not None and k < n - 1:
         # Rank candidates by distance; keep the K nearest valid ones per row.
         big = jnp.where(valid, d2, jnp.inf)
         _, idx = jax.lax.top_k(-big, k)
         chosen = jnp.sum(jax.nn.one_hot(idx, n, dtype=bool), axis=-2) > 0
+        if symmetric:
+            chosen = chosen | chosen.T
         valid = valid & chosen
     return valid, d2
 
@@ -164,7 +168,8 @@ def acceleration(x, v, x_p, v_p, p: FlockParams, mask=None, graph: str = "undire
       p: FlockParams.
       mask: optional (n,) bool, True for real birds. Padded birds neither exert nor feel
         anything and their rows are 0.
-      graph: ``"undirected"`` (metric, eq. 1) or ``"knn:K"`` (directed K nearest within R_com).
+      graph: ``"undirected"`` (metric, eq. 1), ``"knn:K"`` (directed K nearest within R_com) or
+        ``"sknn:K"`` (knn made undirected).
 
     Returns:
       (n, 3) accelerations, m/s^2.

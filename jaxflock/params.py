@@ -120,7 +120,8 @@ class SimConfig:
       dt: time step, s.
       stride: record every ``stride`` steps (memory O(steps / stride)).
       integrator: ``"euler"`` (semi-implicit) or ``"rk4"``.
-      graph: ``"undirected"`` (eq. 1, J_i = N_i) or ``"knn:K"`` (directed, K nearest in R_com).
+      graph: ``"undirected"`` (eq. 1, J_i = N_i), ``"knn:K"`` (directed, K nearest in R_com) or
+        ``"sknn:K"`` (the knn graph symmetrised: undirected); see ``graph_spec``.
     """
 
     n_max: int = 16
@@ -147,15 +148,29 @@ class SimConfig:
         return dataclasses.replace(self, **changes)
 
 
-def parse_graph(graph: str) -> int | None:
-    """``"undirected"`` -> None; ``"knn:K"`` -> K (int >= 1). Raises ParameterError otherwise."""
+def graph_spec(graph: str) -> tuple[int | None, bool]:
+    """The neighbour sets J_i of eq. (2) that ``graph`` names -> (K, symmetric).
+
+    ``"undirected"`` -> (None, True): J_i = N_i (eq. 1). ``"knn:K"`` -> (K, False): the K nearest
+    birds of N_i (directed). ``"sknn:K"`` -> (K, True): j in J_i when j is among i's K nearest or
+    i among j's (the knn graph made undirected, so the pair forces still cancel and f = 0 in
+    eq. 14). Raises ParameterError otherwise.
+    """
     if graph == "undirected":
-        return None
-    if isinstance(graph, str) and graph.startswith("knn:"):
-        try:
-            k = int(graph[4:])
-        except ValueError:
-            k = 0
-        if k >= 1:
-            return k
-    raise ParameterError(f"graph must be 'undirected' or 'knn:K' with K >= 1, got {graph!r}")
+        return None, True
+    if isinstance(graph, str):
+        for prefix, symmetric in (("knn:", False), ("sknn:", True)):
+            if graph.startswith(prefix):
+                try:
+                    k = int(graph[len(prefix):])
+                except ValueError:
+                    k = 0
+                if k >= 1:
+                    return k, symmetric
+    raise ParameterError("graph must be 'undirected', 'knn:K' or 'sknn:K' with K >= 1, "
+                         f"got {graph!r}")
+
+
+def parse_graph(graph: str) -> int | None:
+    """Validate ``graph`` (see graph_spec) and return its K (None for ``"undirected"``)."""
+    return graph_spec(graph)[0]

@@ -147,7 +147,7 @@ def comoving_rhs(z, p: FlockParams, graph: str = "undirected"):
     Args:
       z: (6n,) ``[x~ (3n); v~ (3n)]``, x~ ordered (x_11..x_n1, x_12..x_n2, x_13..x_n3), m and m/s.
       p: FlockParams (v_d is irrelevant: the frame moves with it).
-      graph: ``"undirected"`` or ``"knn:K"``.
+      graph: ``"undirected"``, ``"knn:K"`` or ``"sknn:K"``.
 
     Returns:
       (6n,) ``[v~; a~]``.
@@ -223,8 +223,8 @@ def jacobian(x, p: FlockParams, graph: str = "undirected") -> np.ndarray:
     Args:
       x: (n, 3) equilibrium positions x~0, m.
       p: FlockParams.
-      graph: ``"undirected"`` or ``"knn:K"`` (the neighbour sets are piecewise constant in x, so
-        autodiff differentiates with the graph frozen, as eq. 9 does).
+      graph: ``"undirected"``, ``"knn:K"`` or ``"sknn:K"`` (the neighbour sets are piecewise
+        constant in x, so autodiff differentiates with the graph frozen, as eq. 9 does).
 
     Returns:
       (6n, 6n) float NumPy array ``[[0, I], [-k_s A, -B]]``.
@@ -250,7 +250,7 @@ def closed_form_jacobian(x, p: FlockParams, graph: str = "undirected",
     Args:
       x: (n, 3) positions, m.
       p: FlockParams.
-      graph: ``"undirected"`` or ``"knn:K"``.
+      graph: ``"undirected"``, ``"knn:K"`` or ``"sknn:K"``.
       form: ``"full"`` (the linearisation above, any equilibrium) or ``"eq10"`` (the paper's
         eq. 10: ``(3 / R_safe^2) e e^T`` only, exact when every edge has ||e|| = R_safe, i.e.
         Q(e0) = 0; elsewhere it drops the pre-stress term ``Q(e0) de``).
@@ -427,7 +427,7 @@ def find_equilibrium(x0, p: FlockParams, graph: str = "undirected", t_relax: flo
     Args:
       x0: (n, 3) start positions, m.
       p: FlockParams.
-      graph: ``"undirected"`` or ``"knn:K"``.
+      graph: ``"undirected"``, ``"knn:K"`` or ``"sknn:K"``.
       t_relax, dt: relaxation time and step, s.
       rounds: relax-and-polish rounds per kick.
       max_kicks: kicks off unstable equilibria.
@@ -599,7 +599,7 @@ def analyse(x, p: FlockParams, graph: str = "undirected",
     Args:
       x: (n, 3) equilibrium positions, m.
       p: FlockParams.
-      graph: ``"undirected"`` or ``"knn:K"``.
+      graph: ``"undirected"``, ``"knn:K"`` or ``"sknn:K"``.
       equilibrium: optional, attached to the report (its residual is reported).
 
     Returns:

@@ -9,8 +9,9 @@ import numpy as np
 DISTANCE_FLOOR = 1e-2  # documented model choice: distances floored at 1 % of R_safe
 
 
-def neighbours(x, R_com, mask=None, knn=None):
-    """Eq. (1)-(2): list of J_i. Metric (undirected) or the knn nearest within R_com."""
+def neighbours(x, R_com, mask=None, knn=None, symmetric=False):
+    """Eq. (1)-(2): list of J_i. Metric (undirected) or the knn nearest within R_com;
+    ``symmetric``: j in J_i if j is in i's knn list or i in j's."""
     n = len(x)
     mask = np.ones(n, bool) if mask is None else np.asarray(mask, bool)
     J = []
@@ -26,6 +27,8 @@ def neighbours(x, R_com, mask=None, knn=None):
         if knn is not None:
             cand = cand[:knn]
         J.append([j for _, j in cand])
+    if symmetric:
+        J = [sorted(set(J[i]) | {j for j in range(n) if i in J[j]}) for i in range(n)]
     return J
 
 
@@ -40,13 +43,13 @@ def evasion(x_i, v_i, x_p, v_p, R_fear, R_safe):
     return np.zeros(3)
 
 
-def acceleration(x, v, x_p, v_p, p: dict, mask=None, knn=None):
+def acceleration(x, v, x_p, v_p, p: dict, mask=None, knn=None, symmetric=False):
     """Eq. (4) with eq. (5). x, v (n, 3); p a dict of FlockParams fields; x_p None: no pursuer."""
     x = np.asarray(x, float)
     v = np.asarray(v, float)
     n = len(x)
     mask = np.ones(n, bool) if mask is None else np.asarray(mask, bool)
-    J = neighbours(x, p["R_com"], mask, knn)
+    J = neighbours(x, p["R_com"], mask, knn, symmetric)
     out = np.zeros((n, 3))
     v_d = np.asarray(p["v_d"], float)
     for i in range(n):

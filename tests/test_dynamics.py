@@ -77,6 +77,22 @@ def test_knn_graph_matches_reference(K):
         assert relerr(got, want) <= 1e-10
 
 
+@pytest.mark.parametrize("K", [1, 2, 4])
+def test_symmetric_knn_graph_matches_reference_and_cancels(K):
+    differs = 0
+    for x, v, x_p, v_p in CASES[:27]:
+        got = acceleration(x, v, x_p, v_p, P, graph=f"sknn:{K}")
+        want = ref.acceleration(x, v, x_p, v_p, pdict(P), knn=K, symmetric=True)
+        assert relerr(got, want) <= 1e-10
+        directed = acceleration(x, v, x_p, v_p, P, graph=f"knn:{K}")
+        differs += relerr(got, directed) > 1e-6
+        # undirected: without the pursuer the pair forces cancel (f = 0 in eq. 14)
+        bare = np.asarray(acceleration(x, v, None, None, P, graph=f"sknn:{K}"))
+        pair = bare - float(P.k_g) * (np.asarray(P.v_d)[None, :] - np.asarray(v))
+        assert np.abs(pair.sum(0)).max() <= 1e-10 * max(1.0, np.abs(pair).max())
+    assert differs >= 5  # symmetrising changes J_i on these states
+
+
 @pytest.mark.parametrize("dtype", [np.float64, np.float32])
 def test_pairs_exactly_at_R_com_are_neighbours(dtype):
     # integer coordinates: the separation is exactly R_com = 15 m in both dtypes

@@ -54,11 +54,12 @@ def test_pursuer_never_engaged_k_p_not_identifiable():
     assert res2.k_p is None and "no pursuer track" in res2.messages[0]
 
 
-def test_directed_knn_graph():
-    f = synthetic.flock_tracks(seed=2, n=8, duration=30.0, graph="knn:3")
-    res = fit_lstsq_arrays(f.x, 0.1, x_p=f.x_p, graph="knn:3")
+@pytest.mark.parametrize("graph, wrong_graph", [("knn:3", "undirected"), ("sknn:2", "knn:2")])
+def test_knn_graphs(graph, wrong_graph):
+    f = synthetic.flock_tracks(seed=2, n=8, duration=30.0, graph=graph)
+    res = fit_lstsq_arrays(f.x, 0.1, x_p=f.x_p, graph=graph)
     assert max(_rel(res).values()) < 0.02
-    wrong = fit_lstsq_arrays(f.x, 0.1, x_p=f.x_p, graph="undirected")
+    wrong = fit_lstsq_arrays(f.x, 0.1, x_p=f.x_p, graph=wrong_graph)
     assert wrong.r_squared < res.r_squared
 
 

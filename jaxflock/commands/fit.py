@@ -102,7 +102,7 @@ def _no_method(p):
 def _track_args(p):
     p.add_argument("tracks", help="bird tracks, CSV or Parquet (t, id, x, y, z [, vx, vy, vz])")
     p.add_argument("--pursuer", default=None, help="pursuer track, CSV or Parquet (t, x, y, z)")
-    p.add_argument("--graph", default="undirected", help="undirected or knn:K")
+    p.add_argument("--graph", default="undirected", help="undirected, knn:K or sknn:K")
     p.add_argument("--smooth", type=int, default=None, metavar="W",
                    help="Savitzky-Golay window (odd, samples) before differencing; default: "
                         "none (5-point central differences)")

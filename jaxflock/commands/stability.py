@@ -19,7 +19,7 @@ def register(sub, parents):
                    help="paper, paper-fig16, paper-fig17 or paper-fig18 (Table I flock model)")
     p.add_argument("--n", type=int, default=None,
                    help="number of birds (default: the figure's flock; 16 for 'paper')")
-    p.add_argument("--graph", default="undirected", help="undirected (eq. 1) or knn:K")
+    p.add_argument("--graph", default="undirected", help="undirected (eq. 1), knn:K or sknn:K")
     p.add_argument("--shape", default=None, choices=SHAPES,
                    help="start shape: 3d (default), dense (planar), linear (planar) or split "
                         "(two clusters 3 R_com apart: a disconnected flock)")

@@ -16,8 +16,10 @@ the two loci, so for the other locus (Fig. 6b) the objective is mirrored: we max
 """
 from __future__ import annotations
 
+
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 __all__ = [
     "unit_axes",
@@ -29,6 +31,7 @@ __all__ = [
     "F_p",
     "rho",
     "sigma0",
+    "push_bound",
 ]
 
 _K = (0.0, 0.0, 1.0)
@@ -120,3 +123,55 @@ def rho(x_p, x, mask, x_cg, side, R_div, v_d, k_g, k_p, R_fear, n=None):
     fp = jnp.vectorize(lambda xp: F_p(xp, x, mask, k_p, R_fear, n), signature="(3)->(3)")(x_p)
     g = jnp.broadcast_to(k_g * jnp.asarray(v_d, fp.dtype), fp.shape) + fp
     return rd[0] * g[..., 1] - rd[1] * g[..., 0]
+
+
+@jax.jit
+def _push_on_points(pts, x, mask, k_p, R_fear, R_min):
+    """|F_p| at each of pts (S, 3), 0 where the point is outside X_p (eq. 13)."""
+    d2 = jnp.sum((pts[:, None, :] - x[None, :, :]) ** 2, axis=-1)
+    dmin2 = jnp.min(jnp.where(mask[None, :], d2, jnp.inf), axis=-1)
+    inside = (dmin2 >= R_min * R_min) & (dmin2 <= R_fear * R_fear)
+    f = jax.vmap(lambda q: F_p(q, x, mask, k_p, R_fear))(pts)
+    return jnp.where(inside, jnp.sqrt(jnp.sum(f * f, axis=-1)), 0.0)
+
+
+def push_bound(x, mask, k_p, R_fear, R_min, h: float = 0.05, chunk: int = 1 << 15):
+    """rho_F of eq. (18) for one flock: the largest ||F_p|| (eq. 14, every bird within R_fear
+    counted as closing, as Alg. 2 rates a waypoint) over the permissible set X_p of eq. (13).
+
+    The search is a grid of spacing ``h`` (m) over the horizontal plane at the flock's mean
+    altitude (where Alg. 2 samples, ``HerdConfig.sample_3d=False``), over the birds' bounding
+    box grown by R_fear; the grid's error in rho_F is O(h / R_min). Host-side (NumPy in and out).
+
+    Args:
+      x: (n, 3) bird positions, m; mask: (n,) bool or None.
+      k_p, R_fear: FlockParams gains; R_min: inner radius of X_p, m (< R_fear).
+    Returns:
+      (rho_F in m/s^2, the arg-max pursuer position (3,)). rho_F = 0 when X_p is empty.
+    """
+    x = np.asarray(x, float)
+    mask = np.ones(len(x), bool) if mask is None else np.asarray(mask, bool)
+    if not mask.any():
+        raise ValueError("push_bound needs at least one bird")
+    if not (0 < R_min < R_fear):
+        raise ValueError(f"need 0 < R_min < R_fear, got R_min={R_min}, R_fear={R_fear}")
+    xs = x[mask]
+    lo = xs[:, :2].min(0) - R_fear
+    hi = xs[:, :2].max(0) + R_fear
+    gx = np.arange(lo[0], hi[0] + h, h)
+    gy = np.arange(lo[1], hi[1] + h, h)
+    X, Y = np.meshgrid(gx, gy, indexing="ij")
+    pts = np.stack([X.ravel(), Y.ravel(), np.full(X.size, xs[:, 2].mean())], axis=1)
+    n_pad = -len(pts) % chunk
+    pts_p = np.concatenate([pts, np.repeat(pts[:1], n_pad, axis=0)]) if n_pad else pts
+    dt = jnp.asarray(x).dtype
+    xj, mj = jnp.asarray(x, dt), jnp.asarray(mask)
+    best, arg = 0.0, pts[0]
+    for s in range(0, len(pts_p), chunk):
+        v = np.asarray(_push_on_points(jnp.asarray(pts_p[s:s + chunk], dt), xj, mj,
+                                       jnp.asarray(k_p, dt), jnp.asarray(R_fear, dt),
+                                       jnp.asarray(R_min, dt)))
+        i = int(np.argmax(v))
+        if v[i] > best:
+            best, arg = float(v[i]), pts_p[s + i]
+    return best, np.asarray(arg, float)

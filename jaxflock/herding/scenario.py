@@ -262,7 +262,8 @@ def make_scenario(flock_params: FlockParams, herd_params: HerdParams, *, n: int,
         rt = 0.0 if relax_t is None else float(relax_t)
     x = np.asarray(flocks.perturb(jax.random.PRNGKey(int(seed)), jnp.asarray(x), mask, sigma))
     if rt > 0:
-        x, _ = flocks.relax(x, mask, flock_params, t=rt)
+        x, _ = flocks.relax(x, mask, flock_params, t=rt,
+                            graph="undirected" if cfg is None else cfg.graph)
         x = np.asarray(x)
     cg = -float(start_distance) * vh + float(lateral_offset) * vp + np.array([0, 0, altitude])
     x = np.asarray(flocks.place(x, mask, cg))

@@ -94,7 +94,7 @@ class GradientConfig:
       steps: Adam steps. lr: peak learning rate (on log-gains; m/s on v_d).
       clip: global-norm gradient clipping.
       substeps: model steps per sample. integrator: "euler" (semi-implicit) or "rk4".
-      graph: "undirected" or "knn:K". relax_width: 0 (exact eq. 4-5) or sigmoid width, m.
+      graph: "undirected", "knn:K" or "sknn:K". relax_width: 0 (exact eq. 4-5) or sigmoid width, m.
       polish: Levenberg-Marquardt steps on the gains after Adam (0: none).
       free_initial: fit corrections of every segment's initial positions and velocities
         along with the gains (true multiple shooting). Without them, noise in the observed

@@ -32,7 +32,7 @@ from typing import Optional
 import numpy as np
 
 from jaxflock.identify.tracks import BirdTracks, Smoothing, TrackError, derivatives
-from jaxflock.params import PAPER_TABLE_I, parse_graph
+from jaxflock.params import PAPER_TABLE_I, graph_spec
 
 __all__ = ["LstsqResult", "regressors", "engaged_samples", "fit_lstsq", "fit_lstsq_arrays", "THETA_NAMES"]
 
@@ -47,12 +47,14 @@ def _adjacency(x, R_com, graph):
     d2 = np.sum(r * r, -1)
     n = x.shape[1]
     valid = (d2 <= R_com**2) & ~np.eye(n, dtype=bool)[None]
-    k = parse_graph(graph)
+    k, symmetric = graph_spec(graph)
     if k is not None and k < n - 1:
         big = np.where(valid, d2, np.inf)
         order = np.argsort(big, axis=-1, kind="stable")[..., :k]
         chosen = np.zeros_like(valid)
         np.put_along_axis(chosen, order, True, axis=-1)
+        if symmetric:
+            chosen = chosen | np.swapaxes(chosen, -1, -2)
         valid = valid & chosen
     return valid, r, d2
 
@@ -64,7 +66,7 @@ def regressors(x, v, x_p=None, v_p=None, R_safe=5.0, R_com=15.0, R_fear=10.0,
     Args:
       x, v: (T, n, 3) positions (m) and velocity estimates (m/s).
       x_p, v_p: (T, 3) pursuer position and velocity, or None.
-      R_safe, R_com, R_fear: known radii, m. graph: "undirected" or "knn:K".
+      R_safe, R_com, R_fear: known radii, m. graph: "undirected", "knn:K" or "sknn:K".
 
     Returns:
       X: (T, n, 3, 7) regressors in THETA_NAMES order; J: (T, n, n) adjacency; on: (T, n) H gate.
@@ -152,7 +154,7 @@ def fit_lstsq_arrays(x, dt, x_p=None, smoothing: Smoothing | None = None,
       x: (T, n, 3) bird positions, m, sampled every dt s. x_p: (T, 3) pursuer or None.
       smoothing: Savitzky-Golay settings (None: central differences), applied to birds and
         pursuer alike.
-      R_safe, R_com, R_fear: known radii, m. graph: "undirected" or "knn:K".
+      R_safe, R_com, R_fear: known radii, m. graph: "undirected", "knn:K" or "sknn:K".
       drop_switches: drop rows whose stencil straddles a switch (see module doc).
       v: optional (T, n, 3) measured velocities; used instead of the differenced ones
         (accelerations are still differenced from x).
