@@ -8,6 +8,8 @@ on the page, with the reason; the others still run):
 3. Figs. 16-18: the three presets herded (``jaxflock.herding``), figures by
    ``jaxflock.plot.herding_figure``, herding distances beside the paper's 700 / 270 / 150 m and
    their ratios; each flock also flown without the pursuer.
+3b. What sets those ratios: the presets on several neighbour graphs
+   (``analysis/preset_ratios.py``), with rho_F of eq. (18) as the predictor.
 4. D_p,min(n): a dpmin sweep (``jaxflock.sweep``), the law of ``analysis/dpmin_law.py`` with
    bootstrap intervals beside the paper's max(150 m, 17 n), and Remark 1
    (``analysis/remark1.py``).
@@ -51,7 +53,8 @@ PAPER_EGRET = dict(k_g=1.5, F_p_norm=7.8, k_p=1755.0, k_p_over_k_g=1170.0)
 HERDING_T_MAX = 1575.0
 HERDING_N_MAX = 16
 
-SECTIONS = ("table1", "bounds", "herding", "dpmin", "theorem2", "stability", "identification")
+SECTIONS = ("table1", "bounds", "herding", "ratios", "dpmin", "theorem2", "stability",
+            "identification")
 
 
 @dataclasses.dataclass
@@ -353,14 +356,67 @@ def section_herding(ctx) -> Section:
             for lab, ours, paper in (("Fig. 16 : Fig. 17", r1617, 700 / 270),
                                      ("Fig. 17 : Fig. 18", r1718, 270 / 150)))
         + " Why Fig. 16 : Fig. 17 comes out larger than the paper's: at an 8 m bound the "
-        "pursuer reaches only two or three birds of the relaxed flock inside R_fear, at 5 m "
-        "most of its front half, so F_p differs by about 1.8 x (8/5)^2 (docs/parameters.md).")
+        "pursuer reaches only two or three birds of the packed relaxed flock inside R_fear, at "
+        "5 m most of its front half (the next section measures it).")
     s.data = dict(presets=res, ratio_16_17=r1617, ratio_17_18=r1718,
                   paper_ratio_16_17=700 / 270, paper_ratio_17_18=270 / 150)
     if not all(v["success"] for v in res.values()):
         s.status = "failed"
         s.error = "a preset did not herd successfully: " + ", ".join(
             k for k, v in res.items() if not v["success"])
+    return s
+
+
+def section_ratios(ctx) -> Section:
+    s = Section("ratios", TITLES["ratios"])
+    pr = _analysis("preset_ratios")
+    out = ctx["out"]
+    if ctx["quick"]:
+        graphs, seeds = ["undirected", "sknn:3"], [0]
+    else:
+        graphs, seeds = list(pr.GRAPHS), [0, 1, 2]
+    res = pr.study(graphs, seeds, progress=_log)
+    path = pr.plot_study(res, os.path.join(out, "fig", "preset_ratios.png"))
+    cmd = (f"python analysis/preset_ratios.py --graphs {' '.join(graphs)} --seeds "
+           f"{' '.join(map(str, seeds))} --plot fig/preset_ratios.png")
+    s.figures.append(dict(path=path, command=cmd, caption=(
+        "Left: the two herding-distance ratios, one point per neighbour graph, against the "
+        "paper's. Right: rho_F(5 m) / rho_F(8 m) of eq. (18) for the initial Fig. 16-17 flock "
+        "against the measured Fig. 16 : Fig. 17, one point per seed")))
+    header = ["graph", "spacing (m)", "radius (m)", "Fig. 16 (m)", "Fig. 17 (m)", "Fig. 18 (m)",
+              "16 : 17", "17 : 18", "rho_F(5) / rho_F(8)", "success"]
+    rows = []
+    for g, v in res["graphs"].items():
+        d = v["mean_D_m"]
+        rows.append([g, f"{v['spacing_m']:.2f}", f"{v['radius_m']:.1f}",
+                     *(f"{d[k]:.0f}" for k in ("paper-fig16", "paper-fig17", "paper-fig18")),
+                     f"{v['ratio_16_17']:.2f}", f"{v['ratio_17_18']:.2f}",
+                     f"{v['rho_ratio']:.2f}", f"{v['successes']}/{v['runs']}"])
+    rows.append(["paper", "", "", 700, 270, 150, f"{700 / 270:.2f}", f"{270 / 150:.2f}", "", ""])
+    s.tables += _write_table(out, "preset_ratios", header, rows)
+    s.body.append(_md_table(header, rows))
+    import jax
+
+    G = res["graphs"]
+    err = [abs(r["ratio_16_17"] / r["rho_ratio"] - 1) for r in res["rows"]
+           if math.isfinite(r["ratio_16_17"])]
+    best = min(G, key=lambda g: abs(G[g]["ratio_16_17"] - 700 / 270))
+    both = [g for g, v in G.items() if abs(v["ratio_16_17"] / (700 / 270) - 1) <= 0.2
+            and abs(v["ratio_17_18"] / (270 / 150) - 1) <= 0.2]
+    s.body.append(
+        "The three presets herded on neighbour graphs of eq. (2) (J_i a subset of N_i), seeds "
+        f"{', '.join(map(str, seeds))}, start distances 2500 / 1200 / 400 m, the mean herding "
+        f"distance over seeds, {'float64' if jax.config.read('jax_enable_x64') else 'float32'}. "
+        "`undirected` is the presets' own graph: with R_com = 15 m cohesion packs the 16 birds "
+        f"at {G['undirected']['spacing_m']:.1f} m. `sknn:K` (the K nearest, made undirected) "
+        "keeps adjacent birds near R_safe = 5 m, the spacing the paper gives its flocks. The ratio of the best pushes from X_p, "
+        "rho_F(5 m) / rho_F(8 m) of eq. (18), predicts Fig. 16 : Fig. 17 to within "
+        f"{100 * max(err):.0f} % per run (median {100 * float(np.median(err)):.0f} %). "
+        f"Closest to the paper's 2.6: {best}, with {G[best]['ratio_16_17']:.2f}, and there "
+        f"Fig. 17 : Fig. 18 is {G[best]['ratio_17_18']:.2f} against the paper's 1.8. "
+        + (f"Both ratios within 20 % of the paper's: {', '.join(both)}." if both else
+           "No graph gives both ratios within 20 % of the paper's (docs/parameters.md)."))
+    s.data = dict(graphs=res["graphs"], rows=res["rows"], paper=res["paper"])
     return s
 
 
@@ -652,12 +708,14 @@ def _plot_step(tracks, fits, path):
 
 
 BUILDERS: dict[str, Callable] = dict(
-    table1=section_table1, bounds=section_bounds, herding=section_herding, dpmin=section_dpmin,
+    table1=section_table1, bounds=section_bounds, herding=section_herding,
+    ratios=section_ratios, dpmin=section_dpmin,
     theorem2=section_theorem2, stability=section_stability,
     identification=section_identification)
 TITLES = dict(table1="Table I: the flocking parameters",
               bounds="Eqs. (11)-(13): least approach distances",
               herding="Figs. 16-18: herding the paper's three flocks",
+              ratios="Figs. 16-18: what sets the herding-distance ratios",
               dpmin="D_p,min(n): the fitted law and Remark 1",
               theorem2="Theorem 2: eq. (20) against the simulated D_p,min",
               stability="Section III: stability of a relaxed 16-bird flock",

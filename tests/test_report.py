@@ -13,7 +13,7 @@ import pandas as pd
 import pytest
 
 EXPECTED_FIGURES = {"fig16.png", "fig17.png", "fig18.png", "dpmin_law.png", "remark1.png",
-                    "theorem2.png", "spectrum.png", "identification.png"}
+                    "theorem2.png", "spectrum.png", "identification.png", "preset_ratios.png"}
 
 
 def _report(args, timeout):
@@ -67,6 +67,9 @@ def test_quick_report_has_every_figure_and_the_paper_numbers(tmp_path):
     assert cases["1.5"]["k_g"] == pytest.approx(1.5, rel=0.05)
     assert cases["ln2"]["k_p_over_k_g"] == pytest.approx(1170.0, rel=0.01)
     assert "ln 2" in page and "1755" in page
+    # the ratio study: the packed flock's best-push ratio is far above the R_safe-spaced one's
+    g = data["ratios"]["graphs"]
+    assert g["undirected"]["rho_ratio"] > 3.7 and 2.2 < g["sknn:3"]["rho_ratio"] < 3.2
 
 
 def test_missing_and_failed_sections_are_reported_on_the_page(tmp_path):
@@ -80,11 +83,11 @@ def test_missing_and_failed_sections_are_reported_on_the_page(tmp_path):
     assert res["sections"]["table1"] == "ok" and res["sections"]["bounds"] == "ok"
     assert res["sections"]["theorem2"] == "failed"
     assert "dpmin_theorem2_m" in res["errors"]["theorem2"]
-    for key in ("herding", "dpmin", "stability", "identification"):
+    for key in ("herding", "ratios", "dpmin", "stability", "identification"):
         assert res["sections"][key] == "missing"
     page = (out / "index.md").read_text()
     assert "**FAILED**" in page and "dpmin_theorem2_m" in page
-    assert page.count("**missing**") == 4 and "not requested" in page
+    assert page.count("**missing**") == 5 and "not requested" in page
     assert "5.345" in page and "6.379" in page
     assert "failed: theorem2" in r.stderr
 
