@@ -88,6 +88,18 @@ def main():
     print(f"herding rollout    : compile+first {c_h:7.2f} s   run {r_h:7.3f} s   "
           f"{thr_h / 1e6:8.3f} M scenario-steps/s")
     print(f"herding / bare throughput ratio: {thr_h / thr_b:.3f}  (target >= 0.50)")
+    # Alg. 2 alone, as the rollout calls it once per block (a uniform table per scenario)
+    from jaxflock.herding.waypoints import select_waypoints
+
+    U = jax.random.uniform(jax.random.PRNGKey(1), (B, cfg.n_samples, 2), dtype=jnp.float32)
+    alg2 = jax.jit(jax.vmap(lambda x, mk, p, h, u: select_waypoints(
+        None, x, mk, jnp.sum(jnp.where(mk[:, None], x, 0.0), 0) / jnp.sum(mk), 1.0, 1.0, p, h,
+        cfg.m, cfg.n_samples, False, u=u, n_eval=cfg.n_eval)))
+    fa = lambda: alg2(batch.x0, batch.mask, batch.flock, batch.herd, U)
+    first(fa)
+    ra = statistics.median(once(fa) for _ in range(20))
+    print(f"Alg. 2 alone       : {1e3 * ra:.2f} ms per call for B={B} "
+          f"(= {ra / (r_b / S):.1f} bare steps; median of 20)")
 
 
 if __name__ == "__main__":

@@ -100,7 +100,8 @@ def select_waypoints(key, x, mask, x_cg, side, sigma, p, hp, m: int, n_samples: 
         # compaction by a scatter of the accepted samples to their rank (a vmapped top_k and
         # gather cost about twice the rest of Alg. 2 on CPU); distances are recomputed for the
         # kept samples only. Slots beyond the accepted count stay invalid.
-        rank = jnp.cumsum(ok) - 1
+        # (an associative scan: XLA's CPU cumsum is a quadratic reduce-window)
+        rank = jax.lax.associative_scan(jnp.add, ok.astype(jnp.int32)) - 1
         pos = jnp.where(ok & (rank < n_eval), rank, n_eval)
         s = jnp.zeros((n_eval + 1, 3), s.dtype).at[pos].set(s, mode="drop")[:n_eval]
         ok = jnp.arange(n_eval) < jnp.sum(ok)
@@ -120,17 +121,19 @@ def select_waypoints(key, x, mask, x_cg, side, sigma, p, hp, m: int, n_samples: 
     score = jnp.where(ok & (r > 0.0), r, -jnp.inf)
     dw2 = hp.delta_w * hp.delta_w
 
+    planes = [s[:, c] for c in range(3)]  # (S,) each: no trailing axis of 3 under vmap
+
     def pick(score, _):
-        # the best remaining candidate, selected by a one-hot mask (vectorises under vmap,
-        # where an indexed gather would not)
+        # the best remaining candidate (the first of equal ones), selected by a one-hot mask
+        # (vectorises under vmap, where an indexed gather would not)
         best = jnp.max(score)
         good = best > -jnp.inf
-        hot = (score == best) & (jnp.cumsum(score == best) == 1)
-        w = jnp.sum(jnp.where(hot[:, None], s, 0.0), axis=0)
-        dd = s - w[None, :]
-        near = jnp.sum(dd * dd, axis=-1) <= dw2
+        hot = jnp.arange(score.shape[0]) == jnp.argmax(score)
+        w = [jnp.sum(jnp.where(hot, a, 0.0)) for a in planes]
+        near = ((planes[0] - w[0]) ** 2 + (planes[1] - w[1]) ** 2
+                + (planes[2] - w[2]) ** 2) <= dw2
         score = jnp.where(near | ~good, -jnp.inf, score)
-        return score, (w, good, jnp.where(good, best, 0.0))
+        return score, (jnp.stack(w), good, jnp.where(good, best, 0.0))
 
     _, (W, valid, rv) = jax.lax.scan(pick, score, None, length=m)
     W_rel = jnp.where(valid[:, None], W - x_cg[None, :], 0.0)
