@@ -38,11 +38,22 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 import time
 from typing import Any, Sequence
 
 import numpy as np
+
+
+def _load(name):
+    """analysis/<name>.py beside this script (this folder is not a package)."""
+    from jaxflock.analysis_loader import load_analysis
+
+    return load_analysis(name, os.path.dirname(os.path.abspath(__file__)))
+
+
+common = _load("common")
 
 __all__ = ["study", "plot_study", "PAPER", "START", "GRAPHS", "main"]
 
@@ -174,17 +185,6 @@ def plot_study(out: dict, path: str) -> str:
     return path
 
 
-def _finite(obj):
-    """NaN / inf (failed runs) -> None, so the JSON is standard."""
-    if isinstance(obj, dict):
-        return {k: _finite(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_finite(v) for v in obj]
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    return obj
-
-
 def _table(out: dict) -> str:
     lines = ["| graph | spacing m | radius m | Fig. 16 m | Fig. 17 m | Fig. 18 m | 16:17 | "
              "17:18 | rho_F(5)/rho_F(8) | success |", "|---" * 10 + "|"]
@@ -223,7 +223,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (ParameterError, ValueError) as exc:
         print(f"preset_ratios: {exc}", file=sys.stderr)
         return 2
-    text = json.dumps(_finite(out), indent=1)
+    text = json.dumps(common.jsonable(out), indent=1)
     if args.out:
         with open(args.out, "w") as fh:
             fh.write(text)
