@@ -38,6 +38,30 @@ def test_presets_meet_the_herding_objectives(results):
         assert s["success"], name
         assert not s["entered_pz"] and not s["fragmented"], name
         assert s["min_pursuer_distance_m"] >= R_min - 0.5, name  # documented tolerance 0.5 m
+        # started far enough out, the pursuer stays out of the PZ too
+        assert not s["pursuer_entered_pz"] and s["min_pursuer_pz_clearance_m"] > 50.0, name
+    assert np.isnan(results[("paper-fig16", False)]["min_pursuer_pz_clearance_m"])
+
+
+def test_pursuer_may_enter_the_pz_when_herding_starts_late():
+    """Section VIII on Fig. 16: "while the flock is successfully steered away from PZ, the
+    pursuer itself may end up intruding into PZ"; the cure is to start herding farther out."""
+    lab = [(start, seed) for start in (800.0, 900.0) for seed in (0, 1, 2)]
+    scs, cfg = [], None
+    for start, seed in lab:
+        sc, cfg, _ = presets.build("paper-fig16", dict(n_max=16, steps=24000, stride=0,
+                                                       seed=seed, start_distance=start))
+        scs.append(sc)
+    keys = jax.numpy.stack([jax.random.PRNGKey(seed) for _, seed in lab])
+    s, _ = herd_batch(keys, stack_scenarios(scs), cfg)
+    s = jax.tree_util.tree_map(np.asarray, s)
+    late = [i for i, (start, _) in enumerate(lab) if start == 800.0]
+    early = [i for i, (start, _) in enumerate(lab) if start == 900.0]
+    for i in late + early:  # the flock is diverted either way, no bird inside the PZ
+        assert s["success"][i] and not s["entered_pz"][i], lab[i]
+    assert sum(bool(s["pursuer_entered_pz"][i]) for i in late) >= 2
+    assert all(s["min_pursuer_pz_clearance_m"][i] < 0 for i in late if s["pursuer_entered_pz"][i])
+    assert not any(s["pursuer_entered_pz"][i] for i in early)
 
 
 def test_herding_distances_order_and_bands(results):

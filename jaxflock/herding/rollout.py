@@ -46,7 +46,8 @@ SUMMARY_FIELDS = (
     "success", "entered_pz", "fragmented", "start_distance_m", "herding_distance_m",
     "min_pz_clearance_m", "initial_radius_m", "max_radius_m", "final_radius_m",
     "min_pursuer_distance_m", "sim_time_s", "reached_line", "side", "theta_rad", "tau_e_s",
-    "tau_f_s", "n_engagements", "n_refreshes", "final_lateral_m",
+    "tau_f_s", "n_engagements", "n_refreshes", "final_lateral_m", "pursuer_entered_pz",
+    "min_pursuer_pz_clearance_m",
 )
 
 
@@ -72,6 +73,7 @@ class HerdState(NamedTuple):
     min_clear: jnp.ndarray  # least (horizontal bird distance to PZ axis - R_PZ), m
     R_max: jnp.ndarray  # m
     min_pd: jnp.ndarray  # least pursuer-bird distance, m
+    min_pclear: jnp.ndarray  # least (horizontal pursuer distance to PZ axis - R_PZ), m
     theta_sum: jnp.ndarray  # sum of v_cg heading (rad, towards the locus) over ENGAGE steps
     eng_steps: jnp.ndarray  # int32
     fly_steps: jnp.ndarray  # int32
@@ -177,16 +179,18 @@ def herd(key, scenario: Scenario, cfg: HerdConfig):
 
         # the control period: u_p held (zero-order hold), eq. (4)-(5) stepped by integrate.step_T
         def dyn(d, _):
-            xT, vT, x_p, t, mc, mpd = d
+            xT, vT, x_p, t, mc, mpd, mpc = d
             xT, vT, x_p = step_T(xT, vT, x_p, u_p, p_dyn, dt, mask, cfg.graph, cfg.integrator)
             h2 = xT[0] * xT[0] + xT[1] * xT[1]
             mc = jnp.minimum(mc, jnp.sqrt(jnp.min(jnp.where(mask, h2, jnp.inf))) - hp.R_PZ)
             dp = xT - x_p[:, None]
             mpd = jnp.minimum(mpd, jnp.sqrt(jnp.min(jnp.where(mask, jnp.sum(dp * dp, 0), jnp.inf))))
-            return (xT, vT, x_p, t + dt, mc, mpd), None
+            mpc = jnp.minimum(mpc, jnp.sqrt(x_p[0] * x_p[0] + x_p[1] * x_p[1]) - hp.R_PZ)
+            return (xT, vT, x_p, t + dt, mc, mpd, mpc), None
 
-        (xT, vT, x_p, t, min_clear, min_pd), _ = jax.lax.scan(
-            dyn, (c.xT, c.vT, c.x_p, c.t, c.min_clear, c.min_pd), None, length=ce, unroll=True)
+        (xT, vT, x_p, t, min_clear, min_pd, min_pclear), _ = jax.lax.scan(
+            dyn, (c.xT, c.vT, c.x_p, c.t, c.min_clear, c.min_pd, c.min_pclear), None, length=ce,
+            unroll=True)
         # ENGAGE ends after tau_e or on the abort condition (Section V-C); the (n, n) abort test
         # runs on a schedule (unbatched predicate: a real branch even under vmap)
         abort = jax.lax.cond(
@@ -215,6 +219,7 @@ def herd(key, scenario: Scenario, cfg: HerdConfig):
             t_last=t_last, need_refresh=need, done=c.done | crossed | entered | passed,
             crossed=crossed, entered=entered, passed=passed, fragmented=c.fragmented,
             min_clear=min_clear, R_max=jnp.maximum(c.R_max, R_F), min_pd=min_pd,
+            min_pclear=min_pclear,
             theta_sum=c.theta_sum + jnp.where(engaged, ce * heading, 0.0),
             eng_steps=c.eng_steps + ce * engaged.astype(i32),
             fly_steps=c.fly_steps + ce * (has & ~engaged).astype(i32), n_eng=n_eng, n_ref=n_ref,
@@ -246,7 +251,8 @@ def herd(key, scenario: Scenario, cfg: HerdConfig):
         need_refresh=jnp.asarray(True), done=jnp.asarray(False), crossed=jnp.asarray(False),
         entered=clear0 < 0.0, passed=jnp.asarray(False),
         fragmented=metrics.n_components(x0, p.R_com, mask) > 1, min_clear=clear0,
-        R_max=R0, min_pd=pd0, theta_sum=zero, eng_steps=jnp.zeros((), i32),
+        R_max=R0, min_pd=pd0,
+        min_pclear=jnp.sqrt(x_p0[0] * x_p0[0] + x_p0[1] * x_p0[1]) - hp.R_PZ, theta_sum=zero, eng_steps=jnp.zeros((), i32),
         fly_steps=jnp.zeros((), i32), n_eng=jnp.zeros((), i32), n_ref=jnp.zeros((), i32),
     )
 
@@ -319,6 +325,9 @@ def herd(key, scenario: Scenario, cfg: HerdConfig):
         n_engagements=jnp.where(on > 0, c.n_eng, 0),
         n_refreshes=c.n_ref,
         final_lateral_m=geometry.lateral_to_line(x_cg1, side, R_div, v_d),
+        # Section VIII: "the pursuer itself may end up intruding into PZ" (Fig. 16)
+        pursuer_entered_pz=(on > 0) & (c.min_pclear < 0.0),
+        min_pursuer_pz_clearance_m=jnp.where(on > 0, c.min_pclear, nan),
     )
     return summary, traj
 
