@@ -16,7 +16,6 @@ the two loci, so for the other locus (Fig. 6b) the objective is mirrored: we max
 """
 from __future__ import annotations
 
-
 import jax
 import jax.numpy as jnp
 import numpy as np

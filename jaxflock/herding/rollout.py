@@ -251,8 +251,8 @@ def herd(key, scenario: Scenario, cfg: HerdConfig):
         need_refresh=jnp.asarray(True), done=jnp.asarray(False), crossed=jnp.asarray(False),
         entered=clear0 < 0.0, passed=jnp.asarray(False),
         fragmented=metrics.n_components(x0, p.R_com, mask) > 1, min_clear=clear0,
-        R_max=R0, min_pd=pd0,
-        min_pclear=jnp.sqrt(x_p0[0] * x_p0[0] + x_p0[1] * x_p0[1]) - hp.R_PZ, theta_sum=zero, eng_steps=jnp.zeros((), i32),
+        R_max=R0, min_pd=pd0, min_pclear=jnp.sqrt(x_p0[0] * x_p0[0] + x_p0[1] * x_p0[1]) - hp.R_PZ,
+        theta_sum=zero, eng_steps=jnp.zeros((), i32),
         fly_steps=jnp.zeros((), i32), n_eng=jnp.zeros((), i32), n_ref=jnp.zeros((), i32),
     )
 
