@@ -56,6 +56,20 @@ def test_herding_rows_follow_the_contract_and_ignore_their_neighbours(cfg):
     assert np.all(a["success"][far]) and not np.any(a["success"][~far])
 
 
+def test_the_flock_is_relaxed_on_the_sweeps_graph():
+    # [config] graph = "sknn:3": the row's flock is relaxed on that graph (adjacent birds near
+    # R_safe = 5 m), as jaxflock simulate --set graph=sknn:3 does, not on the undirected one
+    row = dict(preset="paper-fig17", n=16, seed=0, start_distance=500.0, scenario_id=0)
+    spacing = {}
+    for graph in ("undirected", "sknn:3"):
+        cfg = KIND.make_config(dict(CONFIG, graph=graph), 16)
+        x = np.asarray(KIND.build(row, cfg).x0)
+        d = np.linalg.norm(x[:, None] - x[None], axis=-1)
+        np.fill_diagonal(d, np.inf)
+        spacing[graph] = d.min(1).mean()
+    assert spacing["undirected"] < 3.0 and 4.5 < spacing["sknn:3"] < 5.3, spacing
+
+
 def test_dpmin_search_on_herding_is_consistent_with_single_runs(cfg):
     spec = parse_spec(dict(SPEC, grid={}, base={"preset": "paper-fig17", "n": 5}))
     rows = scenario_table(spec).to_dict("records")[:1]

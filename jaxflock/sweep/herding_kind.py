@@ -102,15 +102,18 @@ def _freeze(v):
 
 
 @functools.lru_cache(maxsize=4096)
-def _base_scenario(frozen: tuple, n_max: int):
-    """The preset's scenario at the reference start distance, cached by everything else."""
+def _base_scenario(frozen: tuple, n_max: int, graph: str = "undirected"):
+    """The preset's scenario at the reference start distance, cached by everything else.
+
+    The flock is relaxed on the sweep's neighbour graph (``graph``, a config field), the graph
+    it is then herded on."""
     from jaxflock import presets
 
     vals = {k: (list(v) if isinstance(v, tuple) else v) for k, v in frozen}
     name = vals.pop("preset")
     over = {k: v for k, v in vals.items()
             if k in presets.all_keys() and k not in presets.CONFIG_KEYS and v is not None}
-    over.update(start_distance=_D_REF, t_max=1.0, n_max=int(n_max), stride=0)
+    over.update(start_distance=_D_REF, t_max=1.0, n_max=int(n_max), stride=0, graph=str(graph))
     scen, _, _ = presets.build(name, over)
     return _as_numpy(scen)
 
@@ -239,7 +242,7 @@ class HerdingKind:
         r = resolve(row)
         d = float(r.pop("start_distance"))
         frozen = tuple(sorted((k, _freeze(v)) for k, v in r.items()))
-        sc = _base_scenario(frozen, int(cfg.n_max))
+        sc = _base_scenario(frozen, int(cfg.n_max), str(cfg.graph))
         v_d = np.asarray(sc.flock.v_d, dtype=np.float64)
         vh = np.array([v_d[0], v_d[1], 0.0]) / math.hypot(v_d[0], v_d[1])
         shift = (_D_REF - d) * vh
