@@ -138,7 +138,8 @@ def test_shipped_specs_parse_and_cover_what_they_promise():
     from jaxflock.sweep.spec import load_spec
 
     specs = {name: load_spec(f"sweeps/{name}.toml") for name in
-             ("smoke", "dpmin_vs_n", "dpmin_quick", "theorem2", "kp_ragg", "fig16_start")}
+             ("smoke", "dpmin_vs_n", "dpmin_quick", "theorem2", "kp_ragg", "fig16_start",
+              "dpmin_sparse")}
     assert all(s.kind == "herding" for s in specs.values())
     t = scenario_table(specs["dpmin_vs_n"])
     assert specs["dpmin_vs_n"].mode == "dpmin" and t["n"].min() == 2 and t["n"].max() == 64
@@ -147,6 +148,8 @@ def test_shipped_specs_parse_and_cover_what_they_promise():
     assert set(specs["kp_ragg"].varied) == {"k_p", "R_agg"}
     assert set(specs["fig16_start"].varied) == {"start_distance"}
     assert len(scenario_table(specs["fig16_start"])) == 64
+    sparse = specs["dpmin_sparse"]
+    assert sparse.mode == "dpmin" and sparse.config["graph"] == "sknn:3"
     assert len(scenario_table(specs["smoke"])) <= 8
 
 
