@@ -65,12 +65,6 @@ GRAPHS = ("undirected", "sknn:2", "sknn:3", "sknn:4", "sknn:6")
 NAMES = tuple(PAPER)
 
 
-def _nearest_spacing(x: np.ndarray) -> float:
-    d = np.linalg.norm(x[:, None, :] - x[None, :, :], axis=-1)
-    np.fill_diagonal(d, np.inf)
-    return float(d.min(axis=1).mean())
-
-
 def study(graphs: Sequence[str] = GRAPHS, seeds: Sequence[int] = (0, 1, 2),
           fig18_angle_deg: float | None = None, progress=None) -> dict[str, Any]:
     """Herd the three presets on each graph for each seed (float64 if x64 is on).
@@ -84,7 +78,7 @@ def study(graphs: Sequence[str] = GRAPHS, seeds: Sequence[int] = (0, 1, 2),
     """
     import jax
 
-    from jaxflock import presets
+    from jaxflock import metrics, presets
     from jaxflock.herding import herd_batch, stack_scenarios
     from jaxflock.herding.geometry import push_bound
     from jaxflock.params import parse_graph
@@ -131,8 +125,8 @@ def study(graphs: Sequence[str] = GRAPHS, seeds: Sequence[int] = (0, 1, 2),
                 ratio_16_17=d["paper-fig16"] / d["paper-fig17"],
                 ratio_17_18=d["paper-fig17"] / d["paper-fig18"],
                 rho_F_5=r5, rho_F_8=r8, rho_ratio=r5 / r8,
-                radius_m=float(np.linalg.norm(x0 - x0.mean(0), axis=1).max()),
-                spacing_m=_nearest_spacing(x0)))
+                radius_m=float(metrics.radius(x0)),
+                spacing_m=float(metrics.mean_nearest_distance(x0))))
         if progress:
             progress(f"{g}: {len(seeds)} seeds in {time.perf_counter() - t0:.0f} s")
     summary = {}

@@ -1,5 +1,5 @@
 """Flock metrics: centroid and radius (eq. 3), connected components of the R_com graph,
-least pairwise distance, least bird-pursuer distance. All mask-aware and jit-able; positions
+least pairwise distance, mean nearest-neighbour distance, least bird-pursuer distance. All mask-aware and jit-able; positions
 are (n, 3) arrays (a leading batch axis works through vmap).
 """
 from __future__ import annotations
@@ -14,6 +14,7 @@ __all__ = [
     "radius",
     "n_components",
     "least_pair_distance",
+    "mean_nearest_distance",
     "least_distance_to",
 ]
 
@@ -68,6 +69,19 @@ def least_pair_distance(x, mask=None):
     valid = m[:, None] & m[None, :] & ~jnp.eye(n, dtype=bool)
     d2 = jnp.where(valid, _pair_d2(x), jnp.inf)
     return jnp.sqrt(jnp.min(d2))
+
+
+def mean_nearest_distance(x, mask=None):
+    """Mean over the real birds of the distance to their nearest real neighbour (m): the flock's
+    spacing (R_safe for adjacent birds, as the paper describes its flocks); nan with fewer than
+    two birds."""
+    n = x.shape[0]
+    m = _mask(x, mask)
+    valid = m[:, None] & m[None, :] & ~jnp.eye(n, dtype=bool)
+    d2 = jnp.min(jnp.where(valid, _pair_d2(x), jnp.inf), axis=1)
+    nearest = jnp.sqrt(jnp.where(m & jnp.isfinite(d2), d2, 1.0))
+    k = jnp.sum(m)
+    return jnp.where(k >= 2, jnp.sum(jnp.where(m, nearest, 0.0)) / jnp.maximum(k, 1), jnp.nan)
 
 
 def least_distance_to(x, point, mask=None):

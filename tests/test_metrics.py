@@ -12,6 +12,7 @@ centroid = jax.jit(metrics.centroid)
 radius = jax.jit(metrics.radius)
 n_components = jax.jit(metrics.n_components)
 least_pair_distance = jax.jit(metrics.least_pair_distance)
+mean_nearest = jax.jit(metrics.mean_nearest_distance)
 
 
 def test_centroid_radius_components_match_reference():
@@ -33,6 +34,11 @@ def test_centroid_radius_components_match_reference():
         if n >= 2:
             d = np.min([np.linalg.norm(x[i] - x[j]) for i in range(n) for j in range(n) if i != j])
             np.testing.assert_allclose(least_pair_distance(xp, mask), d, rtol=1e-12)
+            nn = np.mean([min(np.linalg.norm(x[i] - x[j]) for j in range(n) if j != i)
+                          for i in range(n)])
+            np.testing.assert_allclose(mean_nearest(xp, mask), nn, rtol=1e-12)
+        else:
+            assert np.isnan(mean_nearest(xp, mask))
     assert len(counts) >= 3  # the cases cover connected and fragmented flocks
 
 

@@ -10,6 +10,7 @@ import pytest
 
 pytest.importorskip("jaxflock.herding")
 
+from jaxflock import metrics  # noqa: E402
 from jaxflock.cli import main  # noqa: E402
 from jaxflock.sweep.dpmin import dpmin_search, theorem2  # noqa: E402
 from jaxflock.sweep.engine import KINDS, evaluate  # noqa: E402
@@ -63,10 +64,8 @@ def test_the_flock_is_relaxed_on_the_sweeps_graph():
     spacing = {}
     for graph in ("undirected", "sknn:3"):
         cfg = KIND.make_config(dict(CONFIG, graph=graph), 16)
-        x = np.asarray(KIND.build(row, cfg).x0)
-        d = np.linalg.norm(x[:, None] - x[None], axis=-1)
-        np.fill_diagonal(d, np.inf)
-        spacing[graph] = d.min(1).mean()
+        sc = KIND.build(row, cfg)
+        spacing[graph] = float(metrics.mean_nearest_distance(sc.x0, sc.mask))
     assert spacing["undirected"] < 3.0 and 4.5 < spacing["sknn:3"] < 5.3, spacing
 
 
