@@ -13,7 +13,11 @@ from typing import Any
 
 from jaxflock.params import FlockParams, ParameterError
 
-__all__ = ["PRESETS", "names", "get", "build", "SCENARIO_KEYS", "CONFIG_KEYS", "all_keys"]
+__all__ = ["PRESETS", "names", "get", "build", "SCENARIO_KEYS", "CONFIG_KEYS", "all_keys",
+           "PAPER_HERDING_M"]
+
+#: Section VIII's herding distances (m) of Figs. 16, 17, 18, the presets' calibration targets
+PAPER_HERDING_M = {"paper-fig16": 700.0, "paper-fig17": 270.0, "paper-fig18": 150.0}
 
 #: scenario (make_scenario) keys and their defaults
 SCENARIO_DEFAULTS: dict[str, Any] = dict(

@@ -37,10 +37,13 @@ from typing import Any, Callable
 
 import numpy as np
 
+from jaxflock.presets import PAPER_HERDING_M  # Section VIII's herding distances (m)
+
 __all__ = ["Section", "SECTIONS", "build_report", "quick_dpmin_spec", "PAPER_HERDING_M"]
 
-#: Section VIII's herding distances (m) of Figs. 16, 17, 18
-PAPER_HERDING_M = {"paper-fig16": 700.0, "paper-fig17": 270.0, "paper-fig18": 150.0}
+#: the paper's ratios of those herding distances
+PAPER_R1617 = PAPER_HERDING_M["paper-fig16"] / PAPER_HERDING_M["paper-fig17"]
+PAPER_R1718 = PAPER_HERDING_M["paper-fig17"] / PAPER_HERDING_M["paper-fig18"]
 #: Table I as decoded in PAPER-NOTES.md (the only assignment that reproduces eqs. 11-12)
 TABLE_I = dict(R_safe=5.0, R_com=15.0, R_fear=10.0, R_agg=5.0, k_s=0.02, k_a=0.4, k_g=0.2,
                k_p=10.0)
@@ -340,8 +343,8 @@ def section_herding(ctx) -> Section:
     h = {k: v["herding_distance_m"] for k, v in res.items()}
     r1617 = h["paper-fig16"] / h["paper-fig17"]
     r1718 = h["paper-fig17"] / h["paper-fig18"]
-    rat = [["Fig. 16 : Fig. 17", f"{r1617:.2f}", f"{700 / 270:.2f}"],
-           ["Fig. 17 : Fig. 18", f"{r1718:.2f}", f"{270 / 150:.2f}"]]
+    rat = [["Fig. 16 : Fig. 17", f"{r1617:.2f}", f"{PAPER_R1617:.2f}"],
+           ["Fig. 17 : Fig. 18", f"{r1718:.2f}", f"{PAPER_R1718:.2f}"]]
     s.tables += _write_table(out, "herding_ratios", ["ratio", "jaxflock", "paper"], rat)
     s.body.append(_md_table(header, rows))
     s.body.append(_md_table(["ratio", "jaxflock", "paper"], rat))
@@ -353,13 +356,13 @@ def section_herding(ctx) -> Section:
             f"{lab}: {ours:.2f} against the paper's {paper:.2f} "
             + ("(within 20 %)." if abs(ours / paper - 1) <= 0.2 else
                f"(off by {100 * (ours / paper - 1):+.0f} %).")
-            for lab, ours, paper in (("Fig. 16 : Fig. 17", r1617, 700 / 270),
-                                     ("Fig. 17 : Fig. 18", r1718, 270 / 150)))
+            for lab, ours, paper in (("Fig. 16 : Fig. 17", r1617, PAPER_R1617),
+                                     ("Fig. 17 : Fig. 18", r1718, PAPER_R1718)))
         + " Why Fig. 16 : Fig. 17 comes out larger than the paper's: at an 8 m bound the "
         "pursuer reaches only two or three birds of the packed relaxed flock inside R_fear, at "
         "5 m most of its front half (the next section measures it).")
     s.data = dict(presets=res, ratio_16_17=r1617, ratio_17_18=r1718,
-                  paper_ratio_16_17=700 / 270, paper_ratio_17_18=270 / 150)
+                  paper_ratio_16_17=PAPER_R1617, paper_ratio_17_18=PAPER_R1718)
     if not all(v["success"] for v in res.values()):
         s.status = "failed"
         s.error = "a preset did not herd successfully: " + ", ".join(
@@ -392,7 +395,8 @@ def section_ratios(ctx) -> Section:
                      *(f"{d[k]:.0f}" for k in ("paper-fig16", "paper-fig17", "paper-fig18")),
                      f"{v['ratio_16_17']:.2f}", f"{v['ratio_17_18']:.2f}",
                      f"{v['rho_ratio']:.2f}", f"{v['successes']}/{v['runs']}"])
-    rows.append(["paper", "", "", 700, 270, 150, f"{700 / 270:.2f}", f"{270 / 150:.2f}", "", ""])
+    rows.append(["paper", "", "", *(f"{v:.0f}" for v in PAPER_HERDING_M.values()),
+                 f"{PAPER_R1617:.2f}", f"{PAPER_R1718:.2f}", "", ""])
     s.tables += _write_table(out, "preset_ratios", header, rows)
     s.body.append(_md_table(header, rows))
     import jax
@@ -400,9 +404,9 @@ def section_ratios(ctx) -> Section:
     G = res["graphs"]
     err = [abs(r["ratio_16_17"] / r["rho_ratio"] - 1) for r in res["rows"]
            if math.isfinite(r["ratio_16_17"])]
-    best = min(G, key=lambda g: abs(G[g]["ratio_16_17"] - 700 / 270))
-    both = [g for g, v in G.items() if abs(v["ratio_16_17"] / (700 / 270) - 1) <= 0.2
-            and abs(v["ratio_17_18"] / (270 / 150) - 1) <= 0.2]
+    best = min(G, key=lambda g: abs(G[g]["ratio_16_17"] - PAPER_R1617))
+    both = [g for g, v in G.items() if abs(v["ratio_16_17"] / PAPER_R1617 - 1) <= 0.2
+            and abs(v["ratio_17_18"] / PAPER_R1718 - 1) <= 0.2]
     s.body.append(
         "The three presets herded on neighbour graphs of eq. (2) (J_i a subset of N_i), seeds "
         f"{', '.join(map(str, seeds))}, start distances 2500 / 1200 / 400 m, the mean herding "
@@ -412,8 +416,9 @@ def section_ratios(ctx) -> Section:
         "keeps adjacent birds near R_safe = 5 m, the spacing the paper gives its flocks. The ratio of the best pushes from X_p, "
         "rho_F(5 m) / rho_F(8 m) of eq. (18), predicts Fig. 16 : Fig. 17 to within "
         f"{100 * max(err):.0f} % per run (median {100 * float(np.median(err)):.0f} %). "
-        f"Closest to the paper's 2.6: {best}, with {G[best]['ratio_16_17']:.2f}, and there "
-        f"Fig. 17 : Fig. 18 is {G[best]['ratio_17_18']:.2f} against the paper's 1.8. "
+        f"Closest to the paper's {PAPER_R1617:.1f}: {best}, with {G[best]['ratio_16_17']:.2f}, "
+        f"and there Fig. 17 : Fig. 18 is {G[best]['ratio_17_18']:.2f} against the paper's "
+        f"{PAPER_R1718:.1f}. "
         + (f"Both ratios within 20 % of the paper's: {', '.join(both)}." if both else
            "No graph gives both ratios within 20 % of the paper's (docs/parameters.md)."))
     s.data = dict(graphs=res["graphs"], rows=res["rows"], paper=res["paper"])
