@@ -8,12 +8,13 @@ from __future__ import annotations
 
 import math
 import os
+import sys
 from typing import Any, Callable, Sequence
 
 import numpy as np
 
 __all__ = ["AnalysisError", "read_table", "require_columns", "bootstrap_ci",
-           "quantiles", "fmt_ci", "jsonable"]
+           "quantiles", "fmt_ci", "jsonable", "guarded"]
 
 
 class AnalysisError(ValueError):
@@ -34,6 +35,18 @@ def read_table(path: str):
         return pd.read_parquet(path)
     except Exception as exc:  # corrupt or not a table
         raise AnalysisError(f"cannot read {path} as a results table: {exc}") from exc
+
+
+def guarded(prog: str, fn: Callable[[], Any], errors=(AnalysisError,)):
+    """``fn()`` for a script's command line: on bad input (a missing file, or one of
+    ``errors``) print one line on stderr and return None (the script then exits 2)."""
+    try:
+        return fn()
+    except FileNotFoundError as exc:
+        print(f"{prog}: error: file not found: {exc.filename or exc}", file=sys.stderr)
+    except errors as exc:
+        print(f"{prog}: error: {exc}", file=sys.stderr)
+    return None
 
 
 def require_columns(df, cols: Sequence[str], path: str = "table") -> None:

@@ -44,6 +44,16 @@ from typing import Any, Sequence
 
 import numpy as np
 
+
+def _load(name):
+    """analysis/<name>.py beside this script (this folder is not a package)."""
+    from jaxflock.analysis_loader import load_analysis
+
+    return load_analysis(name, os.path.dirname(os.path.abspath(__file__)))
+
+
+common = _load("common")
+
 __all__ = ["MODELS", "PAPER", "fit_law", "predict", "bootstrap_law", "load_rows",
            "law_from_table", "plot_law", "main"]
 
@@ -52,7 +62,7 @@ MODELS = ("hinge", "paper")
 PAPER = dict(c0_m=150.0, slope_m_per_bird=17.0, n_star=150.0 / 17.0)
 
 
-class LawError(ValueError):
+class LawError(common.AnalysisError):
     """Bad input to the law fit (the command line exits 2 on it)."""
 
 
@@ -200,18 +210,8 @@ def load_rows(path: str, x: str = "n", y: str = "dpmin_m", drop_nan: bool = Fals
     (unless ``drop_nan``); ``notes`` lists the rows left out and why."""
     import pandas as pd
 
-    if not os.path.exists(path):
-        raise FileNotFoundError(path)
-    if path.endswith(".csv"):
-        df = pd.read_csv(path)
-    else:
-        try:
-            df = pd.read_parquet(path)
-        except Exception as exc:  # a corrupt or non-parquet file
-            raise LawError(f"cannot read {path} as Parquet: {exc}") from exc
-    for col in (x, y):
-        if col not in df.columns:
-            raise LawError(f"{path} has no column {col!r} (columns: {', '.join(map(str, df.columns))})")
+    df = common.read_table(path)
+    common.require_columns(df, (x, y), path)
     notes: list[str] = []
     keep = np.ones(len(df), bool)
     if "dpmin_status" in df.columns and y == "dpmin_m":
@@ -300,7 +300,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--plot", default=None, help="write the figure to this PNG")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     args = parser.parse_args(argv)
-    try:
+
+    def run():
         if args.bootstrap < 0:
             raise LawError(f"--bootstrap must be >= 0, got {args.bootstrap}")
         out = law_from_table(args.results, args.model, args.bootstrap, args.seed, args.drop_nan,
@@ -315,11 +316,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.plot:
             n, d, _ = load_rows(args.results, args.x, args.y, args.drop_nan)
             out["figure"] = plot_law(n, d, out["fits"], args.plot)
-    except FileNotFoundError as exc:
-        print(f"dpmin_law: error: file not found: {exc.filename or exc}", file=sys.stderr)
-        return 2
-    except LawError as exc:
-        print(f"dpmin_law: error: {exc}", file=sys.stderr)
+        return out
+
+    out = common.guarded("dpmin_law", run)
+    if out is None:
         return 2
     if args.json:
         print(json.dumps(out))

@@ -55,10 +55,12 @@ def _load(name):
 
 common = _load("common")
 
+from jaxflock import presets  # noqa: E402  (light: parameters only, no JAX programs)
+
 __all__ = ["study", "plot_study", "PAPER", "START", "GRAPHS", "main"]
 
-#: the paper's herding distances, m (Section VIII)
-PAPER = {"paper-fig16": 700.0, "paper-fig17": 270.0, "paper-fig18": 150.0}
+#: the paper's herding distances, m (Section VIII): the presets' calibration targets
+PAPER = dict(presets.PAPER_HERDING_M)
 #: start distances of this study, m
 START = {"paper-fig16": 2500.0, "paper-fig17": 1200.0, "paper-fig18": 400.0}
 GRAPHS = ("undirected", "sknn:2", "sknn:3", "sknn:4", "sknn:6")
@@ -86,7 +88,7 @@ def study(graphs: Sequence[str] = GRAPHS, seeds: Sequence[int] = (0, 1, 2),
     graphs = [str(g) for g in graphs]
     seeds = [int(s) for s in seeds]
     if not graphs or not seeds:
-        raise ValueError("need at least one graph and one seed")
+        raise common.AnalysisError("need at least one graph and one seed")
     for g in graphs:
         parse_graph(g)
     rows: list[dict[str, Any]] = []
@@ -211,11 +213,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         jax.config.update("jax_enable_x64", True)
     from jaxflock.params import ParameterError
 
-    try:
-        out = study(args.graphs, args.seeds, fig18_angle_deg=args.fig18_angle,
-                    progress=lambda s: print(s, file=sys.stderr, flush=True))
-    except (ParameterError, ValueError) as exc:
-        print(f"preset_ratios: {exc}", file=sys.stderr)
+    out = common.guarded(
+        "preset_ratios", lambda: study(args.graphs, args.seeds, fig18_angle_deg=args.fig18_angle,
+                                       progress=lambda s: print(s, file=sys.stderr, flush=True)),
+        errors=(common.AnalysisError, ParameterError))
+    if out is None:
         return 2
     text = json.dumps(common.jsonable(out), indent=1)
     if args.out:

@@ -414,7 +414,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--plot", default=None, help="write the figure to this PNG")
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     args = ap.parse_args(argv)
-    try:
+
+    def run():
         if args.bootstrap < 0:
             raise common.AnalysisError(f"--bootstrap must be >= 0, got {args.bootstrap}")
         out = remark1_table(args.results, args.split, args.bootstrap, args.seed, args.drop_nan)
@@ -422,11 +423,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"remark1: {note}", file=sys.stderr)
         if args.plot:
             out["figure"] = plot_remark1(out, args.plot)
-    except FileNotFoundError as exc:
-        print(f"remark1: error: file not found: {exc.filename or exc}", file=sys.stderr)
-        return 2
-    except common.AnalysisError as exc:
-        print(f"remark1: error: {exc}", file=sys.stderr)
+        return out
+
+    out = common.guarded("remark1", run)
+    if out is None:
         return 2
     if args.json:
         print(json.dumps(_jsonable({k: v for k, v in out.items() if k != "data"})))

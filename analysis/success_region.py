@@ -55,10 +55,10 @@ def success_region(df: pd.DataFrame, x: str = "k_p", y: str = "R_agg") -> dict[s
     """Success rate and herding distance per (x, y) cell; the push threshold; the D fit."""
     missing = [c for c in (x, y, *NEEDED) if c not in df.columns]
     if missing:
-        raise ValueError(f"results lack column(s) {', '.join(missing)} (a simulate-mode sweep "
+        raise common.AnalysisError(f"results lack column(s) {', '.join(missing)} (a simulate-mode sweep "
                          f"over {x} and {y} is needed)")
     if len(df) == 0:
-        raise ValueError("results are empty")
+        raise common.AnalysisError("results are empty")
     ok = df["success"].astype(bool)
     cells = []
     for (xv, yv), g in df.groupby([x, y]):
@@ -144,14 +144,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--plot", help="write the heat maps to this PNG")
     ap.add_argument("--json", action="store_true", help="print the result as JSON")
     args = ap.parse_args(argv)
-    try:
-        df = common.read_table(args.results)
-        out = success_region(df, args.x, args.y)
-    except FileNotFoundError as exc:
-        print(f"success_region: no such file: {exc.filename}", file=sys.stderr)
-        return 2
-    except ValueError as exc:
-        print(f"success_region: {exc}", file=sys.stderr)
+    out = common.guarded("success_region",
+                         lambda: success_region(common.read_table(args.results), args.x, args.y))
+    if out is None:
         return 2
     if args.plot:
         plot_success_region(out, args.plot)

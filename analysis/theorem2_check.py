@@ -144,6 +144,20 @@ def _usable(df, path="results"):
     return keep, notes
 
 
+
+def _group_row(col, value, g, B, seed, level) -> dict:
+    """The breakdown row of one group of rows: the ratio's statistics and medians."""
+    s = ratio_stats(g["ratio"], B, seed, level)
+    return dict(
+        input=col, value=value, rows=int(len(g)),
+        ratio_median=s["median"], ratio_q25=s["q25"], ratio_q75=s["q75"],
+        ratio_median_ci=s["median_ci"], lag_median=float(np.median(g["lag_factor"])),
+        corrected_median=float(np.median(g["ratio_lag_corrected"])),
+        tau_f_over_tau_e_median=float(np.median(g["tau_f_over_tau_e"])),
+        theta_median_rad=float(np.median(g["theta_rad"])),
+        dpmin_median_m=float(np.median(g["dpmin_m"])),
+        eq20_median_m=float(np.median(g["dpmin_theorem2_m"])))
+
 def check(df, k_g: float | None = None, B: int = 2000, seed: int = 0, level: float = 0.95,
           path: str = "results") -> dict[str, Any]:
     """Eq. (20) against the simulated D_p,min, row by row.
@@ -208,16 +222,8 @@ def check(df, k_g: float | None = None, B: int = 2000, seed: int = 0, level: flo
         if col not in d.columns or d[col].nunique(dropna=True) < 2:
             continue
         for val, g in d.groupby(col, sort=True):
-            s = ratio_stats(g["ratio"], B, seed, level)
-            groups.append(dict(
-                input=col, value=val.item() if hasattr(val, "item") else val, rows=int(len(g)),
-                ratio_median=s["median"], ratio_q25=s["q25"], ratio_q75=s["q75"],
-                ratio_median_ci=s["median_ci"], lag_median=float(np.median(g["lag_factor"])),
-                corrected_median=float(np.median(g["ratio_lag_corrected"])),
-                tau_f_over_tau_e_median=float(np.median(g["tau_f_over_tau_e"])),
-                theta_median_rad=float(np.median(g["theta_rad"])),
-                dpmin_median_m=float(np.median(g["dpmin_m"])),
-                eq20_median_m=float(np.median(g["dpmin_theorem2_m"]))))
+            groups.append(_group_row(col, val.item() if hasattr(val, "item") else val, g,
+                                     B, seed, level))
     # the small-angle regime of the pulse model against strong pushes (binned measured theta)
     bins = THETA_BINS
     lab = np.digitize(d["theta_rad"].to_numpy(float), bins[1:-1])
@@ -225,16 +231,8 @@ def check(df, k_g: float | None = None, B: int = 2000, seed: int = 0, level: flo
         g = d[lab == k]
         if len(g) == 0:
             continue
-        s = ratio_stats(g["ratio"], B, seed, level)
-        groups.append(dict(
-            input="theta_rad", value=f"[{bins[k]:.2f}, {bins[k + 1]:.2f})", rows=int(len(g)),
-            ratio_median=s["median"], ratio_q25=s["q25"], ratio_q75=s["q75"],
-            ratio_median_ci=s["median_ci"], lag_median=float(np.median(g["lag_factor"])),
-            corrected_median=float(np.median(g["ratio_lag_corrected"])),
-            tau_f_over_tau_e_median=float(np.median(g["tau_f_over_tau_e"])),
-            theta_median_rad=float(np.median(g["theta_rad"])),
-            dpmin_median_m=float(np.median(g["dpmin_m"])),
-            eq20_median_m=float(np.median(g["dpmin_theorem2_m"]))))
+        groups.append(_group_row("theta_rad", f"[{bins[k]:.2f}, {bins[k + 1]:.2f})", g,
+                                 B, seed, level))
     out["groups"] = groups
     small = d[d["theta_rad"] < SMALL_ANGLE]
     out["small_angle"] = dict(theta_below=SMALL_ANGLE, rows=int(len(small)),
@@ -448,7 +446,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                     help="k_g (1/s) when the results have no k_g column (default 0.2, Table I)")
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     args = ap.parse_args(argv)
-    try:
+
+    def run():
         if args.bootstrap < 0:
             raise common.AnalysisError(f"--bootstrap must be >= 0, got {args.bootstrap}")
         if args.k_g is not None and not (args.k_g > 0 and math.isfinite(args.k_g)):
@@ -458,11 +457,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"theorem2_check: {note}", file=sys.stderr)
         if args.out:
             out["files"] = write_outputs(out, args.out)
-    except FileNotFoundError as exc:
-        print(f"theorem2_check: error: file not found: {exc.filename or exc}", file=sys.stderr)
-        return 2
-    except common.AnalysisError as exc:
-        print(f"theorem2_check: error: {exc}", file=sys.stderr)
+        return out
+
+    out = common.guarded("theorem2_check", run)
+    if out is None:
         return 2
     body = {k: v for k, v in out.items() if k != "table"}
     if args.json:

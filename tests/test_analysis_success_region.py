@@ -72,7 +72,7 @@ def test_plot_and_cli(tmp_path):
 
 
 @pytest.mark.parametrize("make, needle", [
-    (lambda p: None, "no such file"),
+    (lambda p: None, "file not found"),
     (lambda p: pd.DataFrame(dict(k_p=[1.0], success=[True])).to_parquet(p), "lack column"),
 ])
 def test_bad_input_exits_2(tmp_path, make, needle):
