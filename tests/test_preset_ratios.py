@@ -60,7 +60,8 @@ def test_push_bound_matches_reference_on_random_flocks():
         for R_min in (5.0, 8.0):
             rho, at = push_bound(pad, mask, K_P, R_FEAR, R_min)
             ref = _reference_push(x, R_min)
-            assert ref <= rho * (1 + 1e-9) + 1e-12 or ref == pytest.approx(rho, rel=0.01)
+            # the 5 cm grid is never worse than 400 000 random points by more than its error
+            assert rho >= 0.99 * ref
             assert rho == pytest.approx(ref, rel=0.015)
             d = np.linalg.norm(x - at, axis=1)
             assert R_min <= d.min() <= R_FEAR
