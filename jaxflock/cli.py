@@ -10,14 +10,16 @@ import argparse
 import importlib
 import json
 import math
-import os
 import pkgutil
 import sys
 from typing import Any, Callable, Sequence
 
-import numpy as np
+import jaxflock
+import jaxflock.commands
+from jaxflock.encode import jsonable
+from jaxflock.params import ParameterError
 
-__all__ = ["main", "UsageError", "emit", "parse_sets", "common_parent"]
+__all__ = ["main", "UsageError", "emit", "jsonable", "parse_sets", "common_parent"]
 
 
 class UsageError(Exception):
@@ -79,21 +81,9 @@ def parse_sets(sets: Sequence[str]) -> dict[str, Any]:
     return out
 
 
-def _jsonable(obj: Any) -> Any:
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if hasattr(obj, "tolist"):
-        return _jsonable(np.asarray(obj).tolist())
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None if math.isnan(obj) else (1e308 if obj > 0 else -1e308)
-    return obj
-
-
 def emit(result: dict[str, Any], args: argparse.Namespace) -> None:
     """Print a command's result: one JSON object with --json, else ``key: value`` lines."""
-    result = _jsonable(result)
+    result = jsonable(result)
     if getattr(args, "json", False):
         sys.stdout.write(json.dumps(result, sort_keys=False) + "\n")
     else:
@@ -104,18 +94,14 @@ def emit(result: dict[str, Any], args: argparse.Namespace) -> None:
 
 
 def _command_modules() -> list[str]:
-    import jaxflock.commands as pkg
-
-    return sorted(m.name for m in pkgutil.iter_modules(pkg.__path__) if not m.name.startswith("_"))
+    return sorted(m.name for m in pkgutil.iter_modules(jaxflock.commands.__path__) if not m.name.startswith("_"))
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="jaxflock", description=(
         "JAX batch simulator of robotic herding of bird flocks "
         "(Paranjape, Chung, Kim & Shim, IEEE T-RO 2018)."))
-    from jaxflock import __version__
-
-    parser.add_argument("--version", action="version", version=f"jaxflock {__version__}")
+    parser.add_argument("--version", action="version", version=f"jaxflock {jaxflock.__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     parents = [common_parent()]
     for name in _command_modules():
@@ -125,8 +111,6 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    from jaxflock.params import ParameterError
-
     parser = build_parser()
     args = parser.parse_args(argv)
     func: Callable[[argparse.Namespace], int | None] | None = getattr(args, "func", None)

@@ -142,3 +142,30 @@ def herding_animation(traj, mask, path, *, R_PZ, R_div, side, v_d, frames=150, f
     anim.save(path, writer=PillowWriter(fps=fps))
     plt.close(fig)
     return path
+
+
+def plot_spectrum(report, path: str, title: str | None = None) -> str:
+    """The eigenvalues of G (a ``stability.StabilityReport``) in the complex plane (symlog real axis: the shape modes sit at
+    1e-4 - 1e-2 1/s, the velocity modes near -k_a n), zero eigenvalues and -k_g marked; PNG."""
+    ev = np.asarray(report.eigenvalues)
+    zero = np.abs(ev) <= report.zero_tol
+    fig, ax = plt.subplots(figsize=(6.4, 4.0))
+    ax.scatter(ev[~zero].real, ev[~zero].imag, s=12, color="C0", label="non-zero")
+    ax.scatter(np.zeros(int(zero.sum())), np.zeros(int(zero.sum())), s=40, marker="x",
+               color="C3", label=f"zero ({int(zero.sum())})")
+    ax.axvline(-report.k_g, color="0.5", ls="--", lw=0.8, label=f"-k_g = {-report.k_g:g} 1/s")
+    ax.axvline(0.0, color="k", lw=0.6)
+    ax.set_xscale("symlog", linthresh=1e-4)
+    re_max = float(np.abs(ev.real).max()) if ev.size else 1.0
+    ax.set_xlim(-2.0 * re_max, max(2.0 * float(ev.real.max()), 1e-3))
+    im_max = max(float(np.abs(ev.imag).max()) if ev.size else 0.0, 1e-3 * re_max)
+    ax.set_ylim(-1.2 * im_max, 1.2 * im_max)
+    ax.set_xlabel("Re lambda (1/s)")
+    ax.set_ylabel("Im lambda (1/s)")
+    shape = "planar" if report.planar else "3-D"
+    ax.set_title(title or f"Spectrum of G (eq. 9): {report.n} birds, {shape}, {report.graph}")
+    ax.legend(fontsize=7, loc="upper left")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path

@@ -1,6 +1,5 @@
 """analysis/dpmin_law.py: the piecewise D_p,min(n) law recovers slope, constant and breakpoint
 from synthetic data, its bootstrap intervals cover the truth, and bad input exits 2."""
-import importlib.util
 import json
 import os
 
@@ -8,10 +7,15 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from jaxflock.analysis import law
+from jaxflock.cli import main as cli_main
+
+
+def _law_cli(args):
+    """``jaxflock analyse law ARGS`` in this process (the command analysis/dpmin_law.py runs)."""
+    return cli_main(["analyse", "law", *args])
+
 _PATH = os.path.join(os.path.dirname(__file__), os.pardir, "analysis", "dpmin_law.py")
-_spec = importlib.util.spec_from_file_location("dpmin_law", _PATH)
-law = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(law)
 
 SIZES = np.array([2, 3, 4, 5, 6, 8, 10, 12, 16, 20, 24, 32, 40, 48, 64], float)
 
@@ -93,7 +97,7 @@ def test_main_json_and_plot(tmp_path, capsys):
     d[0], status[0] = np.nan, "above_hi"  # censored rows are left out, not an error
     path = _write(tmp_path, n, d, dpmin_status=status)
     png = str(tmp_path / "law.png")
-    rc = law.main([path, "--bootstrap", "50", "--json", "--plot", png])
+    rc = _law_cli([path, "--bootstrap", "50", "--json", "--plot", png])
     out, err = capsys.readouterr()
     assert rc == 0, err
     res = json.loads(out)
@@ -107,20 +111,43 @@ def test_main_json_and_plot(tmp_path, capsys):
 def test_main_bad_input_exits_2(tmp_path, capsys):
     n = np.repeat(SIZES, 2)
     d = np.full(n.size, 100.0)
-    assert law.main([str(tmp_path / "missing.parquet")]) == 2
+    assert _law_cli([str(tmp_path / "missing.parquet")]) == 2
     assert "file not found" in capsys.readouterr().err
     path = str(tmp_path / "nocol.parquet")
     pd.DataFrame(dict(n=n)).to_parquet(path)
-    assert law.main([path]) == 2
+    assert _law_cli([path]) == 2
     assert "no column 'dpmin_m'" in capsys.readouterr().err
     d_nan = d.copy()
     d_nan[3] = np.nan
     path = _write(tmp_path, n, d_nan)
-    assert law.main([path]) == 2
+    assert _law_cli([path]) == 2
     err = capsys.readouterr().err
     assert "non-finite" in err and len(err.strip().splitlines()) == 1
-    assert law.main([path, "--drop-nan", "--bootstrap", "0", "--json"]) == 0
+    assert _law_cli([path, "--drop-nan", "--bootstrap", "0", "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["rows"] == n.size - 1
     few = _write(tmp_path, np.array([4.0, 4.0, 8.0]), np.array([1.0, 2.0, 3.0]))
-    assert law.main([few]) == 2
+    assert _law_cli([few]) == 2
     assert "3 distinct" in capsys.readouterr().err
+
+
+def test_out_writes_the_law_and_the_per_size_table(tmp_path, capsys):
+    truth = dict(c0_m=150.0, slope_m_per_bird=17.0, n_star=9.0)
+    n, d = _synthetic(truth, "hinge", seeds=3)
+    th = 1.3 * d  # eq. (20) columns of a dpmin sweep
+    path = _write(tmp_path, n, d, dpmin_status=np.array(["ok"] * n.size, dtype=object),
+                  dpmin_theorem2_m=th, theta_rad=np.full(n.size, 0.3),
+                  tau_e_s=np.full(n.size, 4.0), tau_f_s=np.full(n.size, 2.0))
+    out = tmp_path / "law"
+    assert _law_cli([path, "--bootstrap", "20", "--json", "--out", str(out)]) == 0
+    res = json.loads(capsys.readouterr().out)
+    table = pd.read_csv(out / "dpmin_by_n.csv")
+    assert table["n"].tolist() == sorted(set(n.tolist()))
+    for row in table.itertuples():
+        dn = d[n == row.n]
+        assert row.dpmin_median_m == pytest.approx(np.median(dn))
+        assert row.dpmin_theorem2_median_m == pytest.approx(1.3 * np.median(dn))
+        assert row.paper_m == pytest.approx(max(150.0, 17.0 * row.n))
+        assert row.tau_f_over_tau_e_median == pytest.approx(0.5)
+    saved = json.loads((out / "law.json").read_text())
+    assert saved["fits"]["hinge"]["c0_m"] == pytest.approx(res["fits"]["hinge"]["c0_m"])
+    assert (out / "dpmin_law.png").stat().st_size > 1000

@@ -1,7 +1,6 @@
 """analysis/remark1.py: Remark 1 (D_p,min independent of n for small flocks, proportional for
 large ones) is confirmed on a synthetic flat-then-proportional law, rejected on laws that break
 it, and bad input exits 2."""
-import importlib.util
 import os
 import subprocess
 import sys
@@ -10,10 +9,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from jaxflock.analysis import remark1 as r1
+
 _PATH = os.path.join(os.path.dirname(__file__), os.pardir, "analysis", "remark1.py")
-_spec = importlib.util.spec_from_file_location("remark1_under_test", _PATH)
-r1 = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(r1)
 
 SIZES = np.array([2, 3, 4, 5, 6, 8, 10, 12, 16, 20, 24, 32, 40, 48, 64], float)
 

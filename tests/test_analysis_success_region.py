@@ -1,7 +1,6 @@
 """analysis/success_region.py: success rates per cell, the push threshold k_p / R_agg^2 and the
 herding-distance law are recovered from synthetic sweep results with known answers; bad input
 exits 2 with one line."""
-import importlib.util
 import os
 import subprocess
 import sys
@@ -10,10 +9,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from jaxflock.analysis import region as sr
+
 _PATH = os.path.join(os.path.dirname(__file__), os.pardir, "analysis", "success_region.py")
-_spec = importlib.util.spec_from_file_location("success_region_under_test", _PATH)
-sr = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(sr)
 
 KP = [2.5, 5.0, 10.0, 20.0, 40.0]
 RA = [2.0, 3.0, 4.0, 6.0, 8.0]

@@ -2,7 +2,6 @@
 ratio from a synthetic results table, the first-order lag factor matches a direct integration of
 the pulse model and its limits, rows without a D_p,min are left out and counted, and bad input
 exits 2."""
-import importlib.util
 import json
 import math
 import os
@@ -13,10 +12,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from jaxflock.analysis import theorem2 as t2
+
 _PATH = os.path.join(os.path.dirname(__file__), os.pardir, "analysis", "theorem2_check.py")
-_spec = importlib.util.spec_from_file_location("theorem2_check_under_test", _PATH)
-t2 = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(t2)
 
 
 def _synthetic(ratio_of_row, rows=120, seed=0):

@@ -2,7 +2,6 @@
 an independent reference, and analysis/preset_ratios.py: the ratio of the best pushes predicts
 the ratio of the herding distances, the compact Table I flock gives 16:17 ~ 4.3 with 17:18 ~ 1.7,
 a flock spaced at R_safe (sknn:3) gives 16:17 ~ 2.8 with 17:18 ~ 4.2."""
-import importlib.util
 import os
 import subprocess
 import sys
@@ -12,10 +11,9 @@ import pytest
 
 from jaxflock.herding.geometry import push_bound
 
+from jaxflock.analysis import ratios as pr
+
 _PATH = os.path.join(os.path.dirname(__file__), os.pardir, "analysis", "preset_ratios.py")
-_spec = importlib.util.spec_from_file_location("preset_ratios_under_test", _PATH)
-pr = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(pr)
 
 K_P, R_FEAR = 10.0, 10.0
 

@@ -176,11 +176,11 @@ def _write_outputs(args, scen, cfg, info, summary, traj, result):
         print("jaxflock simulate: writing anim.gif", file=sys.stderr)
         plot.herding_animation(shown, mask, path("anim.gif"), **kw)
     summary_path = path("summary.json")
-    from jaxflock.cli import _jsonable
+    from jaxflock.encode import jsonable
 
-    body = dict(result, settings=_jsonable(info))
+    body = dict(result, settings=jsonable(info))
     tmp = summary_path + ".tmp"
     with open(tmp, "w") as fh:
-        json.dump(_jsonable(body), fh, indent=2)
+        json.dump(jsonable(body), fh, indent=2)
     os.replace(tmp, summary_path)
     return files

@@ -42,7 +42,7 @@ def run(args):
 
 
 def _run(args):
-    from jaxflock import stability
+    from jaxflock import plot, stability
     from jaxflock.cli import UsageError, emit
     from jaxflock.commands.theory import load_flock_params, preset_flock
     from jaxflock.params import parse_graph
@@ -72,14 +72,14 @@ def _run(args):
         import json
         import os
 
-        from jaxflock.cli import _jsonable
+        from jaxflock.encode import jsonable
 
         os.makedirs(args.out, exist_ok=True)
-        fig = stability.plot_spectrum(report, os.path.join(args.out, "spectrum.png"))
+        fig = plot.plot_spectrum(report, os.path.join(args.out, "spectrum.png"))
         full = dict(out)
         full.update(report.as_dict(spectrum=True))
         with open(os.path.join(args.out, "stability.json"), "w") as fh:
-            json.dump(_jsonable(full), fh, indent=1)
+            json.dump(jsonable(full), fh, indent=1)
         out["figures"] = [fig]
     emit(out, args)
     return 0

@@ -1,24 +1,19 @@
-"""Shared helpers of the analysis scripts: table loading, bootstrap intervals, JSON output.
-
-The scripts in ``analysis/`` are plain files (not a package): each runs on its own
-(``python analysis/NAME.py ...``) and ``jaxflock report`` loads them by path, all through
-``jaxflock.analysis_loader.load_analysis``.
-"""
+"""Shared helpers of the analyses: the one error type, table loading, bootstrap intervals."""
 from __future__ import annotations
 
-import math
 import os
-import sys
 from typing import Any, Callable, Sequence
 
 import numpy as np
 
-__all__ = ["AnalysisError", "read_table", "require_columns", "bootstrap_ci",
-           "quantiles", "fmt_ci", "jsonable", "guarded"]
+from jaxflock.params import ParameterError
+
+__all__ = ["AnalysisError", "read_table", "require_columns", "bootstrap_ci", "quantiles",
+           "fmt_ci"]
 
 
-class AnalysisError(ValueError):
-    """Bad input to an analysis (a script's command line prints it as one line, exit 2)."""
+class AnalysisError(ParameterError):
+    """Bad input to an analysis (the CLI prints it as one line and exits 2)."""
 
 
 def read_table(path: str):
@@ -35,18 +30,6 @@ def read_table(path: str):
         return pd.read_parquet(path)
     except Exception as exc:  # corrupt or not a table
         raise AnalysisError(f"cannot read {path} as a results table: {exc}") from exc
-
-
-def guarded(prog: str, fn: Callable[[], Any], errors=(AnalysisError,)):
-    """``fn()`` for a script's command line: on bad input (a missing file, or one of
-    ``errors``) print one line on stderr and return None (the script then exits 2)."""
-    try:
-        return fn()
-    except FileNotFoundError as exc:
-        print(f"{prog}: error: file not found: {exc.filename or exc}", file=sys.stderr)
-    except errors as exc:
-        print(f"{prog}: error: {exc}", file=sys.stderr)
-    return None
 
 
 def require_columns(df, cols: Sequence[str], path: str = "table") -> None:
@@ -116,15 +99,3 @@ def fmt_ci(value: float, ci: Any, digits: int = 2) -> str:
         s += f" [{ci[0]:.{digits}f}, {ci[1]:.{digits}f}]"
     return s
 
-
-def jsonable(obj):
-    """Plain-JSON form of nested results: NumPy scalars to Python, non-finite floats to None."""
-    if isinstance(obj, dict):
-        return {str(k): jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [jsonable(v) for v in obj]
-    if hasattr(obj, "item") and np.ndim(obj) == 0:
-        obj = obj.item()
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    return obj

@@ -1,0 +1,214 @@
+"""``jaxflock analyse law|theorem2|remark1|ratios|region RESULTS``: the analyses of
+``jaxflock.analysis`` on a sweep's results, the same numbers ``jaxflock report`` prints.
+
+Each prints one JSON object with --json (the CLI's encoder), else readable lines; bad input
+(a missing file or column, NaN data, a bad option) is one line on stderr and exit code 2.
+"""
+from __future__ import annotations
+
+import json
+import os
+import sys
+
+import jax
+
+from jaxflock.analysis import common, law, ratios, region, remark1, theorem2
+from jaxflock.cli import UsageError, emit
+from jaxflock.encode import jsonable
+
+_BOOT = dict(type=int, help="bootstrap resamples of the intervals (0: none)")
+
+
+def register(sub, parents):
+    p = sub.add_parser(
+        "analyse", help="analyse a sweep's results (the law, Theorem 2, Remark 1, ...)",
+        description="Turn a sweep's results.parquet into the laws and checks of the paper: "
+                    "law (D_p,min(n) with bootstrap intervals), theorem2 (eq. 20 against the "
+                    "simulated D_p,min), remark1 (elasticity of D_p,min in n), ratios (the "
+                    "Figs. 16-18 herding-distance ratios on several neighbour graphs), region "
+                    "(the success region of a two-parameter sweep).")
+    kinds = p.add_subparsers(dest="analysis", metavar="ANALYSIS", required=True,
+                             parser_class=type(p))
+
+    a = kinds.add_parser("law", parents=parents, help="the D_p,min(n) law with intervals",
+                         description=law.__doc__.split("\n\n")[0])
+    a.add_argument("results", help="a dpmin sweep's results.parquet (or .csv): n, dpmin_m")
+    a.add_argument("--model", default="both", choices=law.MODELS + ("both",))
+    a.add_argument("--bootstrap", default=1000, **_BOOT)
+    a.add_argument("--seed", type=int, default=0, help="seed of the resampling")
+    a.add_argument("--x", default="n", help="flock-size column")
+    a.add_argument("--y", default="dpmin_m", help="D_p,min column")
+    a.add_argument("--drop-nan", action="store_true", help="leave out non-finite rows")
+    a.add_argument("--plot", default=None, help="write the law's figure to this PNG")
+    a.add_argument("--out", default=None,
+                   help="folder for dpmin_law.png, dpmin_by_n.csv/.md and law.json")
+    a.set_defaults(func=run_law)
+
+    a = kinds.add_parser("theorem2", parents=parents, help="eq. (20) against the simulation",
+                         description=theorem2.__doc__.split("\n\n")[0])
+    a.add_argument("results", help="a dpmin sweep's results.parquet (or .csv)")
+    a.add_argument("--out", default=None, help="folder for theorem2.png/.json/_groups.*")
+    a.add_argument("--bootstrap", default=2000, **_BOOT)
+    a.add_argument("--seed", type=int, default=0, help="seed of the resampling")
+    a.add_argument("--k-g", type=float, default=None,
+                   help="k_g (1/s) when the results have no k_g column (default: Table I)")
+    a.set_defaults(func=run_theorem2)
+
+    a = kinds.add_parser("remark1", parents=parents, help="Remark 1: D_p,min against n",
+                         description=remark1.__doc__.split("\n\n")[0])
+    a.add_argument("results", help="a dpmin sweep's results.parquet (or .csv): n, dpmin_m")
+    a.add_argument("--split", default="auto", help="auto (the hinge fit's n*), paper or a number")
+    a.add_argument("--bootstrap", default=2000, **_BOOT)
+    a.add_argument("--seed", type=int, default=0, help="seed of the resampling")
+    a.add_argument("--drop-nan", action="store_true", help="leave out non-finite rows")
+    a.add_argument("--plot", default=None, help="write the figure to this PNG")
+    a.set_defaults(func=run_remark1)
+
+    a = kinds.add_parser("ratios", parents=parents, help="the Figs. 16-18 ratios by graph",
+                         description=ratios.__doc__.split("\n\n")[0] + " RESULTS: the JSON of "
+                         "an earlier run (--out) to summarise again; without it the study runs.")
+    a.add_argument("results", nargs="?", default=None,
+                   help="JSON written by an earlier `analyse ratios --out` (optional)")
+    a.add_argument("--graphs", nargs="+", default=list(ratios.GRAPHS))
+    a.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
+    a.add_argument("--fig18-angle", type=float, default=None,
+                   help="Fig. 18 line angle, deg (90: in file, the preset; 0: abreast)")
+    a.add_argument("--out", help="write the result as JSON to this file")
+    a.add_argument("--plot", help="write the figure to this PNG")
+    a.add_argument("--float32", action="store_true", help="run in float32 (default float64)")
+    a.set_defaults(func=run_ratios)
+
+    a = kinds.add_parser("region", parents=parents, help="the success region of a 2-D sweep",
+                         description=region.__doc__.split("\n\n")[0])
+    a.add_argument("results", help="results.parquet of a simulate-mode sweep")
+    a.add_argument("--x", default="k_p", help="the first swept parameter")
+    a.add_argument("--y", default="R_agg", help="the second swept parameter")
+    a.add_argument("--plot", help="write the heat maps to this PNG")
+    a.set_defaults(func=run_region)
+
+
+def _check(args) -> None:
+    if args.sets:
+        raise UsageError("analyse takes no --set")
+    if getattr(args, "bootstrap", 0) < 0:
+        raise UsageError(f"--bootstrap must be >= 0, got {args.bootstrap}")
+
+
+def _note(name: str, notes) -> None:
+    for note in notes:
+        print(f"analyse {name}: {note}", file=sys.stderr)
+
+
+def _write_json(path: str, body: dict) -> str:
+    tmp = path + ".tmp"
+    with open(tmp, "w") as fh:
+        json.dump(jsonable(body), fh, indent=1)
+    os.replace(tmp, path)
+    return path
+
+
+def run_law(args):
+    _check(args)
+    out = law.law_from_table(args.results, args.model, args.bootstrap, args.seed, args.drop_nan,
+                             args.x, args.y)
+    out["notes"] += law.edge_notes(out)
+    _note("law", out["notes"])
+    if args.plot or args.out:
+        n, d, _ = law.load_rows(args.results, args.x, args.y, args.drop_nan)
+    if args.plot:
+        out["figure"] = law.plot_law(n, d, out["fits"], args.plot)
+    if args.out:
+        os.makedirs(args.out, exist_ok=True)
+        fig = law.plot_law(n, d, out["fits"], os.path.join(args.out, "dpmin_law.png"))
+        table = law.dpmin_table(common.read_table(args.results))
+        files = law.write_by_n(table, args.out, out["fits"].get("hinge"))
+        out["files"] = dict(figure=fig, by_n_csv=files[0], by_n_md=files[1],
+                            json=os.path.join(args.out, "law.json"))
+        _write_json(out["files"]["json"], out)
+    if args.json:
+        emit(out, args)
+        return 0
+    for name, fit in out["fits"].items():
+        ci = fit.get("ci", {})
+        print(f"{name}: c0 = {fit['c0_m']:.1f} m {ci.get('c0_m')}, slope = "
+              f"{fit['slope_m_per_bird']:.2f} m/bird {ci.get('slope_m_per_bird')}, n* = "
+              f"{fit['n_star']:.2f} {ci.get('n_star')}, rmse = {fit['rmse_m']:.1f} m")
+    print(f"paper: c0 = {law.PAPER['c0_m']:g} m, slope = {law.PAPER['slope_m_per_bird']:g} "
+          f"m/bird, n* = {law.PAPER['n_star']:.2f}")
+    for path in (out.get("files") or {}).values():
+        print(f"wrote {path}")
+    return 0
+
+
+def run_theorem2(args):
+    _check(args)
+    if args.k_g is not None and not args.k_g > 0:
+        raise UsageError(f"--k-g must be > 0, got {args.k_g}")
+    out = theorem2.check_table(args.results, k_g=args.k_g, B=args.bootstrap, seed=args.seed)
+    _note("theorem2", out["notes"])
+    if args.out:
+        out["files"] = theorem2.write_outputs(out, args.out)
+    body = {k: v for k, v in out.items() if k != "table"}
+    if args.json:
+        emit(body, args)
+        return 0
+    for line in out["findings"]:
+        print(line)
+    if args.out:
+        print(f"wrote {', '.join(out['files'].values())}")
+    return 0
+
+
+def run_remark1(args):
+    _check(args)
+    out = remark1.remark1_table(args.results, remark1.split_arg(args.split), args.bootstrap,
+                                args.seed, args.drop_nan)
+    _note("remark1", out["notes"])
+    if args.plot:
+        out["figure"] = remark1.plot_remark1(out, args.plot)
+    if args.json:
+        emit({k: v for k, v in out.items() if k != "data"}, args)
+        return 0
+    for line in out["findings"]:
+        print(line)
+    return 0
+
+
+def run_ratios(args):
+    _check(args)
+    if args.results is not None:
+        if not os.path.isfile(args.results):
+            raise FileNotFoundError(2, "no such file", args.results)
+        try:
+            with open(args.results) as fh:
+                out = json.load(fh)
+            out["graphs"], out["rows"], out["paper"]  # noqa: B018 - the keys the study writes
+        except (ValueError, KeyError, TypeError) as exc:
+            raise common.AnalysisError(f"{args.results} is not the JSON of `analyse ratios "
+                                       f"--out` ({type(exc).__name__}: {exc})") from None
+    else:
+        if not args.float32:
+            jax.config.update("jax_enable_x64", True)
+        out = ratios.study(args.graphs, args.seeds, fig18_angle_deg=args.fig18_angle,
+                           progress=lambda s: print(s, file=sys.stderr, flush=True))
+    if args.out:
+        _write_json(args.out, out)
+    if args.plot:
+        ratios.plot_study(out, args.plot)
+    if args.json:
+        emit(out, args)
+    else:
+        print(ratios.markdown_table(out))
+    return 0
+
+
+def run_region(args):
+    _check(args)
+    out = region.success_region(common.read_table(args.results), args.x, args.y)
+    if args.plot:
+        out["figure"] = region.plot_success_region(out, args.plot)
+    if args.json:
+        emit(out, args)
+    else:
+        print("\n".join(region.text_table(out, args.x, args.y)))
+    return 0
