@@ -20,7 +20,7 @@ install: $(STAMP)
 run: $(STAMP)
 	$(VENV)/bin/jaxflock simulate --preset paper-fig17 --out $(OUT)/fig17
 	$(VENV)/bin/jaxflock sweep sweeps/dpmin_quick.toml --out $(OUT)/dpmin_quick
-	$(PY) -m jaxflock.sweep.plots $(OUT)/dpmin_quick
+	$(VENV)/bin/jaxflock analyse law $(OUT)/dpmin_quick/results.parquet --out $(OUT)/dpmin_quick
 	@echo "figures: $(OUT)/fig17/ and $(OUT)/dpmin_quick/"
 
 # A full paper-reproduction page (<= 15 min on 2 cores): $(OUT)/report/index.*

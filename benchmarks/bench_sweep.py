@@ -69,7 +69,8 @@ def overhead(n: int, count: int, chunk: int, lanes: int, repeats: int):
     import jax
     import numpy as np
 
-    from jaxflock.sweep.engine import KINDS, _stack, compiled, round_chunk, run_sweep
+    from jaxflock.sweep.batch import compiled, round_chunk, stack as _stack
+    from jaxflock.sweep.engine import KINDS, run_sweep
 
     from jaxflock.sweep.spec import parse_spec
 

@@ -12,15 +12,13 @@ from typing import Any
 
 import numpy as np
 
-from jaxflock import struct
+from jaxflock import paper, struct
 
 __all__ = ["FlockParams", "SimConfig", "ParameterError", "PAPER_TABLE_I", "DEFAULT_V_D"]
 
 #: Table I of the paper, as decoded in PAPER-NOTES.md (the only assignment that reproduces the
 #: paper's own numbers 5.34 m for eq. 11 with c = 0.5 and 6.4 m for eq. 12).
-PAPER_TABLE_I: dict[str, float] = dict(
-    R_safe=5.0, R_com=15.0, R_fear=10.0, R_agg=5.0, k_s=0.02, k_a=0.4, k_g=0.2, k_p=10.0
-)
+PAPER_TABLE_I: dict[str, float] = paper.TABLE_I
 #: The paper never gives ||v_d|| for its simulations. We use 1 m/s due north (docs/parameters.md):
 #: it reproduces the order of magnitude of the paper's herding distances.
 DEFAULT_V_D = (1.0, 0.0, 0.0)

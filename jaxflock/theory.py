@@ -34,6 +34,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxflock import paper
 from jaxflock.params import FlockParams, ParameterError
 
 __all__ = [
@@ -52,8 +53,8 @@ __all__ = [
 ]
 
 #: The paper's own values for Table I (Section VIII): eq. (11) with c = 0.5 and eq. (12).
-PAPER_R_MIN_DENSE = 5.34
-PAPER_R_MIN_SPARSE = 6.4
+PAPER_R_MIN_DENSE = paper.EQ11_R_MIN_DENSE_M
+PAPER_R_MIN_SPARSE = paper.EQ12_R_MIN_SPARSE_M
 
 
 def _concrete(value) -> np.ndarray | None:

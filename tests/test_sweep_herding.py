@@ -64,7 +64,7 @@ def test_the_flock_is_relaxed_on_the_sweeps_graph():
     spacing = {}
     for graph in ("undirected", "sknn:3"):
         cfg = KIND.make_config(dict(CONFIG, graph=graph), 16)
-        sc = KIND.build(row, cfg)
+        sc = KIND.build(resolve(row), cfg)  # a table row is resolved once
         spacing[graph] = float(metrics.mean_nearest_distance(sc.x0, sc.mask))
     assert spacing["undirected"] < 3.0 and 4.5 < spacing["sknn:3"] < 5.3, spacing
 

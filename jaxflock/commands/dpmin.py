@@ -5,6 +5,14 @@ from __future__ import annotations
 
 import sys
 
+from jaxflock import presets
+from jaxflock.cli import UsageError, emit, parse_sets
+from jaxflock.sweep.cluster import ensure_cpu_devices
+from jaxflock.sweep.engine import run_task, scenario_table_for, sweep_tasks
+from jaxflock.sweep.herding_kind import resolve
+from jaxflock.sweep.registry import KINDS
+from jaxflock.sweep.spec import DEFAULT_BUCKETS, parse_spec
+
 
 def register(sub, parents):
     p = sub.add_parser(
@@ -30,10 +38,6 @@ def register(sub, parents):
 def dpmin_spec(preset: str, seed: int, sets: dict, lo: float, hi: float, candidates: int,
                tol: float, lanes: int = 4) -> dict:
     """The one-scenario dpmin-mode sweep spec (a dict) of a preset with overrides."""
-    from jaxflock import presets
-    from jaxflock.cli import UsageError
-    from jaxflock.sweep.herding_kind import resolve
-
     presets.get(preset)
     base: dict = {"preset": preset}
     config: dict = {}
@@ -51,8 +55,6 @@ def dpmin_spec(preset: str, seed: int, sets: dict, lo: float, hi: float, candida
     n = resolve(base)["n"]
     if isinstance(n, bool) or not isinstance(n, int) or n < 1:
         raise UsageError(f"n must be an integer >= 1, got {n!r}")
-    from jaxflock.sweep.spec import DEFAULT_BUCKETS
-
     # the sweeps' bucket for n (so a sweep and this command share compiled programs)
     bucket = next((b for b in DEFAULT_BUCKETS if b >= n), n)
     chunk = max(candidates, lanes)
@@ -63,9 +65,6 @@ def dpmin_spec(preset: str, seed: int, sets: dict, lo: float, hi: float, candida
 
 
 def run(args):
-    from jaxflock.cli import UsageError, emit, parse_sets
-    from jaxflock.sweep.cluster import ensure_cpu_devices
-
     if args.devices < 1:
         raise UsageError(f"--devices must be >= 1, got {args.devices}")
     if args.lanes < 1:
@@ -73,10 +72,6 @@ def run(args):
     if not 0 <= args.seed < 2**31:
         raise UsageError(f"--seed must be in [0, 2^31), got {args.seed}")
     ensure_cpu_devices(args.devices)
-    from jaxflock.sweep.engine import run_task, scenario_table_for, sweep_tasks
-    from jaxflock.sweep.spec import parse_spec
-    from jaxflock.sweep.herding_kind import resolve
-
     data = dpmin_spec(args.preset, args.seed, parse_sets(args.sets), args.lo, args.hi,
                       args.candidates, args.tol, args.lanes)
     spec = parse_spec(data, source=f"dpmin --preset {args.preset}")
@@ -92,20 +87,14 @@ def run(args):
     elif row["dpmin_status"] == "below_lo":
         print(f"jaxflock dpmin: herding succeeded from every candidate; D_p,min <= --lo "
               f"{args.lo:g} m", file=sys.stderr)
-    r = resolve(data["base"])
+    scenario = table.iloc[0].to_dict()  # the row, resolved against the preset once
     result = dict(
         dpmin_m=row["dpmin_m"], dpmin_theorem2_m=row["dpmin_theorem2_m"],
         theta_rad=row.get("theta_rad"), tau_e_s=row.get("tau_e_s"), tau_f_s=row.get("tau_f_s"),
         dpmin_lo_m=row["dpmin_lo_m"], dpmin_status=row["dpmin_status"],
         evaluations=int(row["dpmin_evaluations"]), tol_m=args.tol, preset=args.preset,
-        seed=args.seed, n=int(r["n"]), R_div_m=float(task_R_div(spec, data)),
+        seed=args.seed, n=int(scenario["n"]), R_div_m=float(KINDS["herding"].R_div(scenario)),
         herding_distance_m=row.get("herding_distance_m"),
     )
     emit({k: (v.item() if hasattr(v, "item") else v) for k, v in result.items()}, args)
     return 0
-
-
-def task_R_div(spec, data) -> float:
-    from jaxflock.sweep.engine import KINDS
-
-    return KINDS["herding"].R_div(data["base"])

@@ -174,8 +174,10 @@ def run_step_response(args):
     res = fit_step_response(track, args.pursuer_distance, args.engaged_fraction, args.t_engage)
     if args.paper_egret or is_egret_case(res):
         res.paper = paper_egret(res)
-        print("jaxflock fit: egret case (Section VII-A): paper k_g 1.5, ||F_p|| 7.8, k_p 1755, "
-              f"k_p/k_g 1170; this fit k_g {res.k_g:.3g}. {res.paper['note']}", file=sys.stderr)
+        e = res.paper
+        print(f"jaxflock fit: egret case (Section VII-A): paper k_g {e['k_g']:g}, ||F_p|| "
+              f"{e['F_p_norm']:g}, k_p {e['k_p']:g}, k_p/k_g {e['k_p_over_k_g']:g}; this fit k_g "
+              f"{res.k_g:.3g}. {e['note']}", file=sys.stderr)
     emit(res.as_dict(), args)
     return 0
 

@@ -7,38 +7,31 @@ from __future__ import annotations
 
 import math
 
-#: Presets whose flock model is Table I. The herding presets (paper-fig16/17/18) differ only in
-#: herding settings, so for theory and stability they share FlockParams.paper(); the flock size
-#: and initial shape of each figure are used by ``jaxflock stability`` when --n/--shape are absent.
-PRESET_FLOCKS = {
-    "paper": None,
-    "paper-fig16": (16, "dense"),
-    "paper-fig17": (16, "dense"),
-    "paper-fig18": (5, "linear"),
-}
+import jax
+import numpy as np
+
+from jaxflock import presets, theory
+from jaxflock.cli import UsageError, emit, parse_sets
+from jaxflock.params import FlockParams
 
 
 def preset_table() -> dict[str, dict]:
-    """name -> preset dict: ``jaxflock.presets`` where it exists, else ``PRESET_FLOCKS``."""
-    try:
-        from jaxflock import presets
-    except ImportError:
-        return {name: ({} if fig is None else dict(n=fig[0], shape=fig[1]))
-                for name, fig in PRESET_FLOCKS.items()}
+    """name -> preset dict (``jaxflock.presets``)."""
     return {name: presets.get(name) for name in presets.names()}
 
 
 def preset_flock(preset: str) -> tuple[int, str] | None:
-    """(n, shape) of a figure preset for ``jaxflock stability``; None for 'paper'."""
-    return PRESET_FLOCKS.get(preset)
+    """(n, shape) of a figure preset for ``jaxflock stability``; None for 'paper' (Table I
+    alone: the stability command's own default flock)."""
+    if preset == "paper" or preset not in presets.names():
+        return None
+    d = presets.get(preset)
+    return int(d["n"]), str(d["shape"])
 
 
 def load_flock_params(preset: str, sets):
     """FlockParams of ``preset`` (its FlockParams keys over Table I) with ``--set`` overrides of
     FlockParams fields; UsageError/ParameterError on bad input."""
-    from jaxflock.cli import UsageError, parse_sets
-    from jaxflock.params import FlockParams
-
     table = preset_table()
     if preset not in table:
         raise UsageError(f"unknown preset {preset!r}; choose from {', '.join(table)}")
@@ -58,7 +51,7 @@ def register(sub, parents):
         description="Approach bounds of Section IV (eqs. 11, 12, 13) for a preset's flock model "
                     "and, given the herding quantities, the start distances of eq. 18 and "
                     "Theorem 2 (eq. 20).")
-    p.add_argument("--preset", default="paper", help=f"one of {', '.join(PRESET_FLOCKS)}")
+    p.add_argument("--preset", default="paper", help=f"one of {', '.join(presets.names())}")
     p.add_argument("--c", type=float, default=0.5,
                    help="eq. 11: least permissible spacing as a fraction of R_safe, in (0, 1)")
     p.add_argument("--R-div", dest="R_div", type=float, default=None,
@@ -75,18 +68,11 @@ def register(sub, parents):
 
 
 def run(args):
-    import jax
-
     with jax.enable_x64(True):  # closed forms in float64 (the CLI prints full precision)
         return _run(args)
 
 
 def _run(args):
-    import numpy as np
-
-    from jaxflock import theory
-    from jaxflock.cli import UsageError, emit
-
     for name in ("c", "R_div", "rho_F", "F_p", "tau_e", "tau_f"):
         value = getattr(args, name)
         if value is not None and not math.isfinite(value):

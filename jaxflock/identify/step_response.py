@@ -32,6 +32,7 @@ from typing import Optional
 
 import numpy as np
 
+from jaxflock import paper
 from jaxflock.identify.tracks import PointTrack, TrackError
 
 __all__ = ["StepResponseResult", "fit_step_response", "position_model", "paper_egret",
@@ -175,27 +176,24 @@ def fit_step_response(track: PointTrack, pursuer_distance: Optional[float] = Non
 
 def is_egret_case(res: StepResponseResult, tol: float = 1.0) -> bool:
     """True if v_d and v_par are within ``tol`` m/s of the egret case of Section VII-A."""
-    from jaxflock.identify.synthetic import EGRET
-
-    return (np.linalg.norm(np.subtract(res.v_d, EGRET["v_d"])) < tol
-            and np.linalg.norm(np.subtract(res.v_par, EGRET["v_par"])) < tol)
+    return (np.linalg.norm(np.subtract(res.v_d, paper.EGRET_STEP["v_d"])) < tol
+            and np.linalg.norm(np.subtract(res.v_par, paper.EGRET_STEP["v_par"])) < tol)
 
 
 def paper_egret(res: StepResponseResult) -> dict:
     """The paper's egret figures beside this fit, with the reason they differ."""
-    from jaxflock.identify.synthetic import EGRET
-
-    dv = np.subtract(EGRET["v_par"], EGRET["v_d"])
+    dv = np.subtract(paper.EGRET_STEP["v_par"], paper.EGRET_STEP["v_d"])
     return dict(
-        k_g=EGRET["k_g_paper"], F_p_norm=EGRET["F_p_norm_paper"], k_p=EGRET["k_p_paper"],
-        k_p_over_k_g=EGRET["k_p_over_k_g_paper"], v_d=list(EGRET["v_d"]),
-        v_par=list(EGRET["v_par"]), F_p_over_k_g=dv.tolist(), pursuer_distance_m=15.0,
-        engaged_fraction=1.0,
-        k_g_from_paper_reading=math.log(2.0) / 1.0,
+        k_g=paper.EGRET["k_g"], F_p_norm=paper.EGRET["F_p_norm"], k_p=paper.EGRET["k_p"],
+        k_p_over_k_g=paper.EGRET["k_p_over_k_g"], v_d=list(paper.EGRET_STEP["v_d"]),
+        v_par=list(paper.EGRET_STEP["v_par"]), F_p_over_k_g=dv.tolist(),
+        pursuer_distance_m=paper.EGRET_STEP["distance"],
+        engaged_fraction=paper.EGRET_STEP["engaged_fraction"],
+        k_g_from_paper_reading=math.log(2.0) / paper.EGRET_STEP["t_50"],
         note=("The paper reads 50 % of the step in about 1 s; a first-order step reaches 50 % "
               "at t_50 = ln 2 / k_g, so that reading gives k_g = ln 2 / 1 s = 0.69 1/s, not "
               "its 1.5 (which is 1 / (ln 2 * 1 s)). ||F_p|| = k_g ||F_p/k_g|| and k_p = ||F_p|| "
               "D^2 / f inherit the slip; k_p / k_g = ||F_p/k_g|| D^2 / f does not depend on k_g "
               f"(fit: {res.k_p_over_k_g if res.k_p_over_k_g is not None else float('nan'):.0f}, "
-              "paper: 1170)."),
+              f"paper: {paper.EGRET['k_p_over_k_g']:g})."),
     )

@@ -23,6 +23,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxflock.integrate import step_T
+from jaxflock import paper
 from jaxflock.params import FlockParams
 
 __all__ = ["SyntheticFlock", "TRUE_PARAMS", "true_params", "pursuer_profile", "flock_tracks",
@@ -33,9 +34,11 @@ __all__ = ["SyntheticFlock", "TRUE_PARAMS", "true_params", "pursuer_profile", "f
 TRUE_PARAMS = dict(k_s=0.035, k_a=0.25, k_g=0.45, k_p=30.0, v_d=(1.6, 0.7, 0.0))
 
 #: Section VII-A, the egret case: v_d before engagement, v_d^par during it, D, engaged fraction.
-EGRET = dict(v_d=(-9.0, 2.5, 0.0), v_par=(-7.5, 7.5, 0.0), t_engage=2.5, distance=15.0,
-             engaged_fraction=1.0, k_g_paper=1.5, F_p_norm_paper=7.8, k_p_paper=1755.0,
-             k_p_over_k_g_paper=1170.0)
+#: (jaxflock.paper.EGRET_STEP), and the paper's identified values (jaxflock.paper.EGRET).
+EGRET = dict(v_d=paper.EGRET_STEP["v_d"], v_par=paper.EGRET_STEP["v_par"],
+             t_engage=paper.EGRET_STEP["t_engage"], distance=paper.EGRET_STEP["distance"],
+             engaged_fraction=paper.EGRET_STEP["engaged_fraction"],
+             **{f"{k}_paper": v for k, v in paper.EGRET.items()})
 
 
 def true_params(**overrides) -> FlockParams:

@@ -12,7 +12,9 @@ from __future__ import annotations
 import os
 import re
 import sys
-from typing import Iterator
+from typing import Callable, Iterator
+
+import jax
 
 from jaxflock.params import ParameterError
 
@@ -42,8 +44,6 @@ def ensure_cpu_devices(count: int) -> None:
     flags = re.sub(r"--xla_force_host_platform_device_count=\d+", "", flags).strip()
     os.environ["XLA_FLAGS"] = f"{flags} --xla_force_host_platform_device_count={count}".strip()
     if "jax" in sys.modules:
-        import jax
-
         try:
             jax.config.update("jax_num_cpu_devices", int(count))
         except (AttributeError, RuntimeError, ValueError):  # pragma: no cover
@@ -74,11 +74,10 @@ def make_client(address: str):
     raise ParameterError(f"--scheduler must be local:W or tcp://host:port, got {address!r}")
 
 
-def run_tasks_dask(tasks, address: str) -> Iterator:
-    """Submit every task; yield ``(task, result DataFrame)`` as each finishes."""
+def run_tasks_dask(tasks, address: str, run_task: Callable) -> Iterator:
+    """Submit ``run_task(task)`` for every task (``engine.run_task``: plain data in, a result
+    DataFrame out); yield ``(task, result DataFrame)`` as each finishes."""
     from dask.distributed import as_completed
-
-    from jaxflock.sweep.engine import run_task
 
     client, cluster = make_client(address)
     try:

@@ -29,6 +29,9 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from jaxflock.sweep.batch import evaluate
+from jaxflock.theory import dpmin_theorem2
+
 __all__ = ["dpmin_search", "theorem2", "n_rounds"]
 
 
@@ -40,12 +43,7 @@ def theorem2(R_div: float, theta: float, tau_e: float, tau_f: float) -> float:
         return float("nan")
     if not (R_div > 0 and 0 < theta <= math.pi / 2 and tau_e > 0 and tau_f >= 0):
         return float("nan")
-    try:
-        from jaxflock.theory import dpmin_theorem2
-
-        return float(dpmin_theorem2(float(R_div), float(theta), float(tau_e), float(tau_f)))
-    except ImportError:  # pragma: no cover - theory.py is part of the package
-        return float(R_div / math.tan(theta) * (1.0 + tau_f / tau_e))
+    return float(dpmin_theorem2(float(R_div), float(theta), float(tau_e), float(tau_f)))
 
 
 def n_rounds(settings) -> int:
@@ -77,10 +75,8 @@ def dpmin_search(kind, cfg, rows: Sequence[dict], ids: Sequence[int], root_seed:
         reports ``success``, ``theta_rad``, ``tau_e_s``, ``tau_f_s``) and ``R_div(row)``.
       cfg: the bucket's static config. rows, ids: the scenarios and their ids.
       root_seed: spec seed; chunk_size: rollouts per compiled call; mesh: optional device mesh;
-      lanes: vmap width (see ``engine.compiled``).
+      lanes: vmap width (see ``batch.compiled``).
     """
-    from jaxflock.sweep.engine import evaluate
-
     K = int(settings.candidates)
     S = len(rows)
     lo, hi = float(settings.lo), float(settings.hi)

@@ -1,5 +1,6 @@
-"""The batched scenario engine: spec -> scenario table -> buckets -> fixed-size chunks -> one
-compiled ``jit(vmap(kind.run))`` per bucket -> per-scenario metrics -> parts on disk.
+"""The sweep's task scheduling: spec -> scenario table -> buckets -> tasks of fixed-size chunks
+-> (``batch``: one compiled ``jit(vmap(kind.run))`` per bucket) -> per-scenario metrics -> parts
+on disk, in this process (pipelined) or on Dask workers (``cluster``); resumable.
 
 Invariances (tested): a scenario's numbers depend only on its own row and on its key
 ``fold_in(PRNGKey(spec.seed), scenario_id)``; not on the chunk size, its neighbours in the chunk,
@@ -10,160 +11,27 @@ from __future__ import annotations
 
 import collections
 import dataclasses
-import math
 import os
 import sys
 import time
 from typing import Any, Callable, Iterable, Sequence
 
-import numpy as np
+import jax
 import pandas as pd
 
+import jaxflock
 from jaxflock.params import ParameterError
-from jaxflock.sweep.kinds import FlockKind
-from jaxflock.sweep.herding_kind import HerdingKind
+from jaxflock.sweep import cluster
+from jaxflock.sweep.batch import (TRACE_COUNT, compiled, dispatch, evaluate, gather, make_mesh,
+                                  round_chunk)
+from jaxflock.sweep.dpmin import dpmin_search
+from jaxflock.sweep.registry import DEFAULT_KIND, KINDS
+from jaxflock.sweep.spec import scenario_table
+from jaxflock.sweep.store import ResultStore
 
 __all__ = ["KINDS", "DEFAULT_KIND", "evaluate", "run_sweep", "Task", "run_task", "TRACE_COUNT",
            "make_mesh", "compiled", "sweep_tasks", "round_chunk", "dispatch", "gather",
-           "start_task"]
-
-#: Scenario kinds by name (spec ``[sweep] kind``).
-KINDS: dict[str, Any] = {"herding": HerdingKind(), "flock": FlockKind()}
-DEFAULT_KIND = "herding"
-
-#: Traces of each compiled batch function, keyed by (kind, cfg): the retrace guard reads it.
-TRACE_COUNT: collections.Counter = collections.Counter()
-_COMPILED: dict = {}
-
-
-def compiled(kind, cfg, lanes: int) -> Callable:
-    """The one compiled batch program of a (kind, bucket config, lanes).
-
-    Signature ``f(root_key, ids, inputs) -> {metric: (B,)}`` with B a multiple of ``lanes``:
-    ``lax.map`` over groups of ``lanes`` scenarios, each group one ``vmap(kind.run)``; keys are
-    derived inside, ``fold_in(root_key, id)`` per scenario. Every scenario is thus computed by
-    the same vmap of the same width whatever B (the chunk size), its neighbours or the device:
-    results are bit-identical across chunk sizes and device counts (tested). A plain vmap over
-    B would let XLA pick a different program (and last-ulp roundings) for each B.
-    """
-    import jax
-
-    key = (kind.name, cfg, int(lanes))
-    fn = _COMPILED.get(key)
-    if fn is None:
-        W = int(lanes)
-
-        def group(root, ids, inputs):
-            keys = jax.vmap(lambda i: jax.random.fold_in(root, i))(ids)
-            return jax.vmap(lambda k, x: kind.run(k, x, cfg))(keys, inputs)
-
-        def batched(root, ids, inputs):
-            TRACE_COUNT[key] += 1
-            g = ids.shape[0] // W
-            split = lambda a: a.reshape((g, W) + a.shape[1:])  # noqa: E731
-            out = jax.lax.map(lambda a: group(root, *a),
-                              (split(ids), jax.tree_util.tree_map(split, inputs)))
-            return jax.tree_util.tree_map(lambda a: a.reshape((g * W,) + a.shape[2:]), out)
-
-        fn = _COMPILED[key] = jax.jit(batched)
-    return fn
-
-
-def make_mesh(devices: int):
-    """A 1-D ``jax.sharding.Mesh`` (axis ``scenarios``) over the first ``devices`` local devices."""
-    import jax
-
-    avail = jax.local_devices()
-    if devices > len(avail):
-        raise ParameterError(f"--devices {devices}: only {len(avail)} local device(s) "
-                             f"({avail[0].platform})")
-    return jax.sharding.Mesh(np.asarray(avail[:max(devices, 1)]), ("scenarios",))
-
-
-def _stack(trees: Sequence[Any]):
-    import jax
-
-    return jax.tree_util.tree_map(lambda *xs: np.stack([np.asarray(x) for x in xs]), *trees)
-
-
-def round_chunk(chunk_size: int, lanes: int, devices: int) -> int:
-    """The chunk size rounded up to a multiple of lanes * devices."""
-    q = max(int(lanes), 1) * max(int(devices), 1)
-    return int(math.ceil(int(chunk_size) / q) * q)
-
-
-def evaluate(kind, cfg, inputs: Sequence[Any], ids: Sequence[int], root_seed: int,
-             chunk_size: int, mesh=None, lanes: int = 4) -> dict[str, np.ndarray]:
-    """Run ``kind.run`` for each (input, id) in fixed-size chunks; returns {metric: (len,)}.
-
-    Args:
-      kind, cfg: the scenario kind and one bucket's static config.
-      inputs: built scenario inputs (``kind.build`` pytrees), one per rollout.
-      ids: scenario id of each rollout (its key is ``fold_in(PRNGKey(root_seed), id)``).
-      root_seed: the spec's root seed.
-      chunk_size: rollouts per chunk (rounded up to a multiple of lanes x devices); the last
-        chunk is padded by repeating its last rollout and the padding's results are dropped.
-      mesh: optional 1-D Mesh: each chunk is split into one equal shard per mesh device, each
-        shard placed on its device and run by the same compiled per-device program
-        (dispatch is asynchronous, so the devices run concurrently). Not one SPMD-partitioned
-        program: on XLA:CPU that one rounds differently from the single-device program
-        (measured: last-ulp differences), and results must not depend on the device count.
-      lanes: vmap width of the compiled program (see ``compiled``).
-    """
-    pending = dispatch(kind, cfg, inputs, ids, root_seed, chunk_size, mesh, lanes, depth=2)
-    return gather(pending)
-
-
-def dispatch(kind, cfg, inputs: Sequence[Any], ids: Sequence[int], root_seed: int,
-             chunk_size: int, mesh=None, lanes: int = 4, depth: int | None = None) -> list:
-    """Dispatch the chunks of ``evaluate`` asynchronously; ``gather`` fetches the results.
-
-    With ``depth`` set, at most ``depth`` chunks are in flight: the oldest is fetched (to the
-    host, as NumPy) before the next is dispatched, which bounds device memory; None dispatches
-    every chunk at once (a task of one chunk, pipelined by ``run_sweep``).
-    """
-    import jax
-
-    fn = compiled(kind, cfg, lanes)
-    devices = list(mesh.devices.flat) if mesh is not None else [None]
-    D = len(devices)
-    chunk_size = round_chunk(chunk_size, lanes, D)
-    per = chunk_size // D
-    roots = [jax.random.PRNGKey(int(root_seed)) if d is None
-             else jax.device_put(jax.random.PRNGKey(int(root_seed)), d) for d in devices]
-    pending: list = []
-    for start in range(0, len(inputs), chunk_size):
-        chunk = list(inputs[start:start + chunk_size])
-        cid = list(ids[start:start + chunk_size])
-        real = len(chunk)
-        chunk += [chunk[-1]] * (chunk_size - real)
-        cid += [cid[-1]] * (chunk_size - real)
-        parts = []
-        for j, d in enumerate(devices):
-            batch = _stack(chunk[j * per:(j + 1) * per])
-            id_arr = np.asarray(cid[j * per:(j + 1) * per], dtype=np.uint32)
-            if d is not None:
-                batch, id_arr = jax.device_put((batch, id_arr), d)
-            parts.append(fn(roots[j], id_arr, batch))  # asynchronous
-        pending.append((real, parts))
-        if depth is not None:
-            in_flight = [i for i, p in enumerate(pending) if not isinstance(p, dict)]
-            if len(in_flight) > depth:
-                i = in_flight[0]
-                pending[i] = _fetch(*pending[i])
-    return pending
-
-
-def _fetch(real: int, parts: list) -> dict[str, np.ndarray]:
-    return {k: np.concatenate([np.asarray(p[k]) for p in parts])[:real] for k in parts[0]}
-
-
-def gather(pending: list) -> dict[str, np.ndarray]:
-    """The results of ``dispatch``: {metric: (rollouts,)} in input order."""
-    done = [p if isinstance(p, dict) else _fetch(*p) for p in pending]
-    if not done:
-        return {}
-    return {k: np.concatenate([d[k] for d in done]) for k in done[0]}
+           "start_task", "scenario_table_for"]
 
 
 @dataclasses.dataclass
@@ -188,8 +56,6 @@ def start_task(task: Task) -> Callable[[], pd.DataFrame]:
     """Begin a task: in simulate mode build and dispatch its chunks (asynchronously) and return
     a function that fetches them into the result rows; a dpmin task runs its whole search here
     (its rounds depend on the previous rounds' results)."""
-    import jax
-
     if task.x64 is not None and bool(jax.config.read("jax_enable_x64")) != task.x64:
         jax.config.update("jax_enable_x64", task.x64)  # a worker matches its client
     kind = KINDS[task.kind]
@@ -198,8 +64,6 @@ def start_task(task: Task) -> Callable[[], pd.DataFrame]:
     chunk = round_chunk(task.chunk_size, task.lanes, task.devices)
     ids = [int(r["scenario_id"]) for r in task.rows]
     if task.mode == "dpmin":
-        from jaxflock.sweep.dpmin import dpmin_search
-
         metrics = dpmin_search(kind, cfg, task.rows, ids, task.root_seed, task.dpmin, chunk, mesh,
                                task.lanes)
         fetch = lambda: metrics  # noqa: E731
@@ -264,8 +128,6 @@ def sweep_tasks(spec, table: pd.DataFrame, done: set[int], chunk_size: int, devi
 
 
 def _device_desc(devices: int) -> str:
-    import jax
-
     d = jax.local_devices()[0]
     return f"{d.platform}:{getattr(d, 'device_kind', '?')} x{max(devices, 1)}"
 
@@ -284,11 +146,7 @@ def run_sweep(spec, out: str, chunk_size: int | None = None, devices: int = 1,
       scheduler: Dask address (``local:W`` or ``tcp://host:port``); None runs in-process.
       progress: a tqdm bar on stderr (scenarios done, scenarios/s, ETA).
     """
-    import jax
     from tqdm import tqdm
-
-    import jaxflock
-    from jaxflock.sweep.store import ResultStore
 
     chunk_size = int(chunk_size or spec.chunk_size)
     if chunk_size < 1:
@@ -325,9 +183,7 @@ def run_sweep(spec, out: str, chunk_size: int | None = None, devices: int = 1,
         if scheduler is None:
             results = _pipelined(tasks)
         else:
-            from jaxflock.sweep.cluster import run_tasks_dask
-
-            results = run_tasks_dask(tasks, scheduler)
+            results = cluster.run_tasks_dask(tasks, scheduler, run_task)
         for task, df in results:
             store.write_part(df, task.bucket)
             completed += len(df)
@@ -344,6 +200,5 @@ def run_sweep(spec, out: str, chunk_size: int | None = None, devices: int = 1,
 
 
 def scenario_table_for(spec) -> pd.DataFrame:
-    from jaxflock.sweep.spec import scenario_table
-
+    """The spec's scenario table, each row resolved by its kind (``spec.scenario_table``)."""
     return scenario_table(spec, KINDS[spec.kind])

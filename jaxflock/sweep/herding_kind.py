@@ -33,12 +33,16 @@ import functools
 import math
 from typing import Any
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 
+from jaxflock import herding as h
+from jaxflock import presets
 from jaxflock.params import ParameterError, DEFAULT_V_D, PAPER_TABLE_I
 from jaxflock.sweep.kinds import FLOCK_FIELDS, check_flock_value, flock_params_from_row, _number
 
-__all__ = ["HerdingKind", "herding_available", "resolve"]
+__all__ = ["HerdingKind", "resolve"]
 
 #: the preset a herding row starts from when the spec names none
 DEFAULT_PRESET = "paper-fig17"
@@ -48,33 +52,8 @@ _D_REF = 100.0
 _CONFIG_SKIP = {"n_max", "stride", "steps", "progress"}
 
 
-def herding_available() -> str | None:
-    """None if ``jaxflock.herding`` and ``jaxflock.presets`` provide the interface, else why not."""
-    try:
-        import jaxflock.herding as h
-        import jaxflock.presets  # noqa: F401
-    except Exception as exc:  # noqa: BLE001 - report any import failure in one line
-        return f"jaxflock.herding cannot be imported ({type(exc).__name__}: {exc})"
-    missing = [n for n in ("HerdParams", "HerdConfig", "make_scenario", "herd") if not hasattr(h, n)]
-    if missing:
-        return f"jaxflock.herding lacks {', '.join(missing)}"
-    return None
-
-
-def _herd():
-    why = herding_available()
-    if why:
-        raise ParameterError(f"the herding kind is unavailable: {why}")
-    import jaxflock.herding as h
-
-    return h
-
-
 def _row_keys() -> tuple[str, ...]:
     """Keys a herding row may set: preset, FlockParams, HerdParams, scenario (not seed/t_max)."""
-    from jaxflock import presets
-
-    h = _herd()
     keys = ["preset"] + list(FLOCK_FIELDS) + ["v_d"] + list(h.HerdParams.field_names())
     keys += [k for k in presets.SCENARIO_KEYS if k not in ("seed", "t_max")]
     return tuple(dict.fromkeys(keys))
@@ -82,9 +61,8 @@ def _row_keys() -> tuple[str, ...]:
 
 def resolve(row: dict) -> dict[str, Any]:
     """The full settings of a row: its preset's values, then the row's own (non-None) values;
-    ``R_min = "R_agg"`` becomes the row's R_agg. Includes ``seed``."""
-    from jaxflock import presets
-
+    ``R_min = "R_agg"`` becomes the row's R_agg. Includes ``seed``. The scenario table does this
+    once per row (``HerdingKind.resolve_row``); the kind's other methods take resolved rows."""
     name = row.get("preset") or DEFAULT_PRESET
     vals = dict(presets.SCENARIO_DEFAULTS)
     vals.update(presets.get(name))
@@ -107,8 +85,6 @@ def _base_scenario(frozen: tuple, n_max: int, graph: str = "undirected"):
 
     The flock is relaxed on the sweep's neighbour graph (``graph``, a config field), the graph
     it is then herded on."""
-    from jaxflock import presets
-
     vals = {k: (list(v) if isinstance(v, tuple) else v) for k, v in frozen}
     name = vals.pop("preset")
     over = {k: v for k, v in vals.items()
@@ -119,8 +95,6 @@ def _base_scenario(frozen: tuple, n_max: int, graph: str = "undirected"):
 
 
 def _as_numpy(tree):
-    import jax
-
     def conv(a):
         a = np.asarray(a)
         if a.dtype.kind == "f":
@@ -138,7 +112,6 @@ class HerdingKind:
     supports_dpmin = True
 
     def parameters(self) -> dict[str, str]:
-        h = _herd()
         herd_fields = set(h.HerdParams.field_names())
         out = {}
         for k in _row_keys():
@@ -155,13 +128,12 @@ class HerdingKind:
     def coerce(self, key, value):
         return int(round(value)) if key == "n" else value
 
-    def n_of(self, row: dict) -> int:
-        """The row's flock size (its own n or its preset's)."""
-        return int(resolve(row)["n"])
+    def resolve_row(self, row: dict) -> dict[str, Any]:
+        """A row of the scenario table resolved against its preset (``resolve``), once; the
+        methods below take resolved rows."""
+        return resolve(row)
 
     def check_value(self, key, value):
-        from jaxflock import presets
-
         if key == "preset":
             if not isinstance(value, str):
                 raise ParameterError("preset must be a name")
@@ -175,8 +147,8 @@ class HerdingKind:
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ParameterError("n must be an integer >= 1")
         elif key == "shape":
-            if value not in _herd().SHAPES:
-                raise ParameterError(f"shape must be one of {', '.join(_herd().SHAPES)}")
+            if value not in h.SHAPES:
+                raise ParameterError(f"shape must be one of {', '.join(h.SHAPES)}")
         elif key == "start_distance":
             if _number(key, value) <= 0:
                 raise ParameterError("start_distance must be > 0 (m)")
@@ -184,7 +156,6 @@ class HerdingKind:
             _number(key, value)
 
     def check_config(self, config: dict) -> dict:
-        h = _herd()
         allowed = {f.name for f in dataclasses.fields(h.HerdConfig)} - _CONFIG_SKIP
         allowed |= {"t_max"}
         for k in config:
@@ -202,28 +173,23 @@ class HerdingKind:
         if "t_max" in config:
             return config
         worst = 0.0
-        for row in _distinct(table):
-            r = resolve(row)
+        hp = h.HerdParams.calibrated()
+        for r in _distinct(table):
             d = spec.dpmin.hi if spec.mode == "dpmin" else float(r["start_distance"])
             v_d = r.get("v_d", DEFAULT_V_D)
             speed = math.hypot(float(v_d[0]), float(v_d[1]))
-            R_PZ = float(r.get("R_PZ", _herd().HerdParams.calibrated().R_PZ))
-            s = float(r.get("s", _herd().HerdParams.calibrated().s))
+            R_PZ = float(r.get("R_PZ", hp.R_PZ))
+            s = float(r.get("s", hp.s))
             worst = max(worst, (d + R_PZ + R_PZ + s) / speed * 1.5)
         return dict(config, t_max=float(math.ceil(worst)))
 
-    def check_row(self, row: dict):
-        h = _herd()
-        r = resolve(row)
+    def check_row(self, r: dict):
         p = flock_params_from_row(r)
         if math.hypot(float(p.v_d[0]), float(p.v_d[1])) <= 0:
             raise ParameterError("v_d must have a horizontal component (the flock's heading)")
         h.HerdParams.calibrated(**{k: float(r[k]) for k in h.HerdParams.field_names() if k in r})
 
     def make_config(self, config: dict, n_max: int):
-        from jaxflock import presets
-
-        h = _herd()
         common = {k: v for k, v in presets.PRESETS[DEFAULT_PRESET].items()
                   if k in presets.CONFIG_KEYS and k not in _CONFIG_SKIP}
         kw = dict(common)
@@ -232,14 +198,14 @@ class HerdingKind:
         return h.HerdConfig(n_max=int(n_max), steps=max(1, int(math.ceil(config["t_max"] / dt))),
                             stride=0, **kw)
 
-    def R_div(self, row: dict) -> float:
-        """R_div = R_PZ + s (Section II-C), m."""
-        r = resolve(row)
-        hp = _herd().HerdParams.calibrated()
+    def R_div(self, r: dict) -> float:
+        """R_div = R_PZ + s (Section II-C) of a resolved row, m."""
+        hp = h.HerdParams.calibrated()
         return float(r.get("R_PZ", hp.R_PZ)) + float(r.get("s", hp.s))
 
     def build(self, row: dict, cfg):
-        r = resolve(row)
+        """The scenario of a resolved row (``start_distance`` may be overridden)."""
+        r = {k: v for k, v in row.items() if k not in ("scenario_id", "bucket")}
         d = float(r.pop("start_distance"))
         frozen = tuple(sorted((k, _freeze(v)) for k, v in r.items()))
         sc = _base_scenario(frozen, int(cfg.n_max), str(cfg.graph))
@@ -251,9 +217,6 @@ class HerdingKind:
                           x_p0=sc.x_p0 + shift)
 
     def run(self, key, inputs, cfg):
-        import jax.numpy as jnp
-
-        h = _herd()
         summary, _ = h.herd(key, inputs, cfg)
         return {k: jnp.asarray(v) for k, v in summary.items() if jnp.ndim(v) == 0}
 

@@ -60,6 +60,7 @@ import numpy as np
 import pandas as pd
 
 from jaxflock.params import ParameterError
+from jaxflock.sweep.registry import DEFAULT_KIND, KINDS
 
 __all__ = ["SweepSpec", "SpecError", "load_spec", "parse_spec", "scenario_table",
            "DEFAULT_BUCKETS", "DpminSettings", "tomllib"]
@@ -166,7 +167,7 @@ def parse_spec(data: Mapping[str, Any], source: str = "<spec>",
                kinds: Mapping[str, Any] | None = None) -> SweepSpec:
     """Validate a spec given as a dict (the parsed TOML)."""
     if kinds is None:
-        from jaxflock.sweep.engine import KINDS as kinds
+        kinds = KINDS
     src = source
     for section in data:
         if section not in _SECTIONS:
@@ -177,8 +178,6 @@ def parse_spec(data: Mapping[str, Any], source: str = "<spec>",
     for key in sw:
         if key not in _SWEEP_KEYS:
             raise _err(src, f"[sweep] {key}", f"unknown key (known: {', '.join(_SWEEP_KEYS)})")
-    from jaxflock.sweep.engine import DEFAULT_KIND
-
     kind_name = sw.get("kind", DEFAULT_KIND)
     if kind_name not in kinds:
         raise _err(src, "[sweep] kind", f"unknown kind {kind_name!r} (known: {', '.join(kinds)})")
@@ -374,8 +373,6 @@ def scenario_table(spec: SweepSpec, kind=None) -> pd.DataFrame:
     (base values, kind defaults, axis values) and ``bucket`` (the padded flock size).
     """
     if kind is None:
-        from jaxflock.sweep.engine import KINDS
-
         kind = KINDS[spec.kind]
     grid_keys = list(spec.grid)
     grid_pts = list(itertools.product(*(spec.grid[k] for k in grid_keys))) or [()]
@@ -408,9 +405,8 @@ def scenario_table(spec: SweepSpec, kind=None) -> pd.DataFrame:
                     row.update(zip(rnd_keys, r))
                     row["seed"] = int(s)
                     records.append(row)
-    if hasattr(kind, "n_of"):  # n may come from elsewhere (a herding row's preset)
-        for row in records:
-            row["n"] = kind.n_of(row)
+    if hasattr(kind, "resolve_row"):  # each row resolved once (a herding row: its preset)
+        records = [kind.resolve_row(row) for row in records]
     df = pd.DataFrame.from_records(records)
     df.insert(0, "scenario_id", np.arange(len(df), dtype=np.int64))
     buckets = np.asarray(spec.buckets)
