@@ -3,13 +3,19 @@ from __future__ import annotations
 
 import os
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+__all__ = ["flock_figure", "herding_figure", "herding_animation", "plot_spectrum"]
 
-__all__ = ["flock_figure", "herding_figure", "herding_animation"]
+
+def _pyplot():
+    """matplotlib.pyplot on the Agg backend (imported on first use: matplotlib is heavy)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
 
 
 def flock_figure(t, x, mask, path, R_F=None, title="flock"):
@@ -18,6 +24,7 @@ def flock_figure(t, x, mask, path, R_F=None, title="flock"):
     Args:
       t: (R,) s; x: (R, n, 3) m; mask: (n,) bool; R_F: (R,) radius in m (eq. 3) or None.
     """
+    plt = _pyplot()
     t = np.asarray(t)
     x = np.asarray(x)[:, np.asarray(mask, bool)]
     cg = x.mean(1)
@@ -75,6 +82,7 @@ def herding_figure(traj, mask, path, *, R_PZ, R_div, side, v_d, title="herding",
       traj: dict from ``jaxflock.herding.herd`` (t, x, x_p, valid); mask: (n_max,) bool.
       R_PZ, R_div: m; side: +-1 chosen locus; v_d: (3,).
     """
+    plt = _pyplot()
     t, x, x_p = _herding_arrays(traj, mask)
     cg = x.mean(1)
     R_F = np.max(np.linalg.norm(x - cg[:, None], axis=-1), axis=1)
@@ -111,6 +119,7 @@ def herding_figure(traj, mask, path, *, R_PZ, R_div, side, v_d, title="herding",
 def herding_animation(traj, mask, path, *, R_PZ, R_div, side, v_d, frames=150, fps=15,
                       window=60.0):
     """GIF (PillowWriter) of a herding run in top view, following the flock (window in m)."""
+    plt = _pyplot()
     from matplotlib.animation import FuncAnimation, PillowWriter
 
     t, x, x_p = _herding_arrays(traj, mask)
@@ -147,6 +156,7 @@ def herding_animation(traj, mask, path, *, R_PZ, R_div, side, v_d, frames=150, f
 def plot_spectrum(report, path: str, title: str | None = None) -> str:
     """The eigenvalues of G (a ``stability.StabilityReport``) in the complex plane (symlog real axis: the shape modes sit at
     1e-4 - 1e-2 1/s, the velocity modes near -k_a n), zero eigenvalues and -k_g marked; PNG."""
+    plt = _pyplot()
     ev = np.asarray(report.eigenvalues)
     zero = np.abs(ev) <= report.zero_tol
     fig, ax = plt.subplots(figsize=(6.4, 4.0))

@@ -42,7 +42,6 @@ import os
 from typing import Any
 
 import numpy as np
-from scipy.optimize import minimize_scalar
 
 from jaxflock import paper
 from jaxflock.analysis.common import AnalysisError, read_table, require_columns
@@ -127,6 +126,8 @@ def fit_law(n, d, model: str = "hinge", grid_points: int = 800) -> dict[str, Any
     a, b = grid[max(k - 1, 0)], grid[min(k + 1, grid.size - 1)]
     best = (float(rss[k]), float(c0[k]), float(s[k]), float(grid[k]))
     if b > a:
+        from scipy.optimize import minimize_scalar  # heavy: imported on use
+
         res = minimize_scalar(lambda t: float(prof(n, d, np.array([t]))[0][0]), bounds=(a, b),
                               method="bounded", options=dict(xatol=1e-6 * max(1.0, hi - lo)))
         if res.success and res.fun < best[0]:

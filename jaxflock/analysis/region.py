@@ -29,7 +29,6 @@ import math
 from typing import Any
 
 import numpy as np
-import pandas as pd
 
 from jaxflock.analysis.common import AnalysisError
 
@@ -40,7 +39,7 @@ __all__ = ["success_region", "plot_success_region", "text_table"]
 NEEDED = ("success", "herding_distance_m")
 
 
-def success_region(df: pd.DataFrame, x: str = "k_p", y: str = "R_agg") -> dict[str, Any]:
+def success_region(df, x: str = "k_p", y: str = "R_agg") -> dict[str, Any]:
     """Success rate and herding distance per (x, y) cell; the push threshold; the D fit."""
     missing = [c for c in (x, y, *NEEDED) if c not in df.columns]
     if missing:

@@ -51,7 +51,6 @@ import os
 from typing import Any
 
 import numpy as np
-from scipy.stats import spearmanr
 
 from jaxflock import paper
 from jaxflock.analysis import common
@@ -204,6 +203,8 @@ def check(df, k_g: float | None = None, B: int = 2000, seed: int = 0, level: flo
     out["theta_rad"] = common.quantiles(d["theta_rad"])
     out["k_g"] = float(np.median(kg))
     if len(d) >= 3 and np.ptp(d["lag_factor"]) > 0 and np.ptp(d["ratio"]) > 0:
+        from scipy.stats import spearmanr  # heavy: imported on use
+
         rho, pval = spearmanr(d["lag_factor"], d["ratio"])
         out["spearman_ratio_vs_lag"] = dict(rho=float(rho), p=float(pval))
     else:

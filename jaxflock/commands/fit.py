@@ -13,7 +13,17 @@ import math
 import os
 import sys
 
+import jax
+import jax.numpy as jnp
 import numpy as np
+
+from jaxflock.cli import UsageError, emit, parse_sets
+from jaxflock.identify.lstsq import engaged_samples, fit_lstsq_arrays
+from jaxflock.identify.step_response import fit_step_response, is_egret_case, paper_egret
+from jaxflock.identify.tracks import (Smoothing, TrackError, birds_to_frame, derivatives,
+                                      load_birds, load_point, point_to_frame, resample_point)
+from jaxflock.identify import gradient as G, synthetic
+from jaxflock.params import PAPER_TABLE_I, ParameterError, parse_graph
 
 RADII = ("R_safe", "R_com", "R_fear", "R_agg")
 
@@ -93,8 +103,6 @@ def register(sub, parents):
 
 
 def _no_method(p):
-    from jaxflock.cli import UsageError
-
     raise UsageError("choose a method: step-response, lstsq, gradient or synthetic "
                      "(jaxflock fit --help)")
 
@@ -112,15 +120,10 @@ def _track_args(p):
 
 
 def _x64():
-    import jax
-
     jax.config.update("jax_enable_x64", True)
 
 
 def _radii(args):
-    from jaxflock.cli import UsageError, parse_sets
-    from jaxflock.params import PAPER_TABLE_I, ParameterError, parse_graph
-
     sets = parse_sets(args.sets)
     unknown = set(sets) - set(RADII)
     if unknown:
@@ -136,8 +139,6 @@ def _radii(args):
 
 
 def _load(args):
-    from jaxflock.identify.tracks import Smoothing, load_birds, load_point, resample_point
-
     birds = load_birds(args.tracks)
     dt = birds.uniform_dt(name=args.tracks)
     x_p = None
@@ -145,17 +146,12 @@ def _load(args):
         x_p = resample_point(load_point(args.pursuer), birds.t, name=args.pursuer)
     sm = Smoothing(window=args.smooth, order=args.order).check(len(birds.t))
     if args.velocities and birds.v is None:
-        from jaxflock.cli import UsageError
-
         raise UsageError(f"{args.tracks}: --velocities needs columns vx, vy, vz")
     return birds, dt, x_p, sm
 
 
 def _guard(fn):
     def wrapped(args):
-        from jaxflock.cli import UsageError
-        from jaxflock.identify.tracks import TrackError
-
         try:
             return fn(args)
         except TrackError as exc:
@@ -166,10 +162,6 @@ def _guard(fn):
 
 @_guard
 def run_step_response(args):
-    from jaxflock.cli import emit
-    from jaxflock.identify.step_response import fit_step_response, is_egret_case, paper_egret
-    from jaxflock.identify.tracks import load_point
-
     track = load_point(args.track)
     res = fit_step_response(track, args.pursuer_distance, args.engaged_fraction, args.t_engage)
     if args.paper_egret or is_egret_case(res):
@@ -184,9 +176,6 @@ def run_step_response(args):
 
 @_guard
 def run_lstsq(args):
-    from jaxflock.cli import emit
-    from jaxflock.identify.lstsq import fit_lstsq_arrays
-
     r = _radii(args)
     birds, dt, x_p, sm = _load(args)
     res = fit_lstsq_arrays(birds.x, dt, x_p=x_p, smoothing=sm, R_safe=r["R_safe"],
@@ -204,14 +193,6 @@ def run_lstsq(args):
 @_guard
 def run_gradient(args):
     _x64()
-    import jax
-    import jax.numpy as jnp
-
-    from jaxflock.cli import UsageError, emit
-    from jaxflock.identify import gradient as G
-    from jaxflock.identify.lstsq import engaged_samples, fit_lstsq_arrays
-    from jaxflock.identify.tracks import derivatives
-    from jaxflock.params import PAPER_TABLE_I
 
     if args.steps < 0 or args.segment < 1 or args.substeps < 1 or args.polish < 0:
         raise UsageError("--steps, --polish must be >= 0 and --segment, --substeps >= 1")
@@ -293,10 +274,6 @@ def run_gradient(args):
 
 @_guard
 def run_synthetic(args):
-    from jaxflock.cli import UsageError, emit
-    from jaxflock.identify import synthetic
-    from jaxflock.identify.tracks import point_to_frame
-
     if args.noise < 0:
         raise UsageError(f"--noise must be >= 0, got {args.noise}")
     os.makedirs(args.out, exist_ok=True)
@@ -317,7 +294,6 @@ def run_synthetic(args):
                                pursuer=not args.no_pursuer)
     x = synthetic.add_noise(f.x, args.noise, args.seed + 1) if args.noise else f.x
     xp = synthetic.add_noise(f.x_p, args.noise, args.seed + 2) if args.noise else f.x_p
-    from jaxflock.identify.tracks import birds_to_frame
 
     birds = os.path.join(args.out, "tracks.csv")
     purs = os.path.join(args.out, "pursuer.csv")

@@ -5,7 +5,14 @@ import json
 import os
 import sys
 
+import jax
 import numpy as np
+
+from jaxflock.cli import UsageError, emit, parse_sets
+from jaxflock.integrate import rollout
+from jaxflock.params import FlockParams, SimConfig
+from jaxflock.plot import flock_figure
+from jaxflock import flocks, metrics
 
 
 SHAPES = {"dense16": ("dense", 16), "dense5": ("dense", 5), "linear5": ("linear", 5)}
@@ -25,12 +32,6 @@ def register(sub, parents):
 
 
 def run(args):
-    import jax
-    from jaxflock import flocks, metrics
-    from jaxflock.cli import UsageError, emit, parse_sets
-    from jaxflock.integrate import rollout
-    from jaxflock.params import FlockParams, SimConfig
-
     if args.preset not in SHAPES:
         raise UsageError(f"unknown preset {args.preset!r}; choose from {', '.join(SHAPES)}")
     if not (args.t > 0 and np.isfinite(args.t)):
@@ -57,8 +58,6 @@ def run(args):
         final_v_cg=v_cg.tolist(), v_d=np.asarray(p.v_d).tolist(),
     )
     if args.out:
-        from jaxflock.plot import flock_figure
-
         os.makedirs(args.out, exist_ok=True)
         result["figures"] = [flock_figure(traj.t, traj.x, mask, os.path.join(args.out, "flock.png"),
                                           R_F=R_F, title=f"{n} birds, no pursuer")]

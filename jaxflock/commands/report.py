@@ -11,10 +11,11 @@ from __future__ import annotations
 import os
 import sys
 
+from jaxflock.cli import UsageError, emit
+from jaxflock.report import SECTIONS, build_report
+
 
 def register(sub, parents):
-    from jaxflock.report import SECTIONS
-
     p = sub.add_parser(
         "report", parents=parents, help="write a page that reproduces the paper",
         description="Build DIR/index.md (figures in DIR/fig, tables in DIR/tables, sweeps in "
@@ -39,9 +40,6 @@ def register(sub, parents):
 
 
 def run(args):
-    from jaxflock.cli import UsageError, emit
-    from jaxflock.report import SECTIONS, build_report
-
     if args.sets:
         raise UsageError("report takes no --set (it reproduces the paper's settings)")
     only = None

@@ -10,6 +10,14 @@ import json
 import os
 import sys
 
+import jax
+import numpy as np
+
+from jaxflock.cli import UsageError, emit, parse_sets
+from jaxflock.encode import jsonable
+from jaxflock.herding import herd_jit, rollout as hr
+from jaxflock import plot, presets
+
 CONTRACT_FIELDS = (
     "success", "entered_pz", "fragmented", "start_distance_m", "herding_distance_m",
     "min_pz_clearance_m", "initial_radius_m", "max_radius_m", "final_radius_m",
@@ -18,8 +26,6 @@ CONTRACT_FIELDS = (
 
 
 def register(sub, parents):
-    from jaxflock import presets
-
     p = sub.add_parser(
         "simulate", parents=parents, help="herd a flock with the m-waypoint algorithm",
         description="Run one herding simulation of a preset (Figs. 16-18 of the paper) and print "
@@ -40,8 +46,6 @@ def _load_config(path):
     except ImportError:  # Python 3.10
         import tomli as tomllib
 
-    from jaxflock.cli import UsageError
-
     if not os.path.isfile(path):
         raise FileNotFoundError(2, "no such file", path)
     try:
@@ -59,12 +63,6 @@ def _load_config(path):
 
 
 def run(args):
-    import numpy as np
-
-    from jaxflock import presets
-    from jaxflock.cli import UsageError, emit, parse_sets
-    from jaxflock.params import ParameterError
-
     if args.preset not in presets.names():
         raise UsageError(
             f"unknown preset {args.preset!r}; choose from {', '.join(presets.names())}")
@@ -81,11 +79,6 @@ def run(args):
         overrides["stride"] = 0
     scen, cfg, info = presets.build(args.preset, overrides, pursuer_on=not args.no_pursuer)
     seed = int(info["seed"])
-
-    import jax
-
-    from jaxflock.herding import herd_jit
-    from jaxflock.herding import rollout as hr
 
     cfg = cfg.replace(progress=True)
     t_max = cfg.steps * cfg.dt
@@ -134,10 +127,7 @@ def run(args):
 
 
 def _write_outputs(args, scen, cfg, info, summary, traj, result):
-    import numpy as np
     import pandas as pd
-
-    from jaxflock import plot
 
     out = args.out
     os.makedirs(out, exist_ok=True)
@@ -176,7 +166,6 @@ def _write_outputs(args, scen, cfg, info, summary, traj, result):
         print("jaxflock simulate: writing anim.gif", file=sys.stderr)
         plot.herding_animation(shown, mask, path("anim.gif"), **kw)
     summary_path = path("summary.json")
-    from jaxflock.encode import jsonable
 
     body = dict(result, settings=jsonable(info))
     tmp = summary_path + ".tmp"

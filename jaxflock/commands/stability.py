@@ -1,13 +1,22 @@
 """``jaxflock stability``: the Section III certificate for n relaxed birds (CONTRACT.md)."""
 from __future__ import annotations
 
+import json
 import math
+import os
 import sys
+
+import jax
+
+from jaxflock.cli import UsageError, emit
+from jaxflock.commands.theory import load_flock_params, preset_flock
+from jaxflock.encode import jsonable
+from jaxflock.params import parse_graph
+from jaxflock.stability import SHAPES
+from jaxflock import plot, stability
 
 
 def register(sub, parents):
-    from jaxflock.stability import SHAPES
-
     p = sub.add_parser(
         "stability", parents=parents, help="equilibrium, Jacobian spectrum, Assumptions 1-2",
         description="Relax n birds of a preset's flock model to an equilibrium of eq. 7 (Newton-"
@@ -35,18 +44,11 @@ def register(sub, parents):
 
 
 def run(args):
-    import jax
-
     with jax.enable_x64(True):  # a zero count needs float64 Jacobians
         return _run(args)
 
 
 def _run(args):
-    from jaxflock import plot, stability
-    from jaxflock.cli import UsageError, emit
-    from jaxflock.commands.theory import load_flock_params, preset_flock
-    from jaxflock.params import parse_graph
-
     p = load_flock_params(args.preset, args.sets)
     parse_graph(args.graph)
     fig = preset_flock(args.preset)
@@ -69,11 +71,6 @@ def _run(args):
     for line in report.messages:
         print(f"jaxflock stability: {line}", file=sys.stderr)
     if args.out:
-        import json
-        import os
-
-        from jaxflock.encode import jsonable
-
         os.makedirs(args.out, exist_ok=True)
         fig = plot.plot_spectrum(report, os.path.join(args.out, "spectrum.png"))
         full = dict(out)

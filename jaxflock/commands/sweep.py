@@ -1,6 +1,10 @@
 """``jaxflock sweep SPEC.toml --out DIR``: run (or resume) a batched scenario sweep."""
 from __future__ import annotations
 
+from jaxflock.cli import UsageError, emit, parse_sets
+from jaxflock.sweep.cluster import ensure_cpu_devices
+from jaxflock.sweep.engine import run_sweep
+from jaxflock.sweep.spec import load_spec
 
 
 def register(sub, parents):
@@ -29,25 +33,17 @@ def apply_sets(data: dict, sets: dict) -> dict:
         section, _, name = key.rpartition(".")
         section = section or "base"
         if section not in ("base", "config", "sweep", "dpmin"):
-            from jaxflock.cli import UsageError
-
             raise UsageError(f"--set {key}: section must be base, config, sweep or dpmin")
         data.setdefault(section, {})[name] = value
     return data
 
 
 def load_with_sets(path: str, sets: list[str]):
-    from jaxflock.cli import parse_sets
-    from jaxflock.sweep.spec import load_spec
-
     overrides = parse_sets(sets)
     return load_spec(path, edit=lambda data: apply_sets(data, overrides))
 
 
 def run(args):
-    from jaxflock.cli import UsageError, emit
-    from jaxflock.sweep.cluster import ensure_cpu_devices
-
     if args.devices < 1:
         raise UsageError(f"--devices must be >= 1, got {args.devices}")
     if args.chunk_size is not None and args.chunk_size < 1:
@@ -55,7 +51,6 @@ def run(args):
     if args.devices > 1 and args.scheduler:
         raise UsageError("--devices and --scheduler cannot be combined (a worker uses one device)")
     ensure_cpu_devices(args.devices)  # before JAX starts its backend
-    from jaxflock.sweep.engine import run_sweep
 
     spec = load_with_sets(args.spec, args.sets)
     result = run_sweep(spec, args.out, chunk_size=args.chunk_size, devices=args.devices,

@@ -22,9 +22,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxflock.identify.tracks import birds_to_frame, point_to_frame
 from jaxflock.integrate import step_T
-from jaxflock import paper
 from jaxflock.params import FlockParams
+from jaxflock import flocks, paper
 
 __all__ = ["SyntheticFlock", "TRUE_PARAMS", "true_params", "pursuer_profile", "flock_tracks",
            "egret_cg_track", "EGRET", "add_noise"]
@@ -63,7 +64,6 @@ class SyntheticFlock:
 
     def frames(self):
         """(birds DataFrame, pursuer DataFrame) in CONTRACT.md's long form."""
-        from jaxflock.identify.tracks import birds_to_frame, point_to_frame
 
         return birds_to_frame(self.t, self.x), point_to_frame(self.t, self.x_p)
 
@@ -141,7 +141,6 @@ def flock_tracks(seed: int = 0, n: int = 16, duration: float = 60.0, sample_dt: 
       SyntheticFlock with samples at t = 0, sample_dt, ..., duration. ``v_p`` is the pursuer's
       velocity command over the step that ends at each sample (the first repeats the second).
     """
-    from jaxflock import flocks
 
     p = true_params() if params is None else params
     rng = np.random.default_rng(seed)

@@ -6,7 +6,6 @@ import dataclasses
 from typing import Any
 
 import numpy as np
-from scipy.sparse.csgraph import connected_components
 
 from jaxflock.params import FlockParams, parse_graph
 from jaxflock.stability.equilibrium import Equilibrium, _plane, find_equilibrium, initial_flock
@@ -71,6 +70,8 @@ class StabilityReport:
 
 
 def _components(adj: np.ndarray) -> tuple[int, bool]:
+    from scipy.sparse.csgraph import connected_components  # heavy: imported on use
+
     weak, _ = connected_components(adj, directed=True, connection="weak")
     strong, _ = connected_components(adj, directed=True, connection="strong")
     return int(weak), bool(strong == 1)

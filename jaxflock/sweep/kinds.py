@@ -23,9 +23,13 @@ import functools
 import math
 from typing import Any
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 
-from jaxflock.params import FlockParams, ParameterError, parse_graph, PAPER_TABLE_I, DEFAULT_V_D
+from jaxflock.integrate import step_T
+from jaxflock.params import DEFAULT_V_D, FlockParams, PAPER_TABLE_I, ParameterError, parse_graph
+from jaxflock import flocks, metrics
 
 __all__ = ["FlockKind", "FlockKindConfig", "FLOCK_FIELDS", "flock_params_from_row",
            "check_flock_value"]
@@ -82,8 +86,6 @@ class FlockKindConfig:
 
 @functools.lru_cache(maxsize=256)
 def _lattice(shape: str, n: int, spacing: float, n_max: int):
-    from jaxflock import flocks
-
     if shape == "dense":
         x, mask = flocks.dense(n, spacing, n_max=n_max)
     else:
@@ -168,12 +170,6 @@ class FlockKind:
                     sigma=np.float64(row["sigma"]), sigma_v=np.float64(row["sigma_v"]))
 
     def run(self, key, inputs, cfg: FlockKindConfig):
-        import jax
-        import jax.numpy as jnp
-
-        from jaxflock import metrics
-        from jaxflock.integrate import step_T
-
         p, mask = inputs["p"], inputs["mask"]
         x0 = inputs["x0"]
         k_x, k_v = jax.random.split(key)
