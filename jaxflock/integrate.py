@@ -7,11 +7,12 @@ compiled rollout serves any ``FlockParams`` and any flock of the same padded siz
 from __future__ import annotations
 
 import functools
-from typing import NamedTuple
+from typing import Any
 
 import jax
 import jax.numpy as jnp
 
+from jaxflock import struct
 from jaxflock.dynamics import acceleration_T, as_dtype, prepare_inputs
 from jaxflock.params import FlockParams, SimConfig
 
@@ -21,13 +22,14 @@ __all__ = ["step_T", "flock_rollout", "rollout", "Trajectory", "as_dtype", "TRAC
 TRACE_COUNT = {"rollout": 0, "flock_rollout": 0}
 
 
-class Trajectory(NamedTuple):
+@struct.dataclass
+class Trajectory:
     """A recorded rollout: ``R = steps // stride + 1`` samples, the first at t = 0."""
 
-    t: jnp.ndarray  # (R,) s
-    x: jnp.ndarray  # (R, n, 3) m
-    v: jnp.ndarray  # (R, n, 3) m/s
-    x_p: jnp.ndarray  # (R, 3) m (pursuer; zeros without one)
+    t: Any  # (R,) s
+    x: Any  # (R, n, 3) m
+    v: Any  # (R, n, 3) m/s
+    x_p: Any  # (R, 3) m (pursuer; zeros without one)
 
 
 def step_T(xT, vT, x_p, v_p, p, dt, mask=None, graph="undirected", integrator="euler"):

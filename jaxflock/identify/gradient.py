@@ -40,7 +40,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-from typing import Any, NamedTuple, Optional
+from typing import Any, Optional
 
 import jax
 import jax.numpy as jnp
@@ -114,15 +114,16 @@ class GradientConfig:
     free_initial: bool = True
 
 
-class FitResult(NamedTuple):
+@struct.dataclass
+class FitResult:
     """Per-flock fit output (arrays; a leading batch axis after ``fit_batch``)."""
 
-    phi: jnp.ndarray  # (7,) log k_s, log k_a, log k_g, log k_p, v_d
-    loss: jnp.ndarray  # () final loss, m^2
-    loss_curve: jnp.ndarray  # (steps,) Adam loss history, m^2
-    stderr: jnp.ndarray  # (7,) Gauss-Newton standard errors on the natural scale
-    cov_phi: jnp.ndarray  # (7, 7) covariance of phi
-    n_resid: jnp.ndarray  # () number of residuals
+    phi: Any  # (7,) log k_s, log k_a, log k_g, log k_p, v_d
+    loss: Any  # () final loss, m^2
+    loss_curve: Any  # (steps,) Adam loss history, m^2
+    stderr: Any  # (7,) Gauss-Newton standard errors on the natural scale
+    cov_phi: Any  # (7, 7) covariance of phi
+    n_resid: Any  # () number of residuals
 
 
 def to_params(phi, radii) -> FlockParams:
