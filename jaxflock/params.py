@@ -8,13 +8,14 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
 from jaxflock import paper, struct
 
-__all__ = ["FlockParams", "SimConfig", "ParameterError", "PAPER_TABLE_I", "DEFAULT_V_D"]
+__all__ = ["FlockParams", "StaticConfig", "SimConfig", "ParameterError", "PAPER_TABLE_I",
+           "DEFAULT_V_D"]
 
 #: Table I of the paper, as decoded in PAPER-NOTES.md (the only assignment that reproduces the
 #: paper's own numbers 5.34 m for eq. 11 with c = 0.5 and 6.4 m for eq. 12).
@@ -109,8 +110,9 @@ class FlockParams:
 
 
 @dataclasses.dataclass(frozen=True)
-class SimConfig:
-    """Static configuration: fixes shapes and loop lengths (hashable; a jit static argument).
+class StaticConfig:
+    """The static fields every rollout config has, and their checks (frozen, hashable: a jit
+    static argument). ``SimConfig`` (flock rollouts) and ``herding.HerdConfig`` extend it.
 
     Attributes:
       n_max: bird-axis size (birds padded to it with a mask).
@@ -125,25 +127,43 @@ class SimConfig:
     n_max: int = 16
     steps: int = 1000
     dt: float = 0.05
-    stride: int = 10
+    stride: int | None = 10
     integrator: str = "euler"
     graph: str = "undirected"
+
+    #: the least number of steps a rollout may have
+    min_steps: ClassVar[int] = 0
 
     def __post_init__(self) -> None:
         if int(self.n_max) < 1:
             raise ParameterError(f"n_max must be >= 1, got {self.n_max}")
-        if int(self.steps) < 0:
-            raise ParameterError(f"steps must be >= 0, got {self.steps}")
+        self.check_fields()
+        if int(self.steps) < self.min_steps:
+            raise ParameterError(f"steps must be >= {self.min_steps}, got {self.steps}")
         if not (math.isfinite(self.dt) and self.dt > 0):
             raise ParameterError(f"dt must be finite and > 0, got {self.dt}")
-        if int(self.stride) < 1:
-            raise ParameterError(f"stride must be >= 1, got {self.stride}")
+        self.check_stride()
         if self.integrator not in ("euler", "rk4"):
             raise ParameterError(f"integrator must be 'euler' or 'rk4', got {self.integrator!r}")
         parse_graph(self.graph)
 
-    def replace(self, **changes: Any) -> "SimConfig":
+    def check_fields(self) -> None:
+        """Checks of a subclass's own fields (run after n_max's)."""
+
+    def check_stride(self) -> None:
+        if int(self.stride) < 1:
+            raise ParameterError(f"stride must be >= 1, got {self.stride}")
+
+    def replace(self, **changes: Any):
         return dataclasses.replace(self, **changes)
+
+
+@dataclasses.dataclass(frozen=True)
+class SimConfig(StaticConfig):
+    """Static configuration of a flock rollout (``StaticConfig``'s fields): fixes shapes and loop
+    lengths, so one compiled program serves every ``FlockParams``."""
+
+    stride: int = 10
 
 
 def graph_spec(graph: str) -> tuple[int | None, bool]:

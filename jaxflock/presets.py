@@ -11,13 +11,15 @@ import dataclasses
 import math
 from typing import Any
 
+from jaxflock import paper
+from jaxflock.herding import HerdConfig, HerdParams, make_scenario
 from jaxflock.params import FlockParams, ParameterError
 
 __all__ = ["PRESETS", "names", "get", "build", "SCENARIO_KEYS", "CONFIG_KEYS", "all_keys",
            "PAPER_HERDING_M"]
 
 #: Section VIII's herding distances (m) of Figs. 16, 17, 18, the presets' calibration targets
-PAPER_HERDING_M = {"paper-fig16": 700.0, "paper-fig17": 270.0, "paper-fig18": 150.0}
+PAPER_HERDING_M = paper.HERDING_DISTANCE_M
 
 #: scenario (make_scenario) keys and their defaults
 SCENARIO_DEFAULTS: dict[str, Any] = dict(
@@ -56,8 +58,6 @@ def names() -> tuple[str, ...]:
 
 
 def all_keys() -> set[str]:
-    from jaxflock.herding import HerdParams
-
     return (set(FlockParams.field_names()) | set(HerdParams.field_names()) | set(SCENARIO_KEYS)
             | set(CONFIG_KEYS) | {"steps"})
 
@@ -70,8 +70,6 @@ def get(name: str) -> dict[str, Any]:
 
 def build(name: str, overrides: dict[str, Any] | None = None, pursuer_on: bool = True):
     """Preset ``name`` with ``overrides`` -> (Scenario, HerdConfig, info dict of all settings)."""
-    from jaxflock.herding import HerdConfig, HerdParams, make_scenario
-
     values = get(name)
     overrides = dict(overrides or {})
     unknown = set(overrides) - all_keys()

@@ -25,12 +25,12 @@ flown past the PZ (along-track beyond R_PZ + R_div).
 from __future__ import annotations
 
 import functools
-from typing import NamedTuple
+from typing import Any
 
 import jax
 import jax.numpy as jnp
 
-from jaxflock import metrics
+from jaxflock import metrics, struct
 from jaxflock.herding import geometry, pursuer
 from jaxflock.herding.scenario import HerdConfig, Scenario
 from jaxflock.herding.waypoints import select_waypoints
@@ -51,34 +51,35 @@ SUMMARY_FIELDS = (
 )
 
 
-class HerdState(NamedTuple):
+@struct.dataclass
+class HerdState:
     """What evolves in the herding scan (all per scenario)."""
 
-    xT: jnp.ndarray  # (3, n) m
-    vT: jnp.ndarray  # (3, n) m/s
-    x_p: jnp.ndarray  # (3,) m
-    t: jnp.ndarray  # s
-    W: jnp.ndarray  # (m, 3) waypoints relative to x_cg, m
-    Wv: jnp.ndarray  # (m,) bool
-    node: jnp.ndarray  # int32, current node of W
-    mode: jnp.ndarray  # int32, FLY or ENGAGE
-    t_eng0: jnp.ndarray  # start of the current engagement, s
-    t_last: jnp.ndarray  # time of the last waypoint refresh, s
-    need_refresh: jnp.ndarray  # bool
-    done: jnp.ndarray  # bool
-    crossed: jnp.ndarray  # bool: Alg. 1 termination reached
-    entered: jnp.ndarray  # bool: a bird was inside the PZ cylinder
-    passed: jnp.ndarray  # bool: the CG flew past the PZ
-    fragmented: jnp.ndarray  # bool
-    min_clear: jnp.ndarray  # least (horizontal bird distance to PZ axis - R_PZ), m
-    R_max: jnp.ndarray  # m
-    min_pd: jnp.ndarray  # least pursuer-bird distance, m
-    min_pclear: jnp.ndarray  # least (horizontal pursuer distance to PZ axis - R_PZ), m
-    theta_sum: jnp.ndarray  # sum of v_cg heading (rad, towards the locus) over ENGAGE steps
-    eng_steps: jnp.ndarray  # int32
-    fly_steps: jnp.ndarray  # int32
-    n_eng: jnp.ndarray  # int32
-    n_ref: jnp.ndarray  # int32
+    xT: Any  # (3, n) m
+    vT: Any  # (3, n) m/s
+    x_p: Any  # (3,) m
+    t: Any  # s
+    W: Any  # (m, 3) waypoints relative to x_cg, m
+    Wv: Any  # (m,) bool
+    node: Any  # int32, current node of W
+    mode: Any  # int32, FLY or ENGAGE
+    t_eng0: Any  # start of the current engagement, s
+    t_last: Any  # time of the last waypoint refresh, s
+    need_refresh: Any  # bool
+    done: Any  # bool
+    crossed: Any  # bool: Alg. 1 termination reached
+    entered: Any  # bool: a bird was inside the PZ cylinder
+    passed: Any  # bool: the CG flew past the PZ
+    fragmented: Any  # bool
+    min_clear: Any  # least (horizontal bird distance to PZ axis - R_PZ), m
+    R_max: Any  # m
+    min_pd: Any  # least pursuer-bird distance, m
+    min_pclear: Any  # least (horizontal pursuer distance to PZ axis - R_PZ), m
+    theta_sum: Any  # sum of v_cg heading (rad, towards the locus) over ENGAGE steps
+    eng_steps: Any  # int32
+    fly_steps: Any  # int32
+    n_eng: Any  # int32
+    n_ref: Any  # int32
 
 
 #: host-side progress hook of ``cfg.progress`` (the CLI installs a tqdm bar here)
@@ -242,7 +243,7 @@ def herd(key, scenario: Scenario, cfg: HerdConfig):
             (b % cfg.frag_every) == cfg.frag_every - 1,
             lambda: metrics.n_components(c.xT.T, p.R_com, mask) > 1,
             lambda: jnp.asarray(False))
-        return c._replace(fragmented=c.fragmented | (frag & ~c.done)), None
+        return c.replace(fragmented=c.fragmented | (frag & ~c.done)), None
 
     zero = jnp.zeros((), dt_)
     c0 = HerdState(

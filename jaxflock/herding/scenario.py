@@ -9,12 +9,14 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Any
+from typing import Any, ClassVar
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 
-from jaxflock import struct
-from jaxflock.params import FlockParams, ParameterError
+from jaxflock import flocks, struct
+from jaxflock.params import FlockParams, ParameterError, StaticConfig
 
 __all__ = ["HerdParams", "HerdConfig", "Scenario", "make_scenario", "SHAPES"]
 
@@ -108,8 +110,9 @@ class HerdParams:
 
 
 @dataclasses.dataclass(frozen=True)
-class HerdConfig:
-    """Static configuration of a herding rollout (hashable; a jit static argument).
+class HerdConfig(StaticConfig):
+    """Static configuration of a herding rollout (hashable; a jit static argument): the shared
+    fields of ``params.StaticConfig`` (n_max, steps, dt, stride, integrator, graph) and these.
 
     Attributes:
       n_max: bird-axis size (birds padded with a mask).
@@ -136,16 +139,12 @@ class HerdConfig:
         leave False under vmap).
     """
 
-    n_max: int = 16
     steps: int = 20000
-    dt: float = 0.05
+    stride: int | None = 40
     m: int = 5
     n_samples: int = 200
     n_eval: int | None = 64
     block: int = 40
-    stride: int | None = 40
-    integrator: str = "euler"
-    graph: str = "undirected"
     early_exit: bool = True
     frag_every: int = 5
     progress: bool = False
@@ -153,26 +152,20 @@ class HerdConfig:
     abort_every: int = 2
     control_every: int = 4
 
-    def __post_init__(self) -> None:
-        from jaxflock.params import parse_graph
+    min_steps: ClassVar[int] = 1
 
-        for name in ("n_max", "m", "n_samples", "block", "frag_every", "abort_every",
-                     "control_every"):
+    def check_fields(self) -> None:
+        for name in ("m", "n_samples", "block", "frag_every", "abort_every", "control_every"):
             if int(getattr(self, name)) < 1:
                 raise ParameterError(f"{name} must be >= 1, got {getattr(self, name)}")
-        if int(self.steps) < 1:
-            raise ParameterError(f"steps must be >= 1, got {self.steps}")
-        if not (math.isfinite(self.dt) and self.dt > 0):
-            raise ParameterError(f"dt must be finite and > 0, got {self.dt}")
+
+    def check_stride(self) -> None:
         if int(self.block) % int(self.control_every):
             raise ParameterError(
                 f"block ({self.block}) must be a multiple of control_every ({self.control_every})")
         if self.stride and int(self.stride) % int(self.block):
             raise ParameterError(
                 f"stride ({self.stride}) must be a multiple of block ({self.block})")
-        if self.integrator not in ("euler", "rk4"):
-            raise ParameterError(f"integrator must be 'euler' or 'rk4', got {self.integrator!r}")
-        parse_graph(self.graph)
 
     @property
     def n_blocks(self) -> int:
@@ -181,9 +174,6 @@ class HerdConfig:
     @property
     def record(self) -> bool:
         return bool(self.stride)
-
-    def replace(self, **changes: Any) -> "HerdConfig":
-        return dataclasses.replace(self, **changes)
 
 
 @struct.dataclass
@@ -227,11 +217,6 @@ def make_scenario(flock_params: FlockParams, herd_params: HerdParams, *, n: int,
       n: number of birds (<= cfg.n_max; padded to cfg.n_max).
       start_distance: along-track distance from the PZ centre to the CG, m (> 0).
     """
-    import jax
-    import jax.numpy as jnp
-
-    from jaxflock import flocks
-
     if shape not in SHAPES:
         raise ParameterError(f"shape must be one of {', '.join(SHAPES)}, got {shape!r}")
     n = int(n)
