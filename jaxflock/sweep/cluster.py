@@ -1,4 +1,4 @@
-"""Scale-out: local JAX devices (see ``engine.make_mesh``, ``ensure_cpu_devices``) and Dask.
+"""Scale-out: local JAX devices (see ``batch.make_mesh``, ``ensure_cpu_devices``) and Dask.
 
 ``--scheduler local:W`` starts a ``dask.distributed.LocalCluster`` of W single-threaded worker
 processes; ``--scheduler tcp://host:port`` joins a running scheduler (e.g. one started by
@@ -26,7 +26,7 @@ def ensure_cpu_devices(count: int) -> None:
 
     Sets ``--xla_force_host_platform_device_count`` in XLA_FLAGS (and ``jax_num_cpu_devices``),
     which only act before the first computation; afterwards this is a no-op and
-    ``engine.make_mesh`` reports too few devices in one line.
+    ``batch.make_mesh`` reports too few devices in one line.
     """
     if count <= 1:
         return
