@@ -70,6 +70,18 @@ def test_quick_report_has_every_figure_and_the_paper_numbers(tmp_path):
     # the ratio study: the packed flock's best-push ratio is far above the R_safe-spaced one's
     g = data["ratios"]["graphs"]
     assert g["undirected"]["rho_ratio"] > 3.7 and 2.2 < g["sknn:3"]["rho_ratio"] < 3.2
+    # `jaxflock analyse law` on the page's own sweep prints the page's numbers (one method)
+    results = out / "sweeps" / "report_quick_dpmin" / "results.parquet"
+    env = dict(os.environ, JAX_PLATFORMS="cpu")
+    a = subprocess.run([sys.executable, "-m", "jaxflock", "analyse", "law", str(results),
+                        "--bootstrap", "400", "--json"], capture_output=True, text=True,
+                       timeout=300, env=env)
+    assert a.returncode == 0, a.stderr[-2000:]
+    law = json.loads(a.stdout)
+    for model, fit in data["dpmin"]["law"]["fits"].items():
+        for k in ("c0_m", "slope_m_per_bird", "n_star"):
+            assert law["fits"][model][k] == fit[k], (model, k)
+            assert law["fits"][model]["ci"][k] == fit["ci"][k], (model, k)
 
 
 def test_missing_and_failed_sections_are_reported_on_the_page(tmp_path):
