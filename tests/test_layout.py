@@ -133,4 +133,6 @@ def test_every_study_answers_help(script):
     r = subprocess.run([sys.executable, os.path.join(ROOT, "analysis", script), "--help"],
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
-    assert "usage: jaxflock analyse" in r.stdout
+    assert "usage:" in r.stdout
+    text = open(os.path.join(ROOT, "analysis", script)).read()
+    assert "spec_from_file_location" not in text and "analysis_loader" not in text, script
