@@ -144,8 +144,12 @@ def _graph_pair_sum_T(xT, vT, p: FlockParams, mask, graph):
     return spring + align
 
 
-def acceleration_T(xT, vT, x_p, v_p, p: FlockParams, mask=None, graph: str = "undirected"):
-    """Eq. (4) on the birds-last layout: xT, vT (3, n) -> (3, n). ``x_p=None``: no pursuer."""
+def acceleration_T(xT, vT, x_p, v_p, p: FlockParams, mask=None, graph: str = "undirected",
+                   response=None):
+    """Eq. (4) on the birds-last layout: xT, vT (3, n) -> (3, n). ``x_p=None``: no pursuer.
+
+    ``response``: a ``jaxflock.response.Response`` (its evasion term replaces eq. 5's);
+    None: eq. (5)."""
     if graph == "undirected":
         acc = _metric_pair_sum_T(xT, vT, p, mask)
     else:
@@ -153,7 +157,11 @@ def acceleration_T(xT, vT, x_p, v_p, p: FlockParams, mask=None, graph: str = "un
     v_d = jnp.asarray(p.v_d, dtype=xT.dtype)
     acc = acc + p.k_g * (v_d[:, None] - vT)
     if x_p is not None:
-        acc = acc + p.k_p * evasion_T(xT, vT, jnp.asarray(x_p), jnp.asarray(v_p), p, mask)
+        x_p, v_p = jnp.asarray(x_p), jnp.asarray(v_p)
+        if response is None:
+            acc = acc + p.k_p * evasion_T(xT, vT, x_p, v_p, p, mask)
+        else:
+            acc = acc + response.acceleration(xT, vT, x_p, v_p, p, mask)
     if mask is not None:
         acc = jnp.where(mask[None, :], acc, 0.0)
     return acc

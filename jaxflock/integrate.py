@@ -32,22 +32,28 @@ class Trajectory:
     x_p: Any  # (R, 3) m (pursuer; zeros without one)
 
 
-def step_T(xT, vT, x_p, v_p, p, dt, mask=None, graph="undirected", integrator="euler"):
+def step_T(xT, vT, x_p, v_p, p, dt, mask=None, graph="undirected", integrator="euler",
+           response=None, wind=None, seen=None):
     """One step of eq. (4) on (3, n) arrays; the pursuer moves at constant v_p.
 
     ``euler``: semi-implicit (symplectic) Euler, v <- v + dt a(x, v); x <- x + dt v.
     ``rk4``: classical Runge-Kutta on (x, v), the pursuer at x_p + s v_p inside the step.
+    ``response``: a ``jaxflock.response.Response`` (None: eq. 5). ``seen``: the pursuer state
+    (x, v) the birds react to, when it is not the current one (``delayed``); it moves at its own
+    v inside an RK4 step. ``wind``: (3,) air velocity w (None: calm); v is air-relative, so
+    positions advance with v + w and the pursuer with v_p + w (jaxflock.wind).
     Returns the new (xT, vT, x_p).
     """
-    acc = functools.partial(acceleration_T, p=p, mask=mask, graph=graph)
+    acc = functools.partial(acceleration_T, p=p, mask=mask, graph=graph, response=response)
     has_p = x_p is not None
+    xs, vs = (x_p, v_p) if seen is None else seen
     if integrator == "euler":
-        vT = vT + dt * acc(xT, vT, x_p, v_p)
-        xT = xT + dt * vT
+        vT = vT + dt * acc(xT, vT, xs, vs)
+        xT = xT + dt * (vT if wind is None else vT + wind[:, None])
     elif integrator == "rk4":
         def f(x_, v_, s):
-            xp = x_p + s * v_p if has_p else None
-            return v_, acc(x_, v_, xp, v_p)
+            xp = xs + s * vs if has_p else None
+            return (v_ if wind is None else v_ + wind[:, None]), acc(x_, v_, xp, vs)
 
         k1x, k1v = f(xT, vT, 0.0)
         k2x, k2v = f(xT + 0.5 * dt * k1x, vT + 0.5 * dt * k1v, 0.5 * dt)
@@ -58,7 +64,7 @@ def step_T(xT, vT, x_p, v_p, p, dt, mask=None, graph="undirected", integrator="e
     else:
         raise ValueError(f"unknown integrator {integrator!r}")
     if has_p:
-        x_p = x_p + dt * v_p
+        x_p = x_p + dt * (v_p if wind is None else v_p + wind)
     if mask is not None:
         vT = jnp.where(mask[None, :], vT, 0.0)
     return xT, vT, x_p

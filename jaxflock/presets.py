@@ -14,9 +14,11 @@ from typing import Any
 from jaxflock import paper
 from jaxflock.herding import HerdConfig, HerdParams, make_scenario
 from jaxflock.params import FlockParams, ParameterError
+from jaxflock.response import ResponseParams
+from jaxflock.wind import WindParams
 
 __all__ = ["PRESETS", "names", "get", "build", "SCENARIO_KEYS", "CONFIG_KEYS", "all_keys",
-           "PAPER_HERDING_M"]
+           "PAPER_HERDING_M", "RESPONSE_KEYS", "WIND_KEYS", "CONFIG_ALIASES"]
 
 #: Section VIII's herding distances (m) of Figs. 16, 17, 18, the presets' calibration targets
 PAPER_HERDING_M = paper.HERDING_DISTANCE_M
@@ -29,7 +31,14 @@ SCENARIO_DEFAULTS: dict[str, Any] = dict(
 )
 SCENARIO_KEYS = tuple(SCENARIO_DEFAULTS)
 #: HerdConfig keys that a preset or --set may change
-CONFIG_KEYS = ("dt", "m", "n_samples", "n_eval", "block", "stride", "integrator", "graph", "n_max")
+CONFIG_KEYS = ("dt", "m", "n_samples", "n_eval", "block", "stride", "integrator", "graph", "n_max",
+               "response", "response.tau_max")
+#: dotted CONTRACT names of HerdConfig fields
+CONFIG_ALIASES = {"response.tau_max": "response_tau_max"}
+#: the response models' traced parameters (jaxflock.response.ResponseParams), CONTRACT names
+RESPONSE_KEYS = tuple("response." + k for k in ResponseParams.field_names())
+#: the wind (jaxflock.wind.WindParams)
+WIND_KEYS = tuple("wind." + k for k in WindParams.field_names())
 
 _COMMON: dict[str, Any] = dict(dt=0.05, m=5, n_samples=200, n_eval=64, block=40, stride=40)
 
@@ -59,7 +68,7 @@ def names() -> tuple[str, ...]:
 
 def all_keys() -> set[str]:
     return (set(FlockParams.field_names()) | set(HerdParams.field_names()) | set(SCENARIO_KEYS)
-            | set(CONFIG_KEYS) | {"steps"})
+            | set(CONFIG_KEYS) | set(RESPONSE_KEYS) | set(WIND_KEYS) | {"steps"})
 
 
 def get(name: str) -> dict[str, Any]:
@@ -92,6 +101,18 @@ def build(name: str, overrides: dict[str, Any] | None = None, pursuer_on: bool =
             raise ParameterError(f"{k} must be a number, got {v!r}")
     flock = FlockParams.paper(v_d=v_d, **fp)
     herd = HerdParams.calibrated(**hp)
+    response = ResponseParams.defaults(
+        **{k[len("response."):]: v for k, v in values.items() if k in RESPONSE_KEYS})
+    wind = WindParams.calm(**{k[len("wind."):]: v for k, v in values.items() if k in WIND_KEYS})
+    kind = values.get("response", "paper")
+    if not isinstance(kind, str):
+        raise ParameterError(f"response must be a name, got {kind!r}")
+    tau_max = values.get("response.tau_max", HerdConfig.response_tau_max)
+    if isinstance(tau_max, (bool, str)) or not isinstance(tau_max, (int, float)):
+        raise ParameterError(f"response.tau_max must be a number, got {tau_max!r}")
+    if kind == "delayed" and float(response.tau_r) > float(tau_max) + 1e-12:
+        raise ParameterError(f"response.tau_r ({float(response.tau_r)} s) exceeds "
+                             f"response.tau_max ({float(tau_max)} s, the delay buffer's length)")
     n = _int(sc, "n")
     start = _num(sc, "start_distance")
     if not start > 0:
@@ -120,7 +141,8 @@ def build(name: str, overrides: dict[str, Any] | None = None, pursuer_on: bool =
                      n_eval=_int(values, "n_eval") if values.get("n_eval") else None,
                      block=block, stride=stride or None,
                      integrator=str(values.get("integrator", "euler")),
-                     graph=str(values.get("graph", "undirected")))
+                     graph=str(values.get("graph", "undirected")), response=kind,
+                     response_tau_max=float(tau_max))
     shape = str(sc["shape"])
     scen = make_scenario(
         flock, herd, n=n, shape=shape, start_distance=start, seed=_int(sc, "seed"), cfg=cfg,
@@ -129,10 +151,14 @@ def build(name: str, overrides: dict[str, Any] | None = None, pursuer_on: bool =
         sigma=_num(sc, "sigma"), relax_t=None if sc["relax_t"] is None else _num(sc, "relax_t"),
         pursuer_offset=(_num(sc, "pursuer_along"), _num(sc, "pursuer_lateral"),
                         _num(sc, "pursuer_up")),
-        linear_angle_deg=_num(sc, "linear_angle_deg"), pursuer_on=pursuer_on)
+        linear_angle_deg=_num(sc, "linear_angle_deg"), pursuer_on=pursuer_on,
+        response=response, wind=wind)
     info = dict(preset=name, **{k: v for k, v in sc.items()}, steps=steps)
     info.update({f.name: float(getattr(herd, f.name)) for f in dataclasses.fields(herd)})
     info.update(dict(dt=dt, m=cfg.m, n_samples=cfg.n_samples, block=cfg.block, v_d=list(v_d)))
+    info.update({"response": kind, "response.tau_max": float(tau_max)})
+    info.update({f"response.{k}": float(getattr(response, k)) for k in ResponseParams.field_names()})
+    info.update({f"wind.{k}": float(getattr(wind, k)) for k in WindParams.field_names()})
     return scen, cfg, info
 
 

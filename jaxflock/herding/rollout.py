@@ -31,6 +31,8 @@ import jax
 import jax.numpy as jnp
 
 from jaxflock import metrics, struct
+from jaxflock import response as resp_mod
+from jaxflock import wind as wind_mod
 from jaxflock.herding import geometry, pursuer
 from jaxflock.herding.scenario import HerdConfig, Scenario
 from jaxflock.herding.waypoints import select_waypoints
@@ -80,6 +82,8 @@ class HerdState:
     fly_steps: Any  # int32
     n_eng: Any  # int32
     n_ref: Any  # int32
+    pbuf: Any = None  # (L, 6) ring buffer of pursuer (x_p, v_p) (response "delayed")
+    pptr: Any = None  # int32, its write slot
 
 
 #: host-side progress hook of ``cfg.progress`` (the CLI installs a tqdm bar here)
@@ -143,6 +147,15 @@ def herd(key, scenario: Scenario, cfg: HerdConfig):
     v_hat, v_perp = geometry.unit_axes(p.v_d)
     v_d = jnp.asarray(p.v_d, dt_)
 
+    # the evasion-response model (None: eq. 5 exactly as before) and the wind (None: calm)
+    rp = resp_mod.ResponseParams.defaults() if scenario.response is None else scenario.response
+    rp = _cast(rp, dt_)
+    resp = None if cfg.response == "paper" else resp_mod.make(cfg.response, rp, key, mask)
+    wind = None if scenario.wind is None else wind_mod.velocity(_cast(scenario.wind, dt_), dt_)
+    delayed = cfg.response == "delayed"
+    n_buf = resp_mod.buffer_length(cfg.response_tau_max, dt) if delayed else 0
+    d_buf = resp_mod.delay_steps(rp, dt, n_buf) if delayed else None
+
     xT0 = x0.T
     vT0 = jnp.asarray(scenario.v0, dt_).T
     x_p0 = jnp.asarray(scenario.x_p0, dt_)
@@ -180,18 +193,23 @@ def herd(key, scenario: Scenario, cfg: HerdConfig):
 
         # the control period: u_p held (zero-order hold), eq. (4)-(5) stepped by integrate.step_T
         def dyn(d, _):
-            xT, vT, x_p, t, mc, mpd, mpc = d
-            xT, vT, x_p = step_T(xT, vT, x_p, u_p, p_dyn, dt, mask, cfg.graph, cfg.integrator)
+            xT, vT, x_p, t, mc, mpd, mpc, buf, ptr = d
+            seen = None
+            if delayed:
+                buf, ptr, xs, vs = resp_mod.buffer_push_read(buf, ptr, x_p, u_p, d_buf)
+                seen = (xs, vs)
+            xT, vT, x_p = step_T(xT, vT, x_p, u_p, p_dyn, dt, mask, cfg.graph, cfg.integrator,
+                                 response=resp, wind=wind, seen=seen)
             h2 = xT[0] * xT[0] + xT[1] * xT[1]
             mc = jnp.minimum(mc, jnp.sqrt(jnp.min(jnp.where(mask, h2, jnp.inf))) - hp.R_PZ)
             dp = xT - x_p[:, None]
             mpd = jnp.minimum(mpd, jnp.sqrt(jnp.min(jnp.where(mask, jnp.sum(dp * dp, 0), jnp.inf))))
             mpc = jnp.minimum(mpc, jnp.sqrt(x_p[0] * x_p[0] + x_p[1] * x_p[1]) - hp.R_PZ)
-            return (xT, vT, x_p, t + dt, mc, mpd, mpc), None
+            return (xT, vT, x_p, t + dt, mc, mpd, mpc, buf, ptr), None
 
-        (xT, vT, x_p, t, min_clear, min_pd, min_pclear), _ = jax.lax.scan(
-            dyn, (c.xT, c.vT, c.x_p, c.t, c.min_clear, c.min_pd, c.min_pclear), None, length=ce,
-            unroll=True)
+        (xT, vT, x_p, t, min_clear, min_pd, min_pclear, pbuf, pptr), _ = jax.lax.scan(
+            dyn, (c.xT, c.vT, c.x_p, c.t, c.min_clear, c.min_pd, c.min_pclear, c.pbuf, c.pptr),
+            None, length=ce, unroll=True)
         # ENGAGE ends after tau_e or on the abort condition (Section V-C); the (n, n) abort test
         # runs on a schedule (unbatched predicate: a real branch even under vmap)
         abort = jax.lax.cond(
@@ -214,6 +232,8 @@ def herd(key, scenario: Scenario, cfg: HerdConfig):
         crossed = (lat <= 0.0) | (dv[0] * dv[0] + dv[1] * dv[1] <= hp.eps_div ** 2)
         entered = c.entered | (min_clear < 0.0)
         passed = jnp.dot(x_cg1, v_hat) > hp.R_PZ + R_div
+        if wind is not None:  # theta of Theorem 2: the CG's track over the ground
+            v_cg1 = v_cg1 + wind
         heading = jnp.arctan2(side * jnp.dot(v_cg1, v_perp), jnp.dot(v_cg1, v_hat))
         new = HerdState(
             xT=xT, vT=vT, x_p=x_p, t=t, W=W, Wv=Wv, node=node, mode=mode, t_eng0=t_eng0,
@@ -224,6 +244,7 @@ def herd(key, scenario: Scenario, cfg: HerdConfig):
             theta_sum=c.theta_sum + jnp.where(engaged, ce * heading, 0.0),
             eng_steps=c.eng_steps + ce * engaged.astype(i32),
             fly_steps=c.fly_steps + ce * (has & ~engaged).astype(i32), n_eng=n_eng, n_ref=n_ref,
+            pbuf=pbuf, pptr=pptr,
         )
         out = jax.tree_util.tree_map(lambda a, b: jnp.where(c.done, a, b), c, new)
         return out, None
@@ -255,6 +276,7 @@ def herd(key, scenario: Scenario, cfg: HerdConfig):
         R_max=R0, min_pd=pd0, min_pclear=jnp.sqrt(x_p0[0] * x_p0[0] + x_p0[1] * x_p0[1]) - hp.R_PZ,
         theta_sum=zero, eng_steps=jnp.zeros((), i32),
         fly_steps=jnp.zeros((), i32), n_eng=jnp.zeros((), i32), n_ref=jnp.zeros((), i32),
+        **(dict(zip(("pbuf", "pptr"), resp_mod.buffer_init(x_p0, n_buf))) if delayed else {}),
     )
 
     n_blocks = cfg.n_blocks

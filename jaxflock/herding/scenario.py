@@ -137,6 +137,9 @@ class HerdConfig(StaticConfig):
         run once per period and u_p is held over it (4 steps of 0.05 s: 5 Hz guidance).
       progress: call back to the host after every recorded chunk (the CLI's progress bar;
         leave False under vmap).
+      response: the evasion-response model (``jaxflock.response.KINDS``; key ``response``).
+      response_tau_max: ``delayed``: the longest reaction delay the ring buffer holds, s (key
+        ``response.tau_max``; static: the buffer has round(tau_max / dt) + 1 slots).
     """
 
     steps: int = 20000
@@ -151,6 +154,8 @@ class HerdConfig(StaticConfig):
     sample_3d: bool = False
     abort_every: int = 2
     control_every: int = 4
+    response: str = "paper"
+    response_tau_max: float = 1.0
 
     min_steps: ClassVar[int] = 1
 
@@ -158,6 +163,11 @@ class HerdConfig(StaticConfig):
         for name in ("m", "n_samples", "block", "frag_every", "abort_every", "control_every"):
             if int(getattr(self, name)) < 1:
                 raise ParameterError(f"{name} must be >= 1, got {getattr(self, name)}")
+        from jaxflock.response import check_kind
+        check_kind(self.response)
+        tm = float(self.response_tau_max)
+        if not (math.isfinite(tm) and 0 <= tm <= 60):
+            raise ParameterError(f"response.tau_max must be in [0, 60] s, got {tm}")
 
     def check_stride(self) -> None:
         if int(self.block) % int(self.control_every):
@@ -186,6 +196,9 @@ class Scenario:
       mask: (n_max,) bool, real birds.
       x_p0: (3,) initial pursuer position, m.
       pursuer_on: float 1.0 (pursuer active) or 0.0 (--no-pursuer: k_p is switched off).
+      response: ``jaxflock.response.ResponseParams`` of the model ``HerdConfig.response``
+        (None: the defaults; eq. 5 reads none of them).
+      wind: ``jaxflock.wind.WindParams`` (None: calm air).
     """
 
     flock: Any
@@ -195,6 +208,8 @@ class Scenario:
     mask: Any
     x_p0: Any
     pursuer_on: Any
+    response: Any = None
+    wind: Any = None
 
 
 def make_scenario(flock_params: FlockParams, herd_params: HerdParams, *, n: int, shape: str,
@@ -202,7 +217,7 @@ def make_scenario(flock_params: FlockParams, herd_params: HerdParams, *, n: int,
                   lateral_offset: float = 0.0, altitude: float = 0.0, spacing: float | None = None,
                   sigma: float = 0.5, relax_t: float | None = None,
                   pursuer_offset=(30.0, 0.0, 0.0), linear_angle_deg: float = 0.0,
-                  pursuer_on: bool = True) -> Scenario:
+                  pursuer_on: bool = True, response=None, wind=None) -> Scenario:
     """Build a scenario on the NumPy side (the geometry is not traced).
 
     The flock is a ``dense`` hexagonal patch (spacing R_safe) or a ``linear`` line abreast
@@ -257,4 +272,4 @@ def make_scenario(flock_params: FlockParams, herd_params: HerdParams, *, n: int,
     off = np.asarray(pursuer_offset, dtype=float)
     x_p0 = cg + off[0] * vh + off[1] * vp + np.array([0.0, 0.0, off[2]])
     return Scenario(flock=flock_params, herd=herd_params, x0=x, v0=v, mask=mask, x_p0=x_p0,
-                    pursuer_on=1.0 if pursuer_on else 0.0)
+                    pursuer_on=1.0 if pursuer_on else 0.0, response=response, wind=wind)

@@ -56,6 +56,7 @@ def _row_keys() -> tuple[str, ...]:
     """Keys a herding row may set: preset, FlockParams, HerdParams, scenario (not seed/t_max)."""
     keys = ["preset"] + list(FLOCK_FIELDS) + ["v_d"] + list(h.HerdParams.field_names())
     keys += [k for k in presets.SCENARIO_KEYS if k not in ("seed", "t_max")]
+    keys += list(presets.RESPONSE_KEYS) + list(presets.WIND_KEYS)
     return tuple(dict.fromkeys(keys))
 
 
@@ -117,7 +118,9 @@ class HerdingKind:
         for k in _row_keys():
             out[k] = ("named preset (jaxflock.presets)" if k == "preset" else
                       f"FlockParams.{k}" if k in FLOCK_FIELDS or k == "v_d" else
-                      f"HerdParams.{k}" if k in herd_fields else "initial condition")
+                      f"HerdParams.{k}" if k in herd_fields else
+                      f"ResponseParams.{k[9:]}" if k in presets.RESPONSE_KEYS else
+                      f"WindParams.{k[5:]}" if k in presets.WIND_KEYS else "initial condition")
         return out
 
     def defaults(self) -> dict[str, Any]:
@@ -157,7 +160,7 @@ class HerdingKind:
 
     def check_config(self, config: dict) -> dict:
         allowed = {f.name for f in dataclasses.fields(h.HerdConfig)} - _CONFIG_SKIP
-        allowed |= {"t_max"}
+        allowed |= {"t_max"} | set(presets.CONFIG_ALIASES)
         for k in config:
             if k not in allowed:
                 raise ParameterError(f"unknown key {k!r} (known: {', '.join(sorted(allowed))})")
@@ -188,12 +191,16 @@ class HerdingKind:
         if math.hypot(float(p.v_d[0]), float(p.v_d[1])) <= 0:
             raise ParameterError("v_d must have a horizontal component (the flock's heading)")
         h.HerdParams.calibrated(**{k: float(r[k]) for k in h.HerdParams.field_names() if k in r})
+        presets.ResponseParams.defaults(
+            **{k[9:]: float(r[k]) for k in presets.RESPONSE_KEYS if r.get(k) is not None})
+        presets.WindParams.calm(
+            **{k[5:]: float(r[k]) for k in presets.WIND_KEYS if r.get(k) is not None})
 
     def make_config(self, config: dict, n_max: int):
         common = {k: v for k, v in presets.PRESETS[DEFAULT_PRESET].items()
                   if k in presets.CONFIG_KEYS and k not in _CONFIG_SKIP}
         kw = dict(common)
-        kw.update({k: v for k, v in config.items() if k != "t_max"})
+        kw.update({presets.CONFIG_ALIASES.get(k, k): v for k, v in config.items() if k != "t_max"})
         dt = float(kw.get("dt", h.HerdConfig().dt))
         return h.HerdConfig(n_max=int(n_max), steps=max(1, int(math.ceil(config["t_max"] / dt))),
                             stride=0, **kw)
