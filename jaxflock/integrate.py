@@ -12,6 +12,7 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 
+from jaxflock import response as rsp
 from jaxflock import struct
 from jaxflock.dynamics import acceleration_T, as_dtype, prepare_inputs
 from jaxflock.params import FlockParams, SimConfig
@@ -70,20 +71,31 @@ def step_T(xT, vT, x_p, v_p, p, dt, mask=None, graph="undirected", integrator="e
     return xT, vT, x_p
 
 
-@functools.partial(jax.jit, static_argnames=("steps", "dt", "graph", "integrator"))
-def _flock_rollout(x, v, p, x_p, v_p, mask, *, steps, dt, graph, integrator):
+@functools.partial(jax.jit, static_argnames=("steps", "dt", "graph", "integrator", "n_buf"))
+def _flock_rollout(x, v, p, x_p, v_p, mask, response, wind, *, steps, dt, graph, integrator,
+                   n_buf):
     TRACE_COUNT["flock_rollout"] += 1
+    delayed = n_buf > 0 and x_p is not None
+    d_buf = rsp.delay_steps(response.params, dt, n_buf) if delayed else None
 
     def body(carry, _):
-        xT, vT, xp = carry
-        return step_T(xT, vT, xp, v_p, p, dt, mask, graph, integrator), None
+        xT, vT, xp, buf, ptr = carry
+        seen = None
+        if delayed:
+            buf, ptr, xs, vs = rsp.buffer_push_read(buf, ptr, xp, v_p, d_buf)
+            seen = (xs, vs)
+        xT, vT, xp = step_T(xT, vT, xp, v_p, p, dt, mask, graph, integrator, response=response,
+                            wind=wind, seen=seen)
+        return (xT, vT, xp, buf, ptr), None
 
-    (xT, vT, _), _ = jax.lax.scan(body, (x.T, v.T, x_p), None, length=steps)
+    buf0 = rsp.buffer_init(x_p, n_buf) if delayed else (None, None)
+    (xT, vT, _, _, _), _ = jax.lax.scan(body, (x.T, v.T, x_p) + tuple(buf0), None, length=steps)
     return xT.T, vT.T
 
 
 def flock_rollout(x, v, p: FlockParams, steps: int, dt: float, x_p=None, v_p=None, mask=None,
-                  graph: str = "undirected", integrator: str = "euler"):
+                  graph: str = "undirected", integrator: str = "euler", response=None,
+                  wind=None, response_tau_max: float = 1.0):
     """``steps`` steps of eq. (4)-(5); returns the final (x, v), each (n, 3).
 
     Args:
@@ -93,10 +105,19 @@ def flock_rollout(x, v, p: FlockParams, steps: int, dt: float, x_p=None, v_p=Non
       x_p, v_p: (3,) pursuer start position and constant velocity (``x_p=None``: no pursuer).
       mask: optional (n,) bool of real birds; padded rows stay where they are with v = 0.
       graph, integrator: see ``SimConfig``.
+      response: a ``jaxflock.response.Response`` (None: eq. 5); ``delayed`` keeps a ring buffer
+        of ``response.buffer_length(response_tau_max, dt)`` pursuer states (static).
+      wind: (3,) air velocity, m/s (None: calm; jaxflock.wind).
     """
     x, v, p, x_p, v_p, mask = prepare_inputs(x, v, p, x_p, v_p, mask)
-    return _flock_rollout(x, v, p, x_p, v_p, mask, steps=int(steps), dt=float(dt), graph=graph,
-                          integrator=integrator)
+    if response is not None:
+        response = response.replace(params=as_dtype(response.params, x.dtype))
+    if wind is not None:
+        wind = jnp.asarray(wind, x.dtype)
+    n_buf = (rsp.buffer_length(response_tau_max, dt)
+             if response is not None and response.kind == "delayed" else 0)
+    return _flock_rollout(x, v, p, x_p, v_p, mask, response, wind, steps=int(steps),
+                          dt=float(dt), graph=graph, integrator=integrator, n_buf=n_buf)
 
 
 @functools.partial(jax.jit, static_argnames=("cfg",))

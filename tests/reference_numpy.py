@@ -106,3 +106,60 @@ def n_components(x, R_com):
                     seen[j] = True
                     stack.append(j)
     return count
+
+
+# --- evasion-response models (jaxflock/response.py), written from their definitions -----------
+
+def evasion_saturated(x_i, v_i, x_p, v_p, k_p, R_fear, R_safe, a_max):
+    """k_p H of eq. (5), shortened to length a_max when it is longer."""
+    a = k_p * evasion(x_i, v_i, x_p, v_p, R_fear, R_safe)
+    norm = np.sqrt(np.sum(a * a))
+    return a * (a_max / norm) if norm > a_max else a
+
+
+def evasion_smooth(x_i, v_i, x_p, v_p, k_p, R_fear, R_safe, width, rate_width):
+    """k_p r/||r||^3 times logistic fall-offs at R_fear (width, m) and at zero range rate
+    (rate_width, m/s), with eq. (5)'s distance floor."""
+    r = x_i - x_p
+    d = max(np.sqrt(np.sum(r * r)), DISTANCE_FLOOR * R_safe)
+    rate = float(r @ (v_i - v_p)) / d
+
+    def logistic(z):
+        return 1.0 / (1.0 + np.exp(-z))
+
+    return k_p * logistic((R_fear - d) / width) * logistic(-rate / rate_width) * r / d**3
+
+
+def evasion_heterogeneous(x_i, v_i, x_p, v_p, k_p, R_fear, R_safe, k_mult, R_mult):
+    """Eq. (5) with this bird's k_p * k_mult and R_fear * R_mult."""
+    return k_p * k_mult * evasion(x_i, v_i, x_p, v_p, R_fear * R_mult, R_safe)
+
+
+def delayed_pursuer(history, t_index, delay_steps):
+    """The pursuer state the birds see at step t_index: the one delay_steps earlier, or the
+    first recorded one before the start (history[k] = state at step k; the pursuer hovered at its
+    start position before t = 0, so its velocity there is zero)."""
+    k = t_index - delay_steps
+    if k < 0:
+        x0, _ = history[0]
+        return x0, np.zeros(3)
+    return history[k]
+
+
+def wind_velocity(speed, heading_deg):
+    """(north, east, up) components of a wind blowing towards heading_deg (clockwise from N)."""
+    h = np.radians(heading_deg)
+    return np.array([speed * np.cos(h), speed * np.sin(h), 0.0])
+
+
+def euler_rollout_wind(x, v, p, steps, dt, x_p, v_p, w):
+    """Semi-implicit Euler of eq. (4) with air-relative velocities: positions advance with
+    v + w, the pursuer with v_p + w."""
+    x = np.array(x, float)
+    v = np.array(v, float)
+    x_p = np.array(x_p, float)
+    for _ in range(steps):
+        v = v + dt * acceleration(x, v, x_p, v_p, p)
+        x = x + dt * (v + w)
+        x_p = x_p + dt * (np.asarray(v_p, float) + w)
+    return x, v, x_p

@@ -1,0 +1,256 @@
+"""Evasion-response models (jaxflock/response.py) and wind (jaxflock/wind.py) against the
+independent NumPy references; their invariants; gradient safety."""
+import numpy as np
+import pytest
+import jax
+import jax.numpy as jnp
+
+from jaxflock import FlockParams
+from jaxflock import response as rsp
+from jaxflock import wind as wnd
+from jaxflock.dynamics import evasion_T
+from jaxflock.integrate import flock_rollout
+from jaxflock.params import ParameterError
+
+import reference_numpy as ref
+from test_dynamics import CASES, P, pdict, relerr
+
+RP = rsp.ResponseParams.defaults(a_max=0.3, width=1.0, rate_width=0.5)
+_evasive = jax.jit(rsp.evasive_acceleration_T, static_argnums=0)
+_eq5 = jax.jit(lambda xT, vT, x_p, v_p, p, mask: p.k_p * evasion_T(xT, vT, x_p, v_p, p, mask))
+
+
+N_PAD = 64  # every case padded to 64 birds with the mask: one compiled program per kind/dtype
+
+
+def _pad(a, fill=0.0):
+    a = np.asarray(a)
+    return np.concatenate([a, np.full((N_PAD - len(a),) + a.shape[1:], fill, a.dtype)])
+
+
+def _model(kind, x, v, x_p, v_p, rp=RP, k_mult=None, R_mult=None, p=P):
+    dtype = np.asarray(x).dtype
+    n = len(x)
+    pd = jax.tree_util.tree_map(lambda a: jnp.asarray(a, dtype), p)
+    rpd = jax.tree_util.tree_map(lambda a: jnp.asarray(a, dtype), rp)
+    km = None if k_mult is None else jnp.asarray(_pad(np.asarray(k_mult, dtype), 1.0))
+    Rm = None if R_mult is None else jnp.asarray(_pad(np.asarray(R_mult, dtype), 1.0))
+    mask = jnp.asarray(np.arange(N_PAD) < n)
+    out = _evasive(kind, jnp.asarray(_pad(x)).T, jnp.asarray(_pad(v)).T, jnp.asarray(x_p),
+                   jnp.asarray(v_p), pd, rpd, mask, km, Rm)
+    out = np.asarray(out).T
+    assert np.all(out[n:] == 0)  # padded birds feel nothing
+    return out[:n]
+
+
+def _reference(kind, x, v, x_p, v_p, rp=RP, k_mult=None, R_mult=None):
+    x, v, x_p, v_p = (np.asarray(a, float) for a in (x, v, x_p, v_p))
+    kp, Rf, Rs = 10.0, 10.0, 5.0
+    out = []
+    for i in range(len(x)):
+        if kind == "saturated":
+            out.append(ref.evasion_saturated(x[i], v[i], x_p, v_p, kp, Rf, Rs, float(rp.a_max)))
+        elif kind == "smooth":
+            out.append(ref.evasion_smooth(x[i], v[i], x_p, v_p, kp, Rf, Rs, float(rp.width),
+                                          float(rp.rate_width)))
+        elif kind == "heterogeneous":
+            out.append(ref.evasion_heterogeneous(x[i], v[i], x_p, v_p, kp, Rf, Rs, k_mult[i],
+                                                 R_mult[i]))
+        else:
+            out.append(kp * ref.evasion(x[i], v[i], x_p, v_p, Rf, Rs))
+    return np.array(out)
+
+
+@pytest.mark.parametrize("kind", ["paper", "saturated", "smooth", "heterogeneous"])
+@pytest.mark.parametrize("dtype,tol", [(np.float64, 1e-10), (np.float32, 1e-4)])
+def test_response_matches_reference_on_random_states(kind, dtype, tol):
+    rng = np.random.default_rng(7)
+    worst, nonzero, clipped = 0.0, 0, 0
+    for x, v, x_p, v_p in CASES:
+        n = len(x)
+        km = rng.uniform(0.3, 3.0, n) if kind == "heterogeneous" else None
+        Rm = rng.uniform(0.5, 1.5, n) if kind == "heterogeneous" else None
+        x, v, x_p, v_p = (np.asarray(a, dtype) for a in (x, v, x_p, v_p))
+        got = _model(kind, x, v, x_p, v_p, k_mult=km, R_mult=Rm)
+        assert got.dtype == dtype
+        want = _reference(kind, x, v, x_p, v_p, k_mult=km, R_mult=Rm)
+        if np.any(want):
+            nonzero += 1
+            worst = max(worst, relerr(got, want))
+        else:
+            assert np.all(got == 0)
+        if kind == "saturated":
+            free = _reference("paper", x, v, x_p, v_p)
+            clipped += int(np.any(np.linalg.norm(free, axis=1) > float(RP.a_max)))
+    assert worst <= tol, worst
+    assert nonzero >= 10  # the cases exercise the response, not only its off branch
+    if kind == "saturated":
+        assert clipped >= 5  # ... and the bound
+
+
+def test_paper_kind_is_eq5_bit_for_bit():
+    for x, v, x_p, v_p in CASES[:12]:
+        got = _model("paper", x, v, x_p, v_p)
+        mask = jnp.asarray(np.arange(N_PAD) < len(x))
+        want = np.asarray(_eq5(jnp.asarray(_pad(x)).T, jnp.asarray(_pad(v)).T, jnp.asarray(x_p),
+                               jnp.asarray(v_p), P, mask)).T[:len(x)]
+        np.testing.assert_array_equal(got, want)
+
+
+def test_smooth_tends_to_paper_as_width_goes_to_zero():
+    sharp = rsp.ResponseParams.defaults(width=1e-9, rate_width=1e-9)
+    errs = {w: 0.0 for w in (1.0, 0.1, 1e-9)}
+    for x, v, x_p, v_p in CASES:
+        want = _model("paper", x, v, x_p, v_p)
+        for w in errs:
+            rp = rsp.ResponseParams.defaults(width=w, rate_width=w)
+            errs[w] = max(errs[w], float(np.max(np.abs(_model("smooth", x, v, x_p, v_p, rp)
+                                                          - want))))
+    assert errs[1e-9] <= 1e-12, errs
+    assert errs[1.0] > errs[0.1] > errs[1e-9]  # converges as the width shrinks
+    del sharp
+
+
+def test_heterogeneous_with_zero_spread_is_paper_bit_for_bit():
+    rp = rsp.ResponseParams.defaults(spread=0.0, spread_R=0.0)
+    for x, v, x_p, v_p in CASES[:18:3]:
+        km, Rm = rsp.draw_birds(jax.random.PRNGKey(3), rp, np.ones(len(x), bool))
+        np.testing.assert_array_equal(_model("heterogeneous", x, v, x_p, v_p, rp, km, Rm),
+                                      _model("paper", x, v, x_p, v_p))
+
+
+def test_heterogeneous_draw_distribution_and_padding():
+    rp = rsp.ResponseParams.defaults(spread=0.5, spread_R=0.2)
+    mask = np.arange(4000) < 3990
+    km, Rm = (np.asarray(a) for a in rsp.draw_birds(jax.random.PRNGKey(11), rp, mask))
+    assert np.all(km[~mask] == 1.0) and np.all(Rm[~mask] == 1.0)
+    lk, lR = np.log(km[mask]), np.log(Rm[mask])
+    assert abs(np.std(lk) - 0.5) < 0.03 and abs(np.median(lk)) < 0.03
+    assert abs(np.std(lR) - 0.2) < 0.012
+    np.testing.assert_allclose(lR, 0.4 * lk, rtol=1e-12, atol=1e-12)  # one z: bold in both
+    # one in six or so bold (k_p < 0.61 k_p) and timid (> 1.65 k_p)
+    assert 0.12 < np.mean(km[mask] < np.exp(-0.5)) < 0.2
+    assert 0.12 < np.mean(km[mask] > np.exp(0.5)) < 0.2
+    km2, _ = rsp.draw_birds(jax.random.PRNGKey(11), rp, mask)
+    np.testing.assert_array_equal(km, np.asarray(km2))  # a function of the key alone
+
+
+@pytest.mark.parametrize("kind", ["saturated", "smooth", "heterogeneous"])
+def test_gradients_finite_at_coincidence_and_padding(kind):
+    x = jnp.array([[0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [3.0, 1.0, 0.0], [0.0, 0.0, 0.0]])
+    v = jnp.array([[1.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.5, 0.2, 0.0], [0.0, 0.0, 0.0]])
+    mask = jnp.array([True, True, True, False])
+    x_p = jnp.zeros(3)  # on top of birds 0 and 1
+    v_p = jnp.array([2.0, 0.0, 0.0])
+    km = jnp.array([0.5, 1.0, 2.0, 1.0])
+
+    def f(x, x_p, rp, p):
+        a = rsp.evasive_acceleration_T(kind, x.T, v.T, x_p, v_p, p, rp, mask, km, km)
+        return jnp.sum(a * a)
+
+    g = jax.grad(f, argnums=(0, 1, 2, 3))(x, x_p, RP, P)
+    for leaf in jax.tree_util.tree_leaves(g):
+        assert np.all(np.isfinite(np.asarray(leaf)))
+    if kind == "smooth":  # differentiable in the state: a nonzero gradient where eq. 5 is 0
+        x2 = x.at[2].set(jnp.array([10.5, 0.0, 0.0]))  # just outside R_fear
+        gx = jax.grad(f)(x2, x_p, RP, P)
+        assert np.all(np.isfinite(np.asarray(gx))) and float(jnp.abs(gx[2]).max()) > 0
+        grp = jax.grad(f, argnums=2)(x2, x_p, RP, P)
+        assert float(jnp.abs(grp.width)) > 0
+
+
+def _approach_state(n=5):
+    rng = np.random.default_rng(5)
+    x = rng.uniform(-6, 6, (n, 3)) * np.array([1, 1, 0.2])
+    v = np.tile([1.0, 0.0, 0.0], (n, 1))
+    return x, v, np.array([-14.0, 0.5, 0.0]), np.array([3.0, 0.0, 0.0])
+
+
+def test_saturated_bound_holds_along_a_trajectory():
+    x, v, x_p, v_p = _approach_state()
+    rp = rsp.ResponseParams.defaults(a_max=0.3)
+    resp = rsp.Response(params=rp, kind="saturated")
+    xs, vs, xp = jnp.asarray(x), jnp.asarray(v), jnp.asarray(x_p)
+    worst_free = 0.0
+    for _ in range(40):  # the pursuer flies through the flock
+        a = resp.acceleration(xs.T, vs.T, xp, jnp.asarray(v_p), P)
+        assert float(jnp.max(jnp.linalg.norm(a, axis=0))) <= 0.3 * (1 + 1e-12)
+        free = 10.0 * evasion_T(xs.T, vs.T, xp, jnp.asarray(v_p), P)
+        worst_free = max(worst_free, float(jnp.max(jnp.linalg.norm(free, axis=0))))
+        xs, vs = flock_rollout(xs, vs, P, 5, 0.05, x_p=xp, v_p=v_p, response=resp)
+        xp = xp + 5 * 0.05 * jnp.asarray(v_p)
+    assert worst_free > 0.6  # eq. (5) alone would have broken the bound
+
+
+def _ref_delayed_rollout(x, v, x_p0, v_p, steps, dt, d):
+    """Semi-implicit Euler of eq. (4) with the birds reacting to the pursuer d steps ago."""
+    p = pdict(P)
+    x, v = np.array(x, float), np.array(v, float)
+    history = []
+    for k in range(steps):
+        history.append((x_p0 + k * dt * v_p, np.asarray(v_p, float)))
+        xs, vs = ref.delayed_pursuer(history, k, d)
+        v = v + dt * ref.acceleration(x, v, xs, vs, p)
+        x = x + dt * v
+    return x, v
+
+
+@pytest.mark.parametrize("tau_r,dtype,tol", [(0.3, np.float64, 1e-9), (0.3, np.float32, 1e-4),
+                                             (0.85, np.float64, 1e-9)])
+def test_delayed_matches_reference_rollout(tau_r, dtype, tol):
+    x, v, x_p, v_p = _approach_state()
+    resp = rsp.Response(params=rsp.ResponseParams.defaults(tau_r=tau_r), kind="delayed")
+    steps, dt = 120, 0.05
+    got_x, got_v = flock_rollout(np.asarray(x, dtype), np.asarray(v, dtype), P, steps, dt,
+                                 x_p=x_p, v_p=v_p, response=resp, response_tau_max=1.0)
+    want_x, want_v = _ref_delayed_rollout(x, v, x_p, v_p, steps, dt, round(tau_r / dt))
+    paper_x, _ = _ref_delayed_rollout(x, v, x_p, v_p, steps, dt, 0)
+    assert relerr(got_x, want_x) <= tol and relerr(got_v, want_v) <= tol
+    assert relerr(paper_x, want_x) > 1e-6  # the delay changes the outcome
+
+
+def test_delayed_with_zero_delay_is_paper_bit_for_bit():
+    x, v, x_p, v_p = _approach_state()
+    resp = rsp.Response(params=rsp.ResponseParams.defaults(tau_r=0.0), kind="delayed")
+    a = flock_rollout(x, v, P, 80, 0.05, x_p=x_p, v_p=v_p, response=resp)
+    b = flock_rollout(x, v, P, 80, 0.05, x_p=x_p, v_p=v_p)
+    for u, w in zip(a, b):
+        np.testing.assert_array_equal(np.asarray(u), np.asarray(w))
+
+
+def test_wind_velocity_heading_clockwise_from_north():
+    for heading, want in ((0.0, (2, 0, 0)), (90.0, (0, 2, 0)), (180.0, (-2, 0, 0)),
+                          (270.0, (0, -2, 0)), (30.0, None)):
+        w = np.asarray(wnd.velocity(wnd.WindParams.calm(speed=2.0, heading_deg=heading)))
+        np.testing.assert_allclose(w, ref.wind_velocity(2.0, heading), atol=1e-12)
+        if want is not None:
+            np.testing.assert_allclose(w, want, atol=1e-12)
+    with pytest.raises(ParameterError):
+        wnd.WindParams.calm(speed=-1.0)
+    with pytest.raises(ParameterError):
+        wnd.WindParams.calm(gust=1.0)
+
+
+@pytest.mark.parametrize("dtype,tol", [(np.float64, 1e-10), (np.float32, 1e-4)])
+def test_wind_rollout_matches_reference(dtype, tol):
+    x, v, x_p, v_p = _approach_state()
+    w = ref.wind_velocity(1.5, 60.0)
+    got_x, got_v = flock_rollout(np.asarray(x, dtype), np.asarray(v, dtype), P, 60, 0.05,
+                                 x_p=x_p, v_p=v_p, wind=w)
+    want_x, want_v, _ = ref.euler_rollout_wind(x, v, pdict(P), 60, 0.05, x_p, v_p, w)
+    assert relerr(got_x, want_x) <= tol and relerr(got_v, want_v) <= tol
+    # Galilean: the air-relative motion is the calm one, drifted by w t
+    calm_x, calm_v = flock_rollout(x, v, P, 60, 0.05, x_p=x_p, v_p=v_p)
+    if dtype == np.float64:
+        np.testing.assert_allclose(np.asarray(got_x), np.asarray(calm_x) + 60 * 0.05 * w,
+                                   atol=1e-9)
+        np.testing.assert_allclose(np.asarray(got_v), np.asarray(calm_v), atol=1e-9)
+
+
+def test_unknown_kind_and_bad_params_are_parameter_errors():
+    with pytest.raises(ParameterError):
+        rsp.check_kind("panic")
+    with pytest.raises(ParameterError):
+        rsp.ResponseParams.defaults(a_max=0.0)
+    with pytest.raises(ParameterError):
+        rsp.ResponseParams.defaults(colour=1.0)
