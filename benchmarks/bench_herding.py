@@ -7,7 +7,13 @@ Both run n birds x B scenarios x S steps under vmap in one process, float32:
 Compile time and run time are measured apart (block_until_ready, median of repeats).
 Target: herding throughput >= 50 % of bare.
 
+``--response paper,saturated,...`` (or ``all``) also runs the herding rollout under each
+evasion-response model (jaxflock/response.py, default parameters; ``delayed`` with its ring
+buffer for tau_max = 1 s: 21 slots) interleaved with eq. (5)'s, and prints each model's
+throughput over eq. (5)'s (issue 14's target: >= 0.80).
+
     python benchmarks/bench_herding.py [--n 16] [--batch 1024] [--steps 1000] [--repeats 3]
+        [--response all]
 """
 from __future__ import annotations
 
@@ -27,7 +33,18 @@ def main():
     ap.add_argument("--steps", type=int, default=1000)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--block", type=int, default=40)
+    ap.add_argument("--response", default="",
+                    help="comma-separated response models to time against eq. (5), or 'all'")
     args = ap.parse_args()
+    from jaxflock.response import KINDS
+
+    kinds = list(KINDS) if args.response == "all" else [
+        k for k in args.response.split(",") if k]
+    for k in kinds:
+        if k not in KINDS:
+            ap.error(f"--response: unknown model {k!r} (known: {', '.join(KINDS)})")
+    if kinds and kinds[0] != "paper":
+        kinds = ["paper"] + [k for k in kinds if k != "paper"]
 
     from jaxflock import FlockParams
     from jaxflock.herding import HerdConfig, HerdParams, herd_batch, make_scenario
@@ -75,11 +92,16 @@ def main():
     fb = lambda: bare(batch.x0, batch.v0, x_p, v_p, batch.mask)
     fh = lambda: herd_batch(keys, batch, cfg)[0]
     c_b, c_h = first(fb), first(fh)
+    fr = {k: (lambda c=cfg.replace(response=k): herd_batch(keys, batch, c)[0]) for k in kinds}
+    c_r = {k: first(f) for k, f in fr.items()}
     # interleaved repeats: a shared machine's load affects both alike
     rb, rh = [], []
+    rr = {k: [] for k in kinds}
     for _ in range(args.repeats):
         rb.append(once(fb))
         rh.append(once(fh))
+        for k, f in fr.items():
+            rr[k].append(once(f))
     r_b, r_h = statistics.median(rb), statistics.median(rh)
     thr_b = B * S / r_b
     thr_h = B * S / r_h
@@ -88,6 +110,13 @@ def main():
     print(f"herding rollout    : compile+first {c_h:7.2f} s   run {r_h:7.3f} s   "
           f"{thr_h / 1e6:8.3f} M scenario-steps/s")
     print(f"herding / bare throughput ratio: {thr_h / thr_b:.3f}  (target >= 0.50)")
+    if kinds:
+        base = statistics.median(rr["paper"])
+        for k in kinds:
+            r_k = statistics.median(rr[k])
+            print(f"response {k:<13}: compile+first {c_r[k]:7.2f} s   run {r_k:7.3f} s   "
+                  f"{B * S / r_k / 1e6:8.3f} M scenario-steps/s   / eq. (5): {base / r_k:.3f}"
+                  f"  (target >= 0.80)")
     # Alg. 2 alone, as the rollout calls it once per block (a uniform table per scenario)
     from jaxflock.herding.waypoints import select_waypoints
 
