@@ -27,7 +27,8 @@ SCENARIO_DEFAULTS: dict[str, Any] = dict(
 )
 SCENARIO_KEYS = tuple(SCENARIO_DEFAULTS)
 #: HerdConfig keys that a preset or --set may change
-CONFIG_KEYS = ("dt", "m", "n_samples", "n_eval", "block", "stride", "integrator", "graph", "n_max")
+CONFIG_KEYS = ("dt", "m", "n_samples", "n_eval", "n_pool", "block", "stride", "integrator", "graph",
+               "n_max")
 
 _COMMON: dict[str, Any] = dict(dt=0.05, m=5, n_samples=200, n_eval=64, block=40, stride=40)
 
@@ -89,7 +90,11 @@ def build(name: str, overrides: dict[str, Any] | None = None, pursuer_on: bool =
         v_d = tuple(float(a) for a in v_d)
     except (TypeError, ValueError) as exc:
         raise ParameterError(f"v_d must be a list of 3 numbers, got {v_d!r}") from exc
+    from jaxflock.herding.scenario import SWITCHES, switch_name
+
     for k, v in list(fp.items()) + list(hp.items()):
+        if k in SWITCHES:
+            continue  # a name or 0/1, checked by HerdParams.calibrated
         if isinstance(v, (bool, str)) or not isinstance(v, (int, float)):
             raise ParameterError(f"{k} must be a number, got {v!r}")
     flock = FlockParams.paper(v_d=v_d, **fp)
@@ -120,6 +125,7 @@ def build(name: str, overrides: dict[str, Any] | None = None, pursuer_on: bool =
     cfg = HerdConfig(n_max=int(values.get("n_max", n)), steps=steps, dt=dt, m=_int(values, "m"),
                      n_samples=_int(values, "n_samples"),
                      n_eval=_int(values, "n_eval") if values.get("n_eval") else None,
+                     n_pool=_int(values, "n_pool") if values.get("n_pool") else None,
                      block=block, stride=stride or None,
                      integrator=str(values.get("integrator", "euler")),
                      graph=str(values.get("graph", "undirected")))
@@ -134,6 +140,7 @@ def build(name: str, overrides: dict[str, Any] | None = None, pursuer_on: bool =
         linear_angle_deg=_num(sc, "linear_angle_deg"), pursuer_on=pursuer_on)
     info = dict(preset=name, **{k: v for k, v in sc.items()}, steps=steps)
     info.update({f.name: float(getattr(herd, f.name)) for f in dataclasses.fields(herd)})
+    info.update({k: switch_name(k, getattr(herd, k)) for k in SWITCHES})
     info.update(dict(dt=dt, m=cfg.m, n_samples=cfg.n_samples, block=cfg.block, v_d=list(v_d)))
     return scen, cfg, info
 

@@ -122,7 +122,8 @@ def run(args):
                  n_engagements=int(summary["n_engagements"]),
                  n_refreshes=int(summary["n_refreshes"]),
                  pursuer_entered_pz=bool(summary["pursuer_entered_pz"]),
-                 min_pursuer_pz_clearance_m=float(summary["min_pursuer_pz_clearance_m"]))
+                 min_pursuer_pz_clearance_m=float(summary["min_pursuer_pz_clearance_m"]),
+                 approach_violation_m=float(summary["approach_violation_m"]))
     result.update(extra)
     result.update(preset=args.preset, seed=seed, pursuer=not args.no_pursuer, n=int(info["n"]),
                   R_min_m=float(info["R_min"]), R_PZ_m=float(info["R_PZ"]),

@@ -31,7 +31,7 @@ import jax
 import jax.numpy as jnp
 
 from jaxflock import metrics
-from jaxflock.herding import geometry, pursuer
+from jaxflock.herding import geometry, pursuer, safety
 from jaxflock.herding.scenario import HerdConfig, Scenario
 from jaxflock.herding.waypoints import select_waypoints
 from jaxflock.integrate import step_T
@@ -47,8 +47,11 @@ SUMMARY_FIELDS = (
     "min_pz_clearance_m", "initial_radius_m", "max_radius_m", "final_radius_m",
     "min_pursuer_distance_m", "sim_time_s", "reached_line", "side", "theta_rad", "tau_e_s",
     "tau_f_s", "n_engagements", "n_refreshes", "final_lateral_m", "pursuer_entered_pz",
-    "min_pursuer_pz_clearance_m",
+    "min_pursuer_pz_clearance_m", "approach_violation_m",
 )
+
+#: ``success`` needs the approach bound kept within this much (m): eq. (13) is a hard constraint
+APPROACH_TOL = 0.01
 
 
 class HerdState(NamedTuple):
@@ -62,6 +65,7 @@ class HerdState(NamedTuple):
     Wv: jnp.ndarray  # (m,) bool
     node: jnp.ndarray  # int32, current node of W
     mode: jnp.ndarray  # int32, FLY or ENGAGE
+    started: jnp.ndarray  # bool: the engagement of the current node has begun
     t_eng0: jnp.ndarray  # start of the current engagement, s
     t_last: jnp.ndarray  # time of the last waypoint refresh, s
     need_refresh: jnp.ndarray  # bool
@@ -152,6 +156,9 @@ def herd(key, scenario: Scenario, cfg: HerdConfig):
     ce = cfg.control_every
     dims = 3 if cfg.sample_3d else 2
     U0 = jax.random.uniform(jax.random.fold_in(key, 2**31 - 1), (cfg.n_samples, dims), dtype=dt_)
+    if cfg.pool > cfg.n_samples:  # the extra draws of sampling = paper (box's stay as they are)
+        U0 = jnp.concatenate([U0, jax.random.uniform(jax.random.fold_in(key, 2**31 - 2),
+                                                     (cfg.pool - cfg.n_samples, dims), dtype=dt_)])
     i32 = jnp.int32
 
     def step(c: HerdState, W_new, Wv_new, j):
@@ -163,14 +170,21 @@ def herd(key, scenario: Scenario, cfg: HerdConfig):
         Wv = jnp.where(r, Wv_new, c.Wv)
         node = jnp.where(r, 0, c.node)
         mode = jnp.where(r, FLY, c.mode)
+        started = c.started & ~r
         t_last = jnp.where(r, c.t, c.t_last)
         cnt = jnp.sum(Wv.astype(i32))
         k = jnp.minimum(node, m - 1)
         has = Wv[k] & (node < cnt)
         target = x_cg + W[k]
         e = c.x_p - target
-        arrive = (mode == FLY) & has & (jnp.sum(e * e) < hp.eps_fly ** 2)
-        mode = jnp.where(arrive, ENGAGE, mode)
+        near = has & (jnp.sum(e * e) < hp.eps_fly ** 2)
+        # Alg. 1 lines 9-13. latched: FLY until within eps_fly, then ENGAGE until the node ends.
+        # paper: the distance is re-tested every period (ENGAGE only while within eps_fly); the
+        # node's engagement time runs from its first arrival
+        arrive = near & ~started
+        paper_adv = hp.node_advance > 0.5
+        mode = jnp.where(paper_adv, jnp.where(near, ENGAGE, FLY), jnp.where(arrive, ENGAGE, mode))
+        started = started | arrive
         t_eng0 = jnp.where(arrive, c.t, c.t_eng0)
         n_eng = c.n_eng + arrive.astype(i32)
         engaged = (mode == ENGAGE) & has
@@ -180,7 +194,10 @@ def herd(key, scenario: Scenario, cfg: HerdConfig):
         # the control period: u_p held (zero-order hold), eq. (4)-(5) stepped by integrate.step_T
         def dyn(d, _):
             xT, vT, x_p, t, mc, mpd, mpc = d
-            xT, vT, x_p = step_T(xT, vT, x_p, u_p, p_dyn, dt, mask, cfg.graph, cfg.integrator)
+            # the approach bound (eq. 13) at every integration step (safety.filter_velocity)
+            u_s = safety.filter_velocity(x_p, u_p, xT.T, mask & (on > 0), hp.R_min, dt, v=vT.T,
+                                         v_max=hp.v_p_max)
+            xT, vT, x_p = step_T(xT, vT, x_p, u_s, p_dyn, dt, mask, cfg.graph, cfg.integrator)
             h2 = xT[0] * xT[0] + xT[1] * xT[1]
             mc = jnp.minimum(mc, jnp.sqrt(jnp.min(jnp.where(mask, h2, jnp.inf))) - hp.R_PZ)
             dp = xT - x_p[:, None]
@@ -197,11 +214,17 @@ def herd(key, scenario: Scenario, cfg: HerdConfig):
             (j % cfg.abort_every) == 0,
             lambda: pursuer.engage_abort(xT.T, mask, x_p, p.R_fear, p.R_com, hp.abort_frac),
             lambda: jnp.asarray(False))
-        eng_end = engaged & ((t - t_eng0 >= hp.tau_e - 0.5 * dt) | abort)
+        # (paper node advance: the node ends tau_e after its first arrival, in FLY or ENGAGE)
+        live = jnp.where(paper_adv, started & has, engaged)
+        eng_end = live & ((t - t_eng0 >= hp.tau_e - 0.5 * dt) | abort)
         node = node + eng_end.astype(i32)
         mode = jnp.where(eng_end, FLY, mode)
+        started = started & ~eng_end
         stale = t - t_last > hp.t_samp_max
-        need = (eng_end & ((node >= cnt) | stale)) | ((mode == FLY) & stale) | ~has
+        # line 14. latched: after a node ends when it was the last or the set is stale, and
+        # during FLY when stale. paper: the test runs every period (stale refreshes at once)
+        need = jnp.where(paper_adv, (eng_end & (node >= cnt)) | stale,
+                         (eng_end & ((node >= cnt) | stale)) | ((mode == FLY) & stale)) | ~has
         n_ref = c.n_ref + r.astype(i32)
         # metrics and termination on the new state
         x_cg1 = _cg(xT, maskf, n)
@@ -215,7 +238,8 @@ def herd(key, scenario: Scenario, cfg: HerdConfig):
         passed = jnp.dot(x_cg1, v_hat) > hp.R_PZ + R_div
         heading = jnp.arctan2(side * jnp.dot(v_cg1, v_perp), jnp.dot(v_cg1, v_hat))
         new = HerdState(
-            xT=xT, vT=vT, x_p=x_p, t=t, W=W, Wv=Wv, node=node, mode=mode, t_eng0=t_eng0,
+            xT=xT, vT=vT, x_p=x_p, t=t, W=W, Wv=Wv, node=node, mode=mode, started=started,
+            t_eng0=t_eng0,
             t_last=t_last, need_refresh=need, done=c.done | crossed | entered | passed,
             crossed=crossed, entered=entered, passed=passed, fragmented=c.fragmented,
             min_clear=min_clear, R_max=jnp.maximum(c.R_max, R_F), min_pd=min_pd,
@@ -235,19 +259,22 @@ def herd(key, scenario: Scenario, cfg: HerdConfig):
         shift = jax.random.uniform(jax.random.fold_in(key, b), (dims,), dtype=dt_)
         u = jnp.mod(U0 + shift[None, :], 1.0)
         W_new, Wv_new, _ = select_waypoints(None, x, mask, x_cg, side, sigma, p, hp, m,
-                                            cfg.n_samples, cfg.sample_3d, u=u, n_eval=cfg.n_eval)
+                                            cfg.n_samples, cfg.sample_3d, u=u, n_eval=cfg.n_eval,
+                                            n_pool=cfg.pool)
         c, _ = jax.lax.scan(lambda cc, j: step(cc, W_new, Wv_new, j), c,
                             jnp.arange(cfg.block // ce))
         frag = jax.lax.cond(
             (b % cfg.frag_every) == cfg.frag_every - 1,
             lambda: metrics.n_components(c.xT.T, p.R_com, mask) > 1,
             lambda: jnp.asarray(False))
-        return c._replace(fragmented=c.fragmented | (frag & ~c.done)), None
+        # (a finished scenario is frozen, so a check after its end sees its final flock)
+        return c._replace(fragmented=c.fragmented | frag), None
 
     zero = jnp.zeros((), dt_)
     c0 = HerdState(
         xT=xT0, vT=vT0, x_p=x_p0, t=zero, W=jnp.zeros((m, 3), dt_), Wv=jnp.zeros(m, bool),
-        node=jnp.zeros((), i32), mode=jnp.asarray(FLY, i32), t_eng0=zero, t_last=zero,
+        node=jnp.zeros((), i32), mode=jnp.asarray(FLY, i32), started=jnp.asarray(False),
+        t_eng0=zero, t_last=zero,
         need_refresh=jnp.asarray(True), done=jnp.asarray(False), crossed=jnp.asarray(False),
         entered=clear0 < 0.0, passed=jnp.asarray(False),
         fragmented=metrics.n_components(x0, p.R_com, mask) > 1, min_clear=clear0,
@@ -299,7 +326,10 @@ def herd(key, scenario: Scenario, cfg: HerdConfig):
         traj = dict(t=t, x=xs, v=vs, x_p=xps, mode=modes, valid=valid)
 
     x_cg1, R_F, _, _ = _bird_metrics(c.xT, maskf, mask, n, c.x_p, hp.R_PZ)
-    success = c.crossed & ~c.entered & ~c.fragmented
+    # the end of the run is checked too: a flock that split in its last block is fragmented
+    fragmented = c.fragmented | (metrics.n_components(c.xT.T, p.R_com, mask) > 1)
+    violation = jnp.where(on > 0, jnp.maximum(hp.R_min - c.min_pd, 0.0), 0.0)
+    success = c.crossed & ~c.entered & ~fragmented & (violation <= APPROACH_TOL)
     start = -jnp.dot(x_cg0, v_hat)
     herd_dist = jnp.dot(x_cg1 - x_cg0, v_hat)
     nan = jnp.asarray(jnp.nan, dt_)
@@ -307,7 +337,7 @@ def herd(key, scenario: Scenario, cfg: HerdConfig):
     summary = dict(
         success=success,
         entered_pz=c.entered,
-        fragmented=c.fragmented,
+        fragmented=fragmented,
         start_distance_m=start,
         herding_distance_m=jnp.where(success, herd_dist, nan),
         min_pz_clearance_m=c.min_clear,
@@ -328,6 +358,8 @@ def herd(key, scenario: Scenario, cfg: HerdConfig):
         # Section VIII: "the pursuer itself may end up intruding into PZ" (Fig. 16)
         pursuer_entered_pz=(on > 0) & (c.min_pclear < 0.0),
         min_pursuer_pz_clearance_m=jnp.where(on > 0, c.min_pclear, nan),
+        # eq. (13): the largest (R_min - least pursuer-bird distance) over the run, 0 if kept
+        approach_violation_m=violation,
     )
     return summary, traj
 

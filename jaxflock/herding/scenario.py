@@ -16,9 +16,40 @@ import numpy as np
 from jaxflock import struct
 from jaxflock.params import FlockParams, ParameterError
 
-__all__ = ["HerdParams", "HerdConfig", "Scenario", "make_scenario", "SHAPES"]
+__all__ = ["HerdParams", "HerdConfig", "Scenario", "make_scenario", "SHAPES", "SWITCHES",
+           "switch_code", "switch_name"]
 
 SHAPES = ("dense", "linear")
+
+#: The readings of Algorithms 1-2 as switches (docs/interpretations.md): name -> (code 0, code 1).
+#: Each is a traced HerdParams field holding 0.0 or 1.0 (so a sweep may vary it per row); the
+#: names are accepted wherever a value enters (``--set selection=paper``, TOML, sweep axes).
+SWITCHES = {
+    "selection": ("greedy", "paper"),
+    "sampling": ("box", "paper"),
+    "node_advance": ("latched", "paper"),
+}
+
+#: the switches' defaults (HerdParams.calibrated and the presets), chosen from the ablation of
+#: docs/interpretations.md
+DEFAULT_SWITCHES = dict(selection=0.0, sampling=0.0, node_advance=0.0)
+
+
+def switch_code(key: str, value) -> float:
+    """0.0 or 1.0 for a switch given by name (``"paper"``) or code (0/1); ParameterError else."""
+    names = SWITCHES[key]
+    if isinstance(value, str):
+        if value not in names:
+            raise ParameterError(f"{key} must be one of {' | '.join(names)}, got {value!r}")
+        return float(names.index(value))
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)) \
+            or float(value) not in (0.0, 1.0):
+        raise ParameterError(f"{key} must be one of {' | '.join(names)}, got {value!r}")
+    return float(value)
+
+
+def switch_name(key: str, code) -> str:
+    return SWITCHES[key][int(round(float(code)))]
 
 
 @struct.dataclass
@@ -43,6 +74,16 @@ class HerdParams:
       k_arrive: FLY arrival gain (relative speed <= k_arrive * distance), 1/s.
       z_half: vertical half-extent of Alg. 2's sampling box beyond the flock's altitudes, m
         (0: waypoints at the flock's mean altitude).
+      selection: Alg. 2 lines 6-14: 0 ``greedy`` (best rho, drop all within delta_w, m times),
+        1 ``paper`` (accept in sample order when rho > 0 and > delta_w from every accepted one,
+        then sort by rho and keep m).
+      sampling: MaxSampleNumber counts 0 ``box`` draws (``HerdConfig.n_samples``), 1 ``paper``
+        samples that lie in X_p (``HerdConfig.n_eval`` of them, from a pool of
+        ``HerdConfig.n_pool`` draws: the static-shape equivalent of "draw until").
+      node_advance: Alg. 1 lines 9/17: 0 ``latched`` (FLY until within eps_fly, then ENGAGE
+        for tau_e, then the next node; the set refreshes when a node ends), 1 ``paper`` (the
+        distance is re-tested every control period, ENGAGE only while within eps_fly, the node
+        ends tau_e after its first arrival, and line 14's refresh test runs every period).
     """
 
     R_PZ: Any
@@ -61,6 +102,9 @@ class HerdParams:
     k_hold: Any
     k_arrive: Any
     z_half: Any
+    selection: Any = 0.0
+    sampling: Any = 0.0
+    node_advance: Any = 0.0
 
     @property
     def R_div(self):
@@ -72,12 +116,13 @@ class HerdParams:
         values = dict(
             R_PZ=20.0, s=10.0, tau_e=4.0, t_samp_max=20.0, delta_w=4.0, R_min=8.0, eps_fly=0.5,
             v_p_max=3.0, eps_div=1.0, abort_frac=0.9, fly_margin=2.0, engage_margin=0.5,
-            k_rep=2.0, k_hold=2.0, k_arrive=1.0, z_half=0.0,
+            k_rep=2.0, k_hold=2.0, k_arrive=1.0, z_half=0.0, **DEFAULT_SWITCHES,
         )
         unknown = set(overrides) - set(values)
         if unknown:
             raise ParameterError(f"unknown HerdParams field(s): {', '.join(sorted(unknown))}")
-        values.update({k: float(v) for k, v in overrides.items()})
+        values.update({k: switch_code(k, v) if k in SWITCHES else float(v)
+                       for k, v in overrides.items()})
         hp = cls(**values)
         hp.validate()
         return hp
@@ -102,6 +147,8 @@ class HerdParams:
         for name in ("delta_w", "fly_margin", "engage_margin", "k_rep", "z_half"):
             if vals[name] < 0:
                 raise ParameterError(f"{name} must be >= 0, got {vals[name]}")
+        for name in SWITCHES:
+            switch_code(name, vals[name])
         if not 0 < vals["abort_frac"] <= 1:
             raise ParameterError(f"abort_frac must be in (0, 1], got {vals['abort_frac']}")
         return self
@@ -118,7 +165,12 @@ class HerdConfig:
       m: number of waypoints (Alg. 2).
       n_samples: MaxSampleNumber of Alg. 2.
       n_eval: rho is evaluated at the first ``n_eval`` samples that fall in X_p (a uniform
-        subset of them; None or >= n_samples: all). rho is Alg. 2's expensive part.
+        subset of them; None or >= n_samples: all). rho is Alg. 2's expensive part. With
+        ``HerdParams.sampling = paper`` this is MaxSampleNumber counted in X_p.
+      n_pool: box draws per Alg. 2 call (None: ``n_samples``). ``sampling = box`` uses the first
+        ``n_samples`` of them; ``sampling = paper`` uses all, keeping the first ``n_eval`` (or
+        ``n_samples``) that lie in X_p: "draw until MaxSampleNumber samples lie in X_p" with a
+        static cap (the pool), so ``paper`` differs from ``box`` only when n_pool > n_samples.
       block: planning-block length in steps: Alg. 2 runs once per block (its result is used at
         the steps of the block where Alg. 1 requests a refresh).
       stride: record the trajectory every ``stride`` steps (a multiple of ``block``);
@@ -142,6 +194,7 @@ class HerdConfig:
     m: int = 5
     n_samples: int = 200
     n_eval: int | None = 64
+    n_pool: int | None = None
     block: int = 40
     stride: int | None = 40
     integrator: str = "euler"
@@ -162,6 +215,9 @@ class HerdConfig:
                 raise ParameterError(f"{name} must be >= 1, got {getattr(self, name)}")
         if int(self.steps) < 1:
             raise ParameterError(f"steps must be >= 1, got {self.steps}")
+        if self.n_pool is not None and int(self.n_pool) < int(self.n_samples):
+            raise ParameterError(
+                f"n_pool ({self.n_pool}) must be >= n_samples ({self.n_samples})")
         if not (math.isfinite(self.dt) and self.dt > 0):
             raise ParameterError(f"dt must be finite and > 0, got {self.dt}")
         if int(self.block) % int(self.control_every):
@@ -173,6 +229,11 @@ class HerdConfig:
         if self.integrator not in ("euler", "rk4"):
             raise ParameterError(f"integrator must be 'euler' or 'rk4', got {self.integrator!r}")
         parse_graph(self.graph)
+
+    @property
+    def pool(self) -> int:
+        """Box draws per Alg. 2 call."""
+        return int(self.n_samples if self.n_pool is None else self.n_pool)
 
     @property
     def n_blocks(self) -> int:

@@ -9,10 +9,18 @@ Fixed shapes throughout (jit/vmap-able):
    are uniform in X_p (intersected with the box, which contains all of X_p for z_half >= R_fear).
 2. rho (eq. 17, signed towards the chosen locus, evaluated as if the pursuer arrives closing on the
    flock) at every candidate.
-3. Greedy selection in descending rho: take the best eligible candidate (valid, rho > 0), drop every
-   candidate within delta_w of it, repeat m times. (The paper's Alg. 2 filters by delta_w in sample
-   order and then sorts; descending-rho greedy keeps the best candidates and still guarantees the
-   delta_w separation of Definition 2.)
+3. Selection (``HerdParams.selection``, docs/interpretations.md):
+   ``greedy`` (0): in descending rho, take the best eligible candidate (valid, rho > 0), drop
+   every candidate within delta_w of it, repeat m times.
+   ``paper`` (1): Alg. 2 as printed: scan the candidates in sample order, accept one when
+   rho > 0 and it is farther than delta_w from every one accepted before it, then sort the
+   accepted ones by descending rho and keep the first m. Both satisfy Definition 2; greedy
+   keeps the best candidate, the printed scan can lose it to a worse one that came first.
+
+MaxSampleNumber (``HerdParams.sampling``): ``box`` (0) counts draws: the first ``n_samples``
+box draws, rho at (up to) the first ``n_eval`` of them in X_p. ``paper`` (1) counts samples in
+X_p: the first ``n_eval`` (or ``n_samples``) in-X_p samples of a pool of ``n_pool`` draws
+(the static-shape stand-in for "draw until"; the pool can run short, then fewer are used).
 
 Output: (m, 3) waypoints *relative to x_cg* (the flock moves between planning and engagement),
 sorted by descending rho, a (m,) validity mask (the valid ones come first) and their rho.
@@ -78,7 +86,8 @@ def sample_X_p(key, x, mask, R_min, R_fear, n_samples: int, z_half=0.0, sample_3
 
 
 def select_waypoints(key, x, mask, x_cg, side, sigma, p, hp, m: int, n_samples: int,
-                     sample_3d: bool = False, u=None, n_eval: int | None = None):
+                     sample_3d: bool = False, u=None, n_eval: int | None = None,
+                     n_pool: int | None = None):
     """Algorithm 2 (see module docstring).
 
     Args:
@@ -89,12 +98,20 @@ def select_waypoints(key, x, mask, x_cg, side, sigma, p, hp, m: int, n_samples: 
       u: optional uniforms replacing the draw from ``key`` (see ``sample_X_p``).
       n_eval: static; evaluate rho only at the first ``n_eval`` samples that lie in X_p
         (None: at all of them).
+      n_pool: static; box draws (None: n_samples). ``hp.sampling`` = box uses the first
+        n_samples of them, = paper all of them (see the module docstring).
+      hp.selection: 0 greedy, 1 paper (module docstring).
     Returns:
       (W_rel (m, 3) waypoints minus x_cg, valid (m,) bool, rho (m,) signed rho in m^2/s^2).
     """
-    s, ok, d2 = sample_X_p(key, x, mask, hp.R_min, p.R_fear, n_samples, hp.z_half, sample_3d, u)
+    P = int(n_samples if n_pool is None else n_pool)
+    s, ok, d2 = sample_X_p(key, x, mask, hp.R_min, p.R_fear, P, hp.z_half, sample_3d, u)
     R_div = hp.R_PZ + hp.s
-    if n_eval is not None and n_eval < n_samples:
+    if P > n_samples:  # sampling = box counts the first n_samples draws only
+        ok = ok & ((hp.sampling > 0.5) | (jnp.arange(P) < n_samples))
+    if not n_eval:
+        n_eval = n_samples
+    if n_eval < P:
         # keep the first n_eval samples that lie in X_p (a uniform subset of the accepted
         # ones): rho, the expensive part, is then evaluated n_eval times instead of n_samples
         # compaction by a scatter of the accepted samples to their rank (a vmapped top_k and
@@ -122,19 +139,44 @@ def select_waypoints(key, x, mask, x_cg, side, sigma, p, hp, m: int, n_samples: 
     dw2 = hp.delta_w * hp.delta_w
 
     planes = [s[:, c] for c in range(3)]  # (S,) each: no trailing axis of 3 under vmap
+    idx = jnp.arange(score.shape[0])
 
-    def pick(score, _):
-        # the best remaining candidate (the first of equal ones), selected by a one-hot mask
-        # (vectorises under vmap, where an indexed gather would not)
-        best = jnp.max(score)
-        good = best > -jnp.inf
-        hot = jnp.arange(score.shape[0]) == jnp.argmax(score)
-        w = [jnp.sum(jnp.where(hot, a, 0.0)) for a in planes]
-        near = ((planes[0] - w[0]) ** 2 + (planes[1] - w[1]) ** 2
-                + (planes[2] - w[2]) ** 2) <= dw2
-        score = jnp.where(near | ~good, -jnp.inf, score)
-        return score, (jnp.stack(w), good, jnp.where(good, best, 0.0))
+    def picks(score, drop_near):
+        def pick(score, _):
+            # the best remaining candidate (the first of equal ones), selected by a one-hot mask
+            # (vectorises under vmap, where an indexed gather would not)
+            best = jnp.max(score)
+            good = best > -jnp.inf
+            hot = idx == jnp.argmax(score)
+            w = [jnp.sum(jnp.where(hot, a, 0.0)) for a in planes]
+            if drop_near:
+                gone = ((planes[0] - w[0]) ** 2 + (planes[1] - w[1]) ** 2
+                        + (planes[2] - w[2]) ** 2) <= dw2
+            else:
+                gone = hot
+            score = jnp.where(gone | ~good, -jnp.inf, score)
+            return score, (jnp.stack(w), good, jnp.where(good, best, 0.0))
 
-    _, (W, valid, rv) = jax.lax.scan(pick, score, None, length=m)
+        _, out = jax.lax.scan(pick, score, None, length=m)
+        return out
+
+    def greedy(score):
+        return picks(score, True)
+
+    def printed(score):
+        # lines 3-10: accept in sample order (rho > 0, farther than delta_w from every accepted
+        # sample); lines 11-14: the m accepted ones of largest rho
+        near = sum((a[:, None] - a[None, :]) ** 2 for a in planes) <= dw2  # (S, S)
+        elig = score > -jnp.inf
+
+        def scan_one(acc, xs):
+            row, e, i = xs
+            take = e & ~jnp.any(row & acc)
+            return jnp.where(idx == i, take, acc), None
+
+        acc, _ = jax.lax.scan(scan_one, jnp.zeros_like(elig), (near, elig, idx))
+        return picks(jnp.where(acc, score, -jnp.inf), False)
+
+    W, valid, rv = jax.lax.cond(hp.selection > 0.5, printed, greedy, score)
     W_rel = jnp.where(valid[:, None], W - x_cg[None, :], 0.0)
     return W_rel, valid, rv

@@ -171,6 +171,11 @@ class HerdingKind:
             return
         if key == "R_min" and value == "R_agg":
             return
+        from jaxflock.herding.scenario import SWITCHES, switch_code
+
+        if key in SWITCHES:  # Alg. 1-2 readings: a name (greedy | paper, ...) or 0/1
+            switch_code(key, value)
+            return
         if key == "n":
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ParameterError("n must be an integer >= 1")
@@ -218,7 +223,10 @@ class HerdingKind:
         p = flock_params_from_row(r)
         if math.hypot(float(p.v_d[0]), float(p.v_d[1])) <= 0:
             raise ParameterError("v_d must have a horizontal component (the flock's heading)")
-        h.HerdParams.calibrated(**{k: float(r[k]) for k in h.HerdParams.field_names() if k in r})
+        from jaxflock.herding.scenario import SWITCHES
+
+        h.HerdParams.calibrated(**{k: (r[k] if k in SWITCHES else float(r[k]))
+                                   for k in h.HerdParams.field_names() if k in r})
 
     def make_config(self, config: dict, n_max: int):
         from jaxflock import presets
