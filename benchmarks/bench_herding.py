@@ -8,6 +8,11 @@ Compile time and run time are measured apart (block_until_ready, median of repea
 Target: herding throughput >= 50 % of bare.
 
     python benchmarks/bench_herding.py [--n 16] [--batch 1024] [--steps 1000] [--repeats 3]
+        [--legacy]
+
+The herding run uses the defaults (HerdParams.calibrated, HerdConfig: Alg. 1-2 as printed,
+docs/interpretations.md); ``--legacy`` also times the earlier greedy / box / latched readings
+(n_pool = n_samples) in the same interleaved loop.
 """
 from __future__ import annotations
 
@@ -27,6 +32,8 @@ def main():
     ap.add_argument("--steps", type=int, default=1000)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--block", type=int, default=40)
+    ap.add_argument("--legacy", action="store_true",
+                    help="also time selection=greedy, sampling=box, node_advance=latched")
     args = ap.parse_args()
 
     from jaxflock import FlockParams
@@ -75,11 +82,21 @@ def main():
     fb = lambda: bare(batch.x0, batch.v0, x_p, v_p, batch.mask)
     fh = lambda: herd_batch(keys, batch, cfg)[0]
     c_b, c_h = first(fb), first(fh)
+    fl = None
+    if args.legacy:
+        zero = jnp.zeros(B, jnp.float32)
+        lbatch = batch.replace(herd=batch.herd.replace(selection=zero, sampling=zero,
+                                                       node_advance=zero))
+        lcfg = cfg.replace(n_pool=None)
+        fl = lambda: herd_batch(keys, lbatch, lcfg)[0]
+        first(fl)
     # interleaved repeats: a shared machine's load affects both alike
-    rb, rh = [], []
+    rb, rh, rl = [], [], []
     for _ in range(args.repeats):
         rb.append(once(fb))
         rh.append(once(fh))
+        if fl is not None:
+            rl.append(once(fl))
     r_b, r_h = statistics.median(rb), statistics.median(rh)
     thr_b = B * S / r_b
     thr_h = B * S / r_h
@@ -88,13 +105,17 @@ def main():
     print(f"herding rollout    : compile+first {c_h:7.2f} s   run {r_h:7.3f} s   "
           f"{thr_h / 1e6:8.3f} M scenario-steps/s")
     print(f"herding / bare throughput ratio: {thr_h / thr_b:.3f}  (target >= 0.50)")
+    if rl:
+        r_l = statistics.median(rl)
+        print(f"legacy readings    : run {r_l:7.3f} s   ratio to bare {r_b / r_l:.3f} "
+              f"(greedy / box / latched, n_pool = n_samples)")
     # Alg. 2 alone, as the rollout calls it once per block (a uniform table per scenario)
     from jaxflock.herding.waypoints import select_waypoints
 
-    U = jax.random.uniform(jax.random.PRNGKey(1), (B, cfg.n_samples, 2), dtype=jnp.float32)
+    U = jax.random.uniform(jax.random.PRNGKey(1), (B, cfg.pool, 2), dtype=jnp.float32)
     alg2 = jax.jit(jax.vmap(lambda x, mk, p, h, u: select_waypoints(
         None, x, mk, jnp.sum(jnp.where(mk[:, None], x, 0.0), 0) / jnp.sum(mk), 1.0, 1.0, p, h,
-        cfg.m, cfg.n_samples, False, u=u, n_eval=cfg.n_eval)))
+        cfg.m, cfg.n_samples, False, u=u, n_eval=cfg.n_eval, n_pool=cfg.pool)))
     fa = lambda: alg2(batch.x0, batch.mask, batch.flock, batch.herd, U)
     first(fa)
     ra = statistics.median(once(fa) for _ in range(20))

@@ -30,7 +30,8 @@ SCENARIO_KEYS = tuple(SCENARIO_DEFAULTS)
 CONFIG_KEYS = ("dt", "m", "n_samples", "n_eval", "n_pool", "block", "stride", "integrator", "graph",
                "n_max")
 
-_COMMON: dict[str, Any] = dict(dt=0.05, m=5, n_samples=200, n_eval=64, block=40, stride=40)
+_COMMON: dict[str, Any] = dict(dt=0.05, m=5, n_samples=200, n_eval=64, n_pool=400, block=40,
+                               stride=40)
 
 PRESETS: dict[str, dict[str, Any]] = {
     # Fig. 16: 16 birds, conservative approach bound 8 m

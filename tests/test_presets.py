@@ -2,9 +2,10 @@
 without the pursuer every one of them flies into the PZ (so the presets prove something).
 
 One batched run of the six scenarios (padded to 16 birds), float64, seed 0. The bands are
-regression bands around the calibrated values of docs/parameters.md (seed 0, float64:
-about 808 m, 186 m and 106 m); the paper's 700, 270 and 150 m are quoted there with the reasons
-for the differences.
+regression bands, +-10 % around the measured values of the chosen defaults (Alg. 1-2 as printed,
+docs/interpretations.md; seed 0, float64: 854.9 m, 259.8 m and 164.0 m) and +-15 % around their
+ratios (3.29 and 1.58), so a change in the headline numbers fails here; the paper's 700, 270 and
+150 m are quoted in docs/parameters.md with the reasons for the differences.
 """
 import jax
 import numpy as np
@@ -37,7 +38,9 @@ def test_presets_meet_the_herding_objectives(results):
         s = results[(name, True)]
         assert s["success"], name
         assert not s["entered_pz"] and not s["fragmented"], name
-        assert s["min_pursuer_distance_m"] >= R_min - 0.5, name  # documented tolerance 0.5 m
+        # eq. (13) is a hard constraint: the safety filter keeps it within 1 cm at every step
+        assert s["min_pursuer_distance_m"] >= R_min - 0.01, name
+        assert s["approach_violation_m"] <= 0.01, name
         # started far enough out, the pursuer stays out of the PZ too
         assert not s["pursuer_entered_pz"] and s["min_pursuer_pz_clearance_m"] > 50.0, name
     assert np.isnan(results[("paper-fig16", False)]["min_pursuer_pz_clearance_m"])
@@ -46,7 +49,9 @@ def test_presets_meet_the_herding_objectives(results):
 def test_pursuer_may_enter_the_pz_when_herding_starts_late():
     """Section VIII on Fig. 16: "while the flock is successfully steered away from PZ, the
     pursuer itself may end up intruding into PZ"; the cure is to start herding farther out."""
-    lab = [(start, seed) for start in (800.0, 900.0) for seed in (0, 1, 2)]
+    # (with the printed Alg. 1-2 the Fig. 16 herding takes 850-930 m: from 830 m the flock
+    # crosses the line beside the PZ and the pursuer, on its far side, enters it; from 920 m not)
+    lab = [(start, seed) for start in (830.0, 920.0) for seed in (0, 1, 2)]
     scs, cfg = [], None
     for start, seed in lab:
         sc, cfg, _ = presets.build("paper-fig16", dict(n_max=16, steps=24000, stride=0,
@@ -55,8 +60,8 @@ def test_pursuer_may_enter_the_pz_when_herding_starts_late():
     keys = jax.numpy.stack([jax.random.PRNGKey(seed) for _, seed in lab])
     s, _ = herd_batch(keys, stack_scenarios(scs), cfg)
     s = jax.tree_util.tree_map(np.asarray, s)
-    late = [i for i, (start, _) in enumerate(lab) if start == 800.0]
-    early = [i for i, (start, _) in enumerate(lab) if start == 900.0]
+    late = [i for i, (start, _) in enumerate(lab) if start == 830.0]
+    early = [i for i, (start, _) in enumerate(lab) if start == 920.0]
     for i in late + early:  # the flock is diverted either way, no bird inside the PZ
         assert s["success"][i] and not s["entered_pz"][i], lab[i]
     assert sum(bool(s["pursuer_entered_pz"][i]) for i in late) >= 2
@@ -67,11 +72,11 @@ def test_pursuer_may_enter_the_pz_when_herding_starts_late():
 def test_herding_distances_order_and_bands(results):
     d16, d17, d18 = (float(results[(n, True)]["herding_distance_m"]) for n in NAMES)
     assert d16 > d17 > d18
-    assert 650.0 < d16 < 1100.0
-    assert 130.0 < d17 < 280.0
-    assert 60.0 < d18 < 170.0
-    assert 1.3 < d17 / d18 < 3.0  # paper 1.8
-    assert 2.0 < d16 / d17 < 6.5  # paper 2.6 (ours is larger: docs/parameters.md)
+    assert 0.9 * 854.9 < d16 < 1.1 * 854.9  # paper 700
+    assert 0.9 * 259.8 < d17 < 1.1 * 259.8  # paper 270
+    assert 0.9 * 164.0 < d18 < 1.1 * 164.0  # paper 150
+    assert 0.85 * 1.584 < d17 / d18 < 1.15 * 1.584  # paper 1.8
+    assert 0.85 * 3.291 < d16 / d17 < 1.15 * 3.291  # paper 2.6 (ours is larger: docs)
 
 
 def test_radius_behaviour(results):
@@ -118,7 +123,7 @@ def test_presets_over_seeds():
     for i, (name, seed) in enumerate(lab):
         assert s["success"][i] and not s["entered_pz"][i], (name, seed)
         R_min = 8.0 if name == "paper-fig16" else 5.0
-        assert s["min_pursuer_distance_m"][i] >= R_min - 0.5, (name, seed)
+        assert s["min_pursuer_distance_m"][i] >= R_min - 0.01, (name, seed)
         d[(name, seed)] = float(s["herding_distance_m"][i])
     for seed in (1, 2, 3):
         assert d[("paper-fig16", seed)] > d[("paper-fig17", seed)] > d[("paper-fig18", seed)]

@@ -31,8 +31,9 @@ SWITCHES = {
 }
 
 #: the switches' defaults (HerdParams.calibrated and the presets), chosen from the ablation of
-#: docs/interpretations.md
-DEFAULT_SWITCHES = dict(selection=0.0, sampling=0.0, node_advance=0.0)
+#: docs/interpretations.md: the printed algorithms (paper / paper / paper) came out closest to
+#: the paper's five numbers; selection is the one switch that moves them beyond the seed spread
+DEFAULT_SWITCHES = dict(selection=1.0, sampling=1.0, node_advance=1.0)
 
 
 def switch_code(key: str, value) -> float:
@@ -102,9 +103,9 @@ class HerdParams:
     k_hold: Any
     k_arrive: Any
     z_half: Any
-    selection: Any = 0.0
-    sampling: Any = 0.0
-    node_advance: Any = 0.0
+    selection: Any = DEFAULT_SWITCHES["selection"]
+    sampling: Any = DEFAULT_SWITCHES["sampling"]
+    node_advance: Any = DEFAULT_SWITCHES["node_advance"]
 
     @property
     def R_div(self):
@@ -167,7 +168,7 @@ class HerdConfig:
       n_eval: rho is evaluated at the first ``n_eval`` samples that fall in X_p (a uniform
         subset of them; None or >= n_samples: all). rho is Alg. 2's expensive part. With
         ``HerdParams.sampling = paper`` this is MaxSampleNumber counted in X_p.
-      n_pool: box draws per Alg. 2 call (None: ``n_samples``). ``sampling = box`` uses the first
+      n_pool: box draws per Alg. 2 call (None or less than ``n_samples``: ``n_samples``). ``sampling = box`` uses the first
         ``n_samples`` of them; ``sampling = paper`` uses all, keeping the first ``n_eval`` (or
         ``n_samples``) that lie in X_p: "draw until MaxSampleNumber samples lie in X_p" with a
         static cap (the pool), so ``paper`` differs from ``box`` only when n_pool > n_samples.
@@ -194,7 +195,7 @@ class HerdConfig:
     m: int = 5
     n_samples: int = 200
     n_eval: int | None = 64
-    n_pool: int | None = None
+    n_pool: int | None = 400
     block: int = 40
     stride: int | None = 40
     integrator: str = "euler"
@@ -215,9 +216,8 @@ class HerdConfig:
                 raise ParameterError(f"{name} must be >= 1, got {getattr(self, name)}")
         if int(self.steps) < 1:
             raise ParameterError(f"steps must be >= 1, got {self.steps}")
-        if self.n_pool is not None and int(self.n_pool) < int(self.n_samples):
-            raise ParameterError(
-                f"n_pool ({self.n_pool}) must be >= n_samples ({self.n_samples})")
+        if self.n_pool is not None and int(self.n_pool) < 1:
+            raise ParameterError(f"n_pool must be >= 1, got {self.n_pool}")
         if not (math.isfinite(self.dt) and self.dt > 0):
             raise ParameterError(f"dt must be finite and > 0, got {self.dt}")
         if int(self.block) % int(self.control_every):
@@ -232,8 +232,8 @@ class HerdConfig:
 
     @property
     def pool(self) -> int:
-        """Box draws per Alg. 2 call."""
-        return int(self.n_samples if self.n_pool is None else self.n_pool)
+        """Box draws per Alg. 2 call: n_pool, at least n_samples."""
+        return max(int(self.n_samples), int(self.n_pool or 0))
 
     @property
     def n_blocks(self) -> int:
