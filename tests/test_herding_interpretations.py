@@ -123,7 +123,7 @@ def test_the_two_selections_differ_and_greedy_starts_at_the_best_sample():
     for _ in range(8):
         x, mask, cg = _random_case(rng, np.float64)
         side = float(geometry.choose_side(jnp.asarray(cg), jnp.asarray(P.v_d)))
-        hp_g = HerdParams.calibrated(R_min=5.0)
+        hp_g = HerdParams.calibrated(R_min=5.0, selection="greedy")
         hp_p = HerdParams.calibrated(R_min=5.0, selection="paper")
         sig = float(geometry.sigma0(jnp.asarray(cg), side, float(hp_g.R_div), jnp.asarray(P.v_d)))
         u = rng.uniform(size=(200, 2))
@@ -307,3 +307,29 @@ def test_fragmentation_in_the_last_block(runs):
     assert s["reached_line"] and not s["entered_pz"]
     assert float(s["sim_time_s"]) <= 2.0  # ended in its first (and last) block
     assert s["fragmented"] and not s["success"]
+
+
+def test_fragmentation_uses_the_r_com_graph_on_knn_runs():
+    """On a knn:1 run, two pairs of birds 10 m apart (< R_com = 15 m) are two components of the
+    knn graph but one of the R_com graph: not fragmented (docs/interpretations.md); moved 20 m
+    apart they are fragmented."""
+    from jaxflock.herding import HerdConfig, herd_jit
+
+    cfg = HerdConfig(n_max=4, steps=80, stride=None, graph="knn:1")
+    base, _, _ = presets.build("paper-fig18", dict(n_max=4, n=4, t_max=4.0))
+    R_div = float(base.herd.R_PZ + base.herd.s)
+    out = {}
+    for gap in (10.0, 20.0):
+        y = R_div - 0.5 + np.array([-gap / 2 - 0.5, -gap / 2 + 0.5, gap / 2 - 0.5, gap / 2 + 0.5])
+        x0 = np.column_stack([np.full(4, -300.0), y, np.zeros(4)])
+        v0 = np.tile([1.0, 0.5, 0.0], (4, 1))
+        sc = base.replace(x0=x0, v0=v0, mask=np.ones(4, bool), x_p0=np.array([-400.0, 0, 0]),
+                          pursuer_on=0.0)
+        s, _ = herd_jit(jax.random.PRNGKey(0), sc, cfg)
+        out[gap] = jax.tree_util.tree_map(np.asarray, s)
+    # the knn:1 graph (each bird's nearest, made undirected) has two components either way
+    d = np.abs(np.subtract.outer(y, y)) + np.eye(4) * 1e9
+    nearest = d.argmin(1)
+    assert set(map(frozenset, enumerate(nearest))) == {frozenset({0, 1}), frozenset({2, 3})}
+    assert out[10.0]["reached_line"] and not out[10.0]["fragmented"] and out[10.0]["success"]
+    assert out[20.0]["fragmented"] and not out[20.0]["success"]

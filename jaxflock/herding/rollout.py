@@ -195,8 +195,8 @@ def herd(key, scenario: Scenario, cfg: HerdConfig):
         def dyn(d, _):
             xT, vT, x_p, t, mc, mpd, mpc = d
             # the approach bound (eq. 13) at every integration step (safety.filter_velocity)
-            u_s = safety.filter_velocity(x_p, u_p, xT.T, mask & (on > 0), hp.R_min, dt, v=vT.T,
-                                         v_max=hp.v_p_max)
+            u_s = safety.filter_velocity_T(x_p, u_p, xT, mask & (on > 0), hp.R_min, dt, vT=vT,
+                                           v_max=hp.v_p_max)
             xT, vT, x_p = step_T(xT, vT, x_p, u_s, p_dyn, dt, mask, cfg.graph, cfg.integrator)
             h2 = xT[0] * xT[0] + xT[1] * xT[1]
             mc = jnp.minimum(mc, jnp.sqrt(jnp.min(jnp.where(mask, h2, jnp.inf))) - hp.R_PZ)

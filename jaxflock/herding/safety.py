@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
-__all__ = ["filter_velocity", "MARGIN"]
+__all__ = ["filter_velocity", "filter_velocity_T", "MARGIN"]
 
 #: target clearance beyond R_min, m (absorbs the O(a dt^2) error of the birds' prediction)
 MARGIN = 0.005
@@ -46,18 +46,25 @@ def filter_velocity(x_p, u, x, mask, R_min, dt, v=None, v_max=None, margin=MARGI
       (3,) filtered velocity, m/s. Equal to ``u`` when no bird would come within
       R_min + margin.
     """
-    xb = x if v is None else x + dt * v
-    r = x_p[None, :] - xb
-    d = _norm(r)
-    nrm = r / jnp.maximum(d, 1e-9)[:, None]
+    return filter_velocity_T(x_p, u, x.T, mask, R_min, dt, None if v is None else v.T, v_max,
+                             margin, passes)
+
+
+def filter_velocity_T(x_p, u, xT, mask, R_min, dt, vT=None, v_max=None, margin=MARGIN,
+                      passes: int = 3):
+    """``filter_velocity`` on the birds-last layout: xT, vT (3, n) (what the rollout holds)."""
+    xb = xT if vT is None else xT + dt * vT
+    r = x_p[:, None] - xb  # (3, n) from each bird's predicted position to the pursuer
+    d = _norm(r, axis=0)
+    nrm = r / jnp.maximum(d, 1e-9)[None, :]
     need = (R_min + margin - d) / dt  # least outward speed along n_i
-    # only birds that a step at the speed limit (or at ||u||) could bring inside matter
+    # only birds that one step at the speed limit (or at ||u||) could bring inside matter
     reach = (d - R_min - margin) <= dt * (_norm(u) if v_max is None else v_max) + 1e-6
     act = mask & reach
     for _ in range(passes):
-        c = nrm @ u - need
+        c = jnp.sum(nrm * u[:, None], axis=0) - need
         short = jnp.where(act & (c < 0.0), -c, 0.0)
-        u = u + jnp.sum(short[:, None] * nrm, axis=0)
+        u = u + jnp.sum(short[None, :] * nrm, axis=1)
         if v_max is not None:
             s = _norm(u)
             u = u * jnp.minimum(1.0, v_max / jnp.maximum(s, 1e-12))
