@@ -67,6 +67,13 @@ GRAPHS = ("undirected", "sknn:2", "sknn:3", "sknn:4", "sknn:6")
 NAMES = tuple(PAPER)
 
 
+#: The study compares herding distances with the best push rho_F, so it runs the readings of
+#: Alg. 1-2 that fly the best-rho waypoints (greedy selection; docs/interpretations.md): the
+#: printed selection keeps weaker waypoints (Fig. 16 : 17 = 3.44 on seed 0 against rho_F's 4.52)
+#: and the numbers of docs/parameters.md were measured this way.
+READINGS = dict(selection="greedy", sampling="box", node_advance="latched")
+
+
 def study(graphs: Sequence[str] = GRAPHS, seeds: Sequence[int] = (0, 1, 2),
           fig18_angle_deg: float | None = None, progress=None) -> dict[str, Any]:
     """Herd the three presets on each graph for each seed (float64 if x64 is on).
@@ -99,7 +106,7 @@ def study(graphs: Sequence[str] = GRAPHS, seeds: Sequence[int] = (0, 1, 2),
         for name in NAMES:
             for sd in seeds:
                 over = dict(n_max=16, steps=steps, stride=0, graph=g, seed=sd,
-                            start_distance=START[name])
+                            start_distance=START[name], **READINGS)
                 if name == "paper-fig18" and fig18_angle_deg is not None:
                     over["linear_angle_deg"] = float(fig18_angle_deg)
                 sc, cfg, _ = presets.build(name, over, pursuer_on=True)

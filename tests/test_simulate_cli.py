@@ -9,8 +9,9 @@ import pytest
 from jaxflock.cli import main
 from jaxflock.commands.simulate import CONTRACT_FIELDS
 
-# a short Fig. 18 run: 5 birds start 150 m out, at most 150 s of flight
-QUICK = ["--preset", "paper-fig18", "--set", "start_distance=150", "--set", "t_max=150"]
+# a short Fig. 18 run: 5 birds start 220 m out (D_p,min(5) is about 160 m with the printed
+# Alg. 1-2, docs/interpretations.md), at most 240 s of flight
+QUICK = ["--preset", "paper-fig18", "--set", "start_distance=220", "--set", "t_max=240"]
 
 
 def _run(capsys, argv):
@@ -29,8 +30,8 @@ def test_json_summary_and_outputs(tmp_path, capsys):
     for k in CONTRACT_FIELDS:
         assert k in res, k
     assert res["success"] is True and res["entered_pz"] is False
-    assert res["start_distance_m"] == pytest.approx(150.0)
-    assert 0 < res["herding_distance_m"] < 150.0
+    assert res["start_distance_m"] == pytest.approx(220.0)
+    assert 0 < res["herding_distance_m"] < 220.0
     assert res["final_radius_m"] < res["initial_radius_m"]
     for name in ("summary.json", "trajectory.parquet", "pursuer.parquet", "fig.png"):
         assert (out_dir / name).is_file(), name
