@@ -1,4 +1,4 @@
-"""Scale-out: local JAX devices (see ``engine.make_mesh``, ``ensure_cpu_devices``) and Dask.
+"""Scale-out: local JAX devices (see ``batch.make_mesh``, ``ensure_cpu_devices``) and Dask.
 
 ``--scheduler local:W`` starts a ``dask.distributed.LocalCluster`` of W single-threaded worker
 processes; ``--scheduler tcp://host:port`` joins a running scheduler (e.g. one started by
@@ -12,7 +12,9 @@ from __future__ import annotations
 import os
 import re
 import sys
-from typing import Iterator
+from typing import Callable, Iterator
+
+import jax
 
 from jaxflock.params import ParameterError
 
@@ -24,7 +26,7 @@ def ensure_cpu_devices(count: int) -> None:
 
     Sets ``--xla_force_host_platform_device_count`` in XLA_FLAGS (and ``jax_num_cpu_devices``),
     which only act before the first computation; afterwards this is a no-op and
-    ``engine.make_mesh`` reports too few devices in one line.
+    ``batch.make_mesh`` reports too few devices in one line.
     """
     if count <= 1:
         return
@@ -42,8 +44,6 @@ def ensure_cpu_devices(count: int) -> None:
     flags = re.sub(r"--xla_force_host_platform_device_count=\d+", "", flags).strip()
     os.environ["XLA_FLAGS"] = f"{flags} --xla_force_host_platform_device_count={count}".strip()
     if "jax" in sys.modules:
-        import jax
-
         try:
             jax.config.update("jax_num_cpu_devices", int(count))
         except (AttributeError, RuntimeError, ValueError):  # pragma: no cover
@@ -74,11 +74,10 @@ def make_client(address: str):
     raise ParameterError(f"--scheduler must be local:W or tcp://host:port, got {address!r}")
 
 
-def run_tasks_dask(tasks, address: str) -> Iterator:
-    """Submit every task; yield ``(task, result DataFrame)`` as each finishes."""
+def run_tasks_dask(tasks, address: str, run_task: Callable) -> Iterator:
+    """Submit ``run_task(task)`` for every task (``engine.run_task``: plain data in, a result
+    DataFrame out); yield ``(task, result DataFrame)`` as each finishes."""
     from dask.distributed import as_completed
-
-    from jaxflock.sweep.engine import run_task
 
     client, cluster = make_client(address)
     try:
