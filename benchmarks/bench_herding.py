@@ -13,7 +13,11 @@ buffer for tau_max = 1 s: 21 slots) interleaved with eq. (5)'s, and prints each 
 throughput over eq. (5)'s (issue 14's target: >= 0.80).
 
     python benchmarks/bench_herding.py [--n 16] [--batch 1024] [--steps 1000] [--repeats 3]
-        [--response all]
+        [--legacy] [--response all]
+
+The herding run uses the defaults (HerdParams.calibrated, HerdConfig: Alg. 1-2 as printed,
+docs/interpretations.md); ``--legacy`` also times the earlier greedy / box / latched readings
+(n_pool = n_samples) in the same interleaved loop.
 """
 from __future__ import annotations
 
@@ -35,6 +39,8 @@ def main():
     ap.add_argument("--block", type=int, default=40)
     ap.add_argument("--response", default="",
                     help="comma-separated response models to time against eq. (5), or 'all'")
+    ap.add_argument("--legacy", action="store_true",
+                    help="also time selection=greedy, sampling=box, node_advance=latched")
     args = ap.parse_args()
     from jaxflock.response import KINDS
 
@@ -94,12 +100,22 @@ def main():
     c_b, c_h = first(fb), first(fh)
     fr = {k: (lambda c=cfg.replace(response=k): herd_batch(keys, batch, c)[0]) for k in kinds}
     c_r = {k: first(f) for k, f in fr.items()}
+    fl = None
+    if args.legacy:
+        zero = jnp.zeros(B, jnp.float32)
+        lbatch = batch.replace(herd=batch.herd.replace(selection=zero, sampling=zero,
+                                                       node_advance=zero))
+        lcfg = cfg.replace(n_pool=None)
+        fl = lambda: herd_batch(keys, lbatch, lcfg)[0]
+        first(fl)
     # interleaved repeats: a shared machine's load affects both alike
-    rb, rh = [], []
+    rb, rh, rl = [], [], []
     rr = {k: [] for k in kinds}
     for _ in range(args.repeats):
         rb.append(once(fb))
         rh.append(once(fh))
+        if fl is not None:
+            rl.append(once(fl))
         for k, f in fr.items():
             rr[k].append(once(f))
     r_b, r_h = statistics.median(rb), statistics.median(rh)
@@ -117,13 +133,17 @@ def main():
             print(f"response {k:<13}: compile+first {c_r[k]:7.2f} s   run {r_k:7.3f} s   "
                   f"{B * S / r_k / 1e6:8.3f} M scenario-steps/s   / eq. (5): {base / r_k:.3f}"
                   f"  (target >= 0.80)")
+    if rl:
+        r_l = statistics.median(rl)
+        print(f"legacy readings    : run {r_l:7.3f} s   ratio to bare {r_b / r_l:.3f} "
+              f"(greedy / box / latched, n_pool = n_samples)")
     # Alg. 2 alone, as the rollout calls it once per block (a uniform table per scenario)
     from jaxflock.herding.waypoints import select_waypoints
 
-    U = jax.random.uniform(jax.random.PRNGKey(1), (B, cfg.n_samples, 2), dtype=jnp.float32)
+    U = jax.random.uniform(jax.random.PRNGKey(1), (B, cfg.pool, 2), dtype=jnp.float32)
     alg2 = jax.jit(jax.vmap(lambda x, mk, p, h, u: select_waypoints(
         None, x, mk, jnp.sum(jnp.where(mk[:, None], x, 0.0), 0) / jnp.sum(mk), 1.0, 1.0, p, h,
-        cfg.m, cfg.n_samples, False, u=u, n_eval=cfg.n_eval)))
+        cfg.m, cfg.n_samples, False, u=u, n_eval=cfg.n_eval, n_pool=cfg.pool)))
     fa = lambda: alg2(batch.x0, batch.mask, batch.flock, batch.herd, U)
     first(fa)
     ra = statistics.median(once(fa) for _ in range(20))

@@ -31,8 +31,8 @@ SCENARIO_DEFAULTS: dict[str, Any] = dict(
 )
 SCENARIO_KEYS = tuple(SCENARIO_DEFAULTS)
 #: HerdConfig keys that a preset or --set may change
-CONFIG_KEYS = ("dt", "m", "n_samples", "n_eval", "block", "stride", "integrator", "graph", "n_max",
-               "response", "response.tau_max")
+CONFIG_KEYS = ("dt", "m", "n_samples", "n_eval", "n_pool", "block", "stride", "integrator", "graph",
+               "n_max", "response", "response.tau_max")
 #: dotted CONTRACT names of HerdConfig fields
 CONFIG_ALIASES = {"response.tau_max": "response_tau_max"}
 #: the response models' traced parameters (jaxflock.response.ResponseParams), CONTRACT names
@@ -40,7 +40,8 @@ RESPONSE_KEYS = tuple("response." + k for k in ResponseParams.field_names())
 #: the wind (jaxflock.wind.WindParams)
 WIND_KEYS = tuple("wind." + k for k in WindParams.field_names())
 
-_COMMON: dict[str, Any] = dict(dt=0.05, m=5, n_samples=200, n_eval=64, block=40, stride=40)
+_COMMON: dict[str, Any] = dict(dt=0.05, m=5, n_samples=200, n_eval=64, n_pool=400, block=40,
+                               stride=40)
 
 PRESETS: dict[str, dict[str, Any]] = {
     # Fig. 16: 16 birds, conservative approach bound 8 m
@@ -96,7 +97,11 @@ def build(name: str, overrides: dict[str, Any] | None = None, pursuer_on: bool =
         v_d = tuple(float(a) for a in v_d)
     except (TypeError, ValueError) as exc:
         raise ParameterError(f"v_d must be a list of 3 numbers, got {v_d!r}") from exc
+    from jaxflock.herding.scenario import SWITCHES, switch_name
+
     for k, v in list(fp.items()) + list(hp.items()):
+        if k in SWITCHES:
+            continue  # a name or 0/1, checked by HerdParams.calibrated
         if isinstance(v, (bool, str)) or not isinstance(v, (int, float)):
             raise ParameterError(f"{k} must be a number, got {v!r}")
     flock = FlockParams.paper(v_d=v_d, **fp)
@@ -139,6 +144,7 @@ def build(name: str, overrides: dict[str, Any] | None = None, pursuer_on: bool =
     cfg = HerdConfig(n_max=int(values.get("n_max", n)), steps=steps, dt=dt, m=_int(values, "m"),
                      n_samples=_int(values, "n_samples"),
                      n_eval=_int(values, "n_eval") if values.get("n_eval") else None,
+                     n_pool=_int(values, "n_pool") if values.get("n_pool") else None,
                      block=block, stride=stride or None,
                      integrator=str(values.get("integrator", "euler")),
                      graph=str(values.get("graph", "undirected")), response=kind,
@@ -155,6 +161,7 @@ def build(name: str, overrides: dict[str, Any] | None = None, pursuer_on: bool =
         response=response, wind=wind)
     info = dict(preset=name, **{k: v for k, v in sc.items()}, steps=steps)
     info.update({f.name: float(getattr(herd, f.name)) for f in dataclasses.fields(herd)})
+    info.update({k: switch_name(k, getattr(herd, k)) for k in SWITCHES})
     info.update(dict(dt=dt, m=cfg.m, n_samples=cfg.n_samples, block=cfg.block, v_d=list(v_d)))
     info.update({"response": kind, "response.tau_max": float(tau_max)})
     info.update({f"response.{k}": float(getattr(response, k)) for k in ResponseParams.field_names()})
