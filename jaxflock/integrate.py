@@ -121,14 +121,15 @@ def flock_rollout(x, v, p: FlockParams, steps: int, dt: float, x_p=None, v_p=Non
 
 
 @functools.partial(jax.jit, static_argnames=("cfg",))
-def _rollout(x, v, p, x_p, v_p, mask, *, cfg: SimConfig):
+def _rollout(x, v, p, x_p, v_p, mask, wind=None, *, cfg: SimConfig):
     TRACE_COUNT["rollout"] += 1
     n_rec, tail = divmod(cfg.steps, cfg.stride)
     zero_p = jnp.zeros(3, x.dtype)
 
     def inner(carry, _):
         xT, vT, xp = carry
-        return step_T(xT, vT, xp, v_p, p, cfg.dt, mask, cfg.graph, cfg.integrator), None
+        return step_T(xT, vT, xp, v_p, p, cfg.dt, mask, cfg.graph, cfg.integrator,
+                      wind=wind), None
 
     def outer(carry, _):
         carry, _ = jax.lax.scan(inner, carry, None, length=cfg.stride)
@@ -151,11 +152,14 @@ def _rollout(x, v, p, x_p, v_p, mask, *, cfg: SimConfig):
     return xT.T, vT.T, traj
 
 
-def rollout(x, v, p: FlockParams, cfg: SimConfig, x_p=None, v_p=None, mask=None):
+def rollout(x, v, p: FlockParams, cfg: SimConfig, x_p=None, v_p=None, mask=None, wind=None):
     """A recorded rollout of ``cfg.steps`` steps, sampled every ``cfg.stride`` steps.
 
     Returns ``(x, v, traj)``: the final (n, 3) state and a ``Trajectory`` whose memory is
-    O(steps / stride). vmap-able over ``p``, the initial state and the pursuer.
+    O(steps / stride). vmap-able over ``p``, the initial state and the pursuer. ``wind``: (3,)
+    air velocity, m/s (None: calm; jaxflock.wind).
     """
     x, v, p, x_p, v_p, mask = prepare_inputs(x, v, p, x_p, v_p, mask)
-    return _rollout(x, v, p, x_p, v_p, mask, cfg=cfg)
+    if wind is not None:
+        wind = jnp.asarray(wind, x.dtype)
+    return _rollout(x, v, p, x_p, v_p, mask, wind, cfg=cfg)

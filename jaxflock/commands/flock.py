@@ -13,6 +13,7 @@ from jaxflock.integrate import rollout
 from jaxflock.params import FlockParams, SimConfig
 from jaxflock.plot import flock_figure
 from jaxflock import flocks, metrics
+from jaxflock.wind import WindParams, velocity as wind_velocity
 
 
 SHAPES = {"dense16": ("dense", 16), "dense5": ("dense", 5), "linear5": ("linear", 5)}
@@ -21,7 +22,9 @@ SHAPES = {"dense16": ("dense", 16), "dense5": ("dense", 5), "linear5": ("linear"
 def register(sub, parents):
     p = sub.add_parser("flock", parents=parents, help="simulate a flock alone (no pursuer)",
                        description="Relax a flock of Table I birds and fly it for --t seconds "
-                                   "without a pursuer; writes flock.png and summary.json.")
+                                   "without a pursuer; writes flock.png and summary.json. "
+                                   "--set takes FlockParams fields and wind.speed, "
+                                   "wind.heading_deg (final_v_cg is air-relative).")
     p.add_argument("--preset", default="dense16", help=f"flock shape: {', '.join(SHAPES)}")
     p.add_argument("--n", type=int, default=None, help="number of birds (overrides the preset)")
     p.add_argument("--t", type=float, default=120.0, help="simulated time, s")
@@ -40,14 +43,18 @@ def run(args):
     n = args.n if args.n is not None else n
     if n < 1:
         raise UsageError(f"--n must be >= 1, got {n}")
-    p = FlockParams.paper(**parse_sets(args.sets))
+    sets = parse_sets(args.sets)
+    wind_sets = {k[len("wind."):]: sets.pop(k) for k in list(sets) if k.startswith("wind.")}
+    w = WindParams.calm(**wind_sets)
+    p = FlockParams.paper(**sets)
     x0, mask = flocks.dense(n, p.R_safe) if shape == "dense" else flocks.linear(n, 8.0)
     x0 = flocks.perturb(jax.random.PRNGKey(args.seed), x0, mask, sigma=0.5)
     v0 = np.where(mask[:, None], np.asarray(p.v_d)[None, :], 0.0)
     steps = int(round(args.t / args.dt))
     cfg = SimConfig(n_max=len(mask), steps=steps, dt=args.dt, stride=max(1, steps // 200))
     print(f"jaxflock flock: n={n}, {steps} steps of {args.dt} s", file=sys.stderr)
-    _, _, traj = rollout(x0, v0, p, cfg, mask=mask)
+    _, _, traj = rollout(x0, v0, p, cfg, mask=mask,
+                         wind=None if not wind_sets else np.asarray(wind_velocity(w)))
     R_F = np.asarray(jax.vmap(lambda xx: metrics.radius(xx, mask))(traj.x))
     comps = np.asarray(jax.vmap(lambda xx: metrics.n_components(xx, p.R_com, mask))(traj.x))
     v_cg = np.asarray(traj.v[-1][mask].mean(0))
@@ -56,6 +63,7 @@ def run(args):
         final_radius_m=float(R_F[-1]), max_radius_m=float(R_F.max()),
         fragmented=bool(comps.max() > 1),
         final_v_cg=v_cg.tolist(), v_d=np.asarray(p.v_d).tolist(),
+        wind=np.asarray(wind_velocity(w)).tolist(),
     )
     if args.out:
         os.makedirs(args.out, exist_ok=True)
