@@ -164,7 +164,8 @@ def build(name: str, overrides: dict[str, Any] | None = None, pursuer_on: bool =
     info.update({k: switch_name(k, getattr(herd, k)) for k in SWITCHES})
     info.update(dict(dt=dt, m=cfg.m, n_samples=cfg.n_samples, block=cfg.block, v_d=list(v_d)))
     info.update({"response": kind, "response.tau_max": float(tau_max)})
-    info.update({f"response.{k}": float(getattr(response, k)) for k in ResponseParams.field_names()})
+    info.update({f"response.{k}": float(getattr(response, k))
+                 for k in ResponseParams.field_names()})
     info.update({f"wind.{k}": float(getattr(wind, k)) for k in WindParams.field_names()})
     return scen, cfg, info
 

@@ -8,6 +8,10 @@ overrides any of its keys. Parameters a spec may fix or vary:
 - the flock: every FlockParams field (``k_s k_a k_g k_p R_safe R_com R_fear R_agg``, ``v_d``);
 - the herder: every HerdParams field (``R_PZ s tau_e t_samp_max delta_w R_min eps_fly v_p_max``
   ...); ``R_min = "R_agg"`` ties the approach bound to the row's R_agg (Fig. 17-18);
+- the flock's evasion response and the wind: ``response.KEY`` (jaxflock.response.ResponseParams:
+  ``response.a_max``, ``response.tau_r``, ``response.width``, ``response.rate_width``,
+  ``response.spread``, ``response.spread_R``) and ``wind.speed``, ``wind.heading_deg``; the model
+  itself, ``response``, and the delay buffer's ``response.tau_max`` are [config] keys (static);
 - the initial condition (the presets' scenario keys): ``n``, ``shape`` (dense | linear),
   ``start_distance`` (m), ``lateral_offset``, ``altitude``, ``spacing``, ``sigma`` (m),
   ``relax_t`` (s), ``linear_angle_deg``, ``pursuer_along``, ``pursuer_lateral``,
@@ -23,8 +27,9 @@ and ``t_max`` (s; steps = t_max / dt; default: as the presets, from the largest 
 The trajectory is never recorded in a sweep.
 
 Building: the flock of a row is made once (perturbed with the row's ``seed``, relaxed) and cached
-by everything but the start distance; a row's start distance translates the cached flock and
-pursuer along v_d. So a D_p,min search builds one flock per scenario, not one per candidate.
+by everything but the start distance and the response/wind keys; a row's start distance
+translates the cached flock and pursuer along v_d. So a D_p,min search builds one flock per
+scenario, not one per candidate.
 """
 from __future__ import annotations
 
@@ -222,8 +227,14 @@ class HerdingKind:
         """The scenario of a resolved row (``start_distance`` may be overridden)."""
         r = {k: v for k, v in row.items() if k not in ("scenario_id", "bucket")}
         d = float(r.pop("start_distance"))
-        frozen = tuple(sorted((k, _freeze(v)) for k, v in r.items()))
+        # the response and wind keys do not change the initial flock: applied after the cache
+        rk = {k[9:]: float(r.pop(k)) for k in presets.RESPONSE_KEYS if k in r and r[k] is not None}
+        wk = {k[5:]: float(r.pop(k)) for k in presets.WIND_KEYS if k in r and r[k] is not None}
+        frozen = tuple(sorted((k, _freeze(v)) for k, v in r.items()
+                              if k not in presets.RESPONSE_KEYS and k not in presets.WIND_KEYS))
         sc = _base_scenario(frozen, int(cfg.n_max), str(cfg.graph))
+        sc = sc.replace(response=_as_numpy(presets.ResponseParams.defaults(**rk)),
+                        wind=_as_numpy(presets.WindParams.calm(**wk)))
         v_d = np.asarray(sc.flock.v_d, dtype=np.float64)
         vh = np.array([v_d[0], v_d[1], 0.0]) / math.hypot(v_d[0], v_d[1])
         shift = (_D_REF - d) * vh
