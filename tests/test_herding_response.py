@@ -7,6 +7,7 @@ t_max = 60 s, ``full:`` the presets as they are."""
 import json
 import math
 import pathlib
+import tomllib
 
 import numpy as np
 import pytest
@@ -103,12 +104,20 @@ def test_keys_reach_the_scenario_and_config():
 
 def test_response_and_wind_keys_are_sweep_axes():
     kind = KINDS["herding"]
-    spec = parse_spec({
-        "sweep": {"kind": "herding", "buckets": [8], "chunk_size": 4},
-        "base": {"preset": "paper-fig18"},
-        "config": {"t_max": 30.0, "response": "saturated", "response.tau_max": 0.5},
-        "grid": {"response.a_max": [0.5, 2.0], "wind.speed": [0.0, 1.5]},
-    })
+    spec = parse_spec(tomllib.loads("""
+        [sweep]
+        kind = "herding"
+        buckets = [8]
+        [base]
+        preset = "paper-fig18"
+        [config]
+        t_max = 30.0
+        response = "saturated"
+        "response.tau_max" = 0.5
+        [grid]
+        response.a_max = [0.5, 2.0]
+        wind.speed = [0.0, 1.5]
+        """))
     rows = [kind.resolve_row(r) for r in scenario_table(spec).to_dict("records")]
     cfg = kind.make_config(spec.config, 8)
     assert cfg.response == "saturated" and cfg.response_tau_max == 0.5

@@ -163,6 +163,17 @@ def load_spec(path: str | os.PathLike, kinds: Mapping[str, Any] | None = None,
     return parse_spec(data, source=path, kinds=kinds)
 
 
+def _dotted(table: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    """{"response": {"a_max": v}} -> {"response.a_max": v} (TOML dotted keys), other keys kept."""
+    out: dict[str, Any] = {}
+    for k, v in table.items():
+        if isinstance(v, Mapping):
+            out.update(_dotted(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = v
+    return out
+
+
 def parse_spec(data: Mapping[str, Any], source: str = "<spec>",
                kinds: Mapping[str, Any] | None = None) -> SweepSpec:
     """Validate a spec given as a dict (the parsed TOML)."""
@@ -174,6 +185,9 @@ def parse_spec(data: Mapping[str, Any], source: str = "<spec>",
             raise _err(src, f"[{section}]", f"unknown section (known: {', '.join(_SECTIONS)})")
         if not isinstance(data[section], dict):
             raise _err(src, f"[{section}]", "must be a table")
+    # TOML's dotted keys (response.a_max = [...]) arrive as nested tables: back to "response.a_max"
+    data = {sec: (_dotted(tab) if sec in ("base", "config", "grid", "zip", "random") else tab)
+            for sec, tab in data.items()}
     sw = dict(data.get("sweep", {}))
     for key in sw:
         if key not in _SWEEP_KEYS:
