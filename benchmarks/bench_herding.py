@@ -127,7 +127,10 @@ def main():
           f"{thr_h / 1e6:8.3f} M scenario-steps/s")
     print(f"herding / bare throughput ratio: {thr_h / thr_b:.3f}  (target >= 0.50)")
     if kinds:
-        base = statistics.median(rr["paper"])
+        # eq. (5)'s herding program runs twice per repeat (``herding rollout`` and ``paper``,
+        # the same compiled program): its time is the median of both, its spread the noise
+        base = statistics.median(rr["paper"] + rh)
+        print(f"eq. (5) run times (s): {', '.join(f'{a:.3f}' for a in sorted(rr['paper'] + rh))}")
         for k in kinds:
             r_k = statistics.median(rr[k])
             print(f"response {k:<13}: compile+first {c_r[k]:7.2f} s   run {r_k:7.3f} s   "
