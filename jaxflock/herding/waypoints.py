@@ -169,25 +169,12 @@ def select_waypoints(key, x, mask, x_cg, side, sigma, p, hp, m: int, n_samples: 
         near = sum((a[:, None] - a[None, :]) ** 2 for a in planes) <= dw2  # (S, S)
         elig = score > -jnp.inf
 
-        # acc[j] = elig[j] & ~any_{i<j}(acc[i] & near[i, j]), solved as a fixed point (all
-        # samples updated at once) instead of an S-step sequential scan: the recursion defines
-        # acc uniquely (acc[j] depends on acc[:j] only), so any fixed point of the update is
-        # that solution, and k updates from any start fix acc[:k], so the loop ends after at
-        # most S + 1 updates (a few in practice). Booleans only: bit-identical to the scan.
-        before = near & (idx[:, None] < idx[None, :])  # (S, S): i earlier than j and close
+        def scan_one(acc, xs):
+            row, e, i = xs
+            take = e & ~jnp.any(row & acc)
+            return jnp.where(idx == i, take, acc), None
 
-        def update(acc):
-            return elig & ~jnp.any(before & acc[:, None], axis=0)
-
-        def cond(st):
-            acc, prev = st
-            return jnp.any(acc != prev)
-
-        def body(st):
-            acc, _ = st
-            return update(acc), acc
-
-        acc, _ = jax.lax.while_loop(cond, body, (update(elig), elig))
+        acc, _ = jax.lax.scan(scan_one, jnp.zeros_like(elig), (near, elig, idx))
         return picks(jnp.where(acc, score, -jnp.inf), False)
 
     W, valid, rv = jax.lax.cond(hp.selection > 0.5, printed, greedy, score)
