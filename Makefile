@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 OUT ?= out
 
-.PHONY: install run report test test-slow bench clean
+.PHONY: install run report test test-slow test-cluster bench clean
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -33,6 +33,13 @@ test: $(STAMP)
 
 test-slow: $(STAMP)
 	$(PY) -m pytest -q -m slow
+
+# A real single-node Slurm cluster (munged, slurmctld, slurmd started and stopped by the test;
+# slurm-wlm and munge installed with apt-get when missing, as root): sweeps through
+# --scheduler slurm:2, a worker cancelled mid-sweep (tests/test_cluster_slurm.py). Where Slurm
+# cannot be installed the tests are skipped with the reason on one line (exit 0).
+test-cluster: $(STAMP)
+	$(PY) -m pytest -q -m cluster tests/test_cluster_slurm.py; rc=$$?; if [ $$rc -eq 5 ]; then echo "error: no cluster tests were collected" >&2; exit 1; fi; exit $$rc
 
 bench: $(STAMP)
 	$(PY) benchmarks/bench_dynamics.py --md benchmarks/out/dynamics.md

@@ -17,7 +17,8 @@ def register(sub, parents):
     p.add_argument("--devices", type=int, default=1,
                    help="shard each chunk over D local JAX devices (CPU: D host devices)")
     p.add_argument("--scheduler", default=None,
-                   help="Dask: local:W (LocalCluster of W processes) or tcp://host:port")
+                   help="Dask: local:W (LocalCluster of W processes), slurm:JOBS[,key=value...] "
+                        "(JOBS Slurm worker jobs, docs/cluster.md) or tcp://host:port")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     p.set_defaults(func=run)
 
@@ -54,6 +55,10 @@ def run(args):
         raise UsageError(f"--chunk-size must be >= 1, got {args.chunk_size}")
     if args.devices > 1 and args.scheduler:
         raise UsageError("--devices and --scheduler cannot be combined (a worker uses one device)")
+    if args.scheduler and args.scheduler.startswith("slurm:"):
+        from jaxflock.sweep.slurm import parse_slurm
+
+        parse_slurm(args.scheduler)  # a bad address fails before anything is written
     ensure_cpu_devices(args.devices)  # before JAX starts its backend
     from jaxflock.sweep.engine import run_sweep
 

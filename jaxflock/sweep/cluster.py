@@ -1,7 +1,8 @@
 """Scale-out: local JAX devices (see ``engine.make_mesh``, ``ensure_cpu_devices``) and Dask.
 
 ``--scheduler local:W`` starts a ``dask.distributed.LocalCluster`` of W single-threaded worker
-processes; ``--scheduler tcp://host:port`` joins a running scheduler (e.g. one started by
+processes; ``--scheduler slurm:JOBS[,key=value...]`` submits JOBS Slurm jobs of one worker each
+(dask-jobqueue, ``jaxflock/sweep/slurm.py``); ``--scheduler tcp://host:port`` joins a running scheduler (e.g. one started by
 dask-jobqueue on Slurm, docs/sweeps.md). Each task is one chunk of one bucket (``engine.Task``,
 plain data); a worker compiles the bucket's program once and keeps it for later tasks. The
 client writes each returned chunk as one part, so a cluster run is as resumable as a local one.
@@ -71,7 +72,13 @@ def make_client(address: str):
             return Client(address, timeout="30s"), None
         except OSError as exc:
             raise ParameterError(f"cannot reach the Dask scheduler at {address}: {exc}") from None
-    raise ParameterError(f"--scheduler must be local:W or tcp://host:port, got {address!r}")
+    if address.startswith("slurm:"):  # worker jobs on Slurm (jaxflock/sweep/slurm.py)
+        from jaxflock.sweep.slurm import slurm_cluster
+
+        cluster = slurm_cluster(address)
+        return Client(cluster), cluster
+    raise ParameterError(f"--scheduler must be local:W, slurm:JOBS[,key=value...] or "
+                         f"tcp://host:port, got {address!r}")
 
 
 def run_tasks_dask(tasks, address: str) -> Iterator:
