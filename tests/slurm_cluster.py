@@ -12,10 +12,11 @@ and dask-jobqueue through them) find the cluster through ``SLURM_CONF``: ``env()
 usable, else the one-line reason they are not.
 
 As a script, it runs one command on a fresh cluster and stops it:
-``python tests/slurm_cluster.py -- jaxflock sweep sweeps/smoke.toml --out o --scheduler slurm:2``
+``python tests/slurm_cluster.py [--gpus G] -- jaxflock sweep sweeps/smoke.toml --out o --scheduler slurm:2``
 """
 from __future__ import annotations
 
+import atexit
 import os
 import shutil
 import signal
@@ -88,9 +89,13 @@ class SlurmError(RuntimeError):
 class SingleNodeSlurm:
     """A one-node Slurm cluster on this host, in its own temporary folder."""
 
-    def __init__(self, partition: str = "debug"):
+    def __init__(self, partition: str = "cpu", gpus: int = 0):
+        """``gpus`` > 0 also declares that many GPUs as a generic resource of the node (counted
+        by Slurm, no device files: jobs still see the CPU) and a ``gpu`` partition, to run the
+        GPU-partition recipe of docs/cluster.md (``--gres=gpu:1`` per worker job) here."""
         self.dir = tempfile.mkdtemp(prefix="jaxflock-slurm-")
         self.partition = partition
+        self.gpus = int(gpus)
         self.procs: dict[str, subprocess.Popen] = {}
         self.host = socket.gethostname().split(".")[0]
         self.conf = os.path.join(self.dir, "slurm.conf")
@@ -118,6 +123,8 @@ class SingleNodeSlurm:
         fields = [f for f in line.split() if not f.startswith(("NodeName=", "UpTime="))]
         if not fields:
             fields = [f"CPUs={os.cpu_count() or 1}"]
+        if self.gpus:
+            fields.append(f"Gres=gpu:{self.gpus}")
         return f"NodeName={self.host} NodeAddr=127.0.0.1 {' '.join(fields)} State=UNKNOWN"
 
     def write_config(self) -> None:
@@ -149,6 +156,13 @@ class SingleNodeSlurm:
             f"PartitionName={self.partition} Nodes={self.host} Default=YES MaxTime=INFINITE "
             "State=UP",
         ]
+        if self.gpus:
+            lines += ["GresTypes=gpu", f"PartitionName=gpu Nodes={self.host} MaxTime=INFINITE "
+                      "State=UP"]
+            for i in range(self.gpus):  # stand-in device files (Slurm needs a File for a GPU)
+                open(os.path.join(d, f"fakegpu{i}"), "w").close()
+            with open(os.path.join(d, "gres.conf"), "w") as f:
+                f.write(f"NodeName={self.host} Name=gpu File={d}/fakegpu[0-{self.gpus - 1}]\n")
         with open(self.conf, "w") as f:
             f.write("\n".join(lines) + "\n")
 
@@ -174,6 +188,7 @@ class SingleNodeSlurm:
         return " | ".join(out)
 
     def start(self, timeout: float = 120) -> "SingleNodeSlurm":
+        atexit.register(self.stop)  # also on an exception or SIGTERM (see main) in between
         self.write_config()
         m = os.path.join(self.dir, "munge")
         self._start("munged", ["-F", "--force", f"--socket={m}/munge.socket",
@@ -244,17 +259,23 @@ class SingleNodeSlurm:
 
 
 def main(argv: list[str]) -> int:
+    gpus = 0
     if "--" in argv:
-        argv = argv[argv.index("--") + 1:]
+        head, argv = argv[:argv.index("--")], argv[argv.index("--") + 1:]
+        if head[:1] == ["--gpus"] and len(head) == 2 and head[1].isdigit():
+            gpus = int(head[1])
+        elif head:
+            argv = []
     if not argv:
-        print("usage: python tests/slurm_cluster.py -- COMMAND...", file=sys.stderr)
+        print("usage: python tests/slurm_cluster.py [--gpus G] -- COMMAND...", file=sys.stderr)
         return 2
     reason = ensure_slurm()
     if reason:
         print(f"slurm_cluster: {reason}", file=sys.stderr)
         return 2
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))  # stop the daemons on a kill
     t0 = time.monotonic()
-    with SingleNodeSlurm() as cluster:
+    with SingleNodeSlurm(gpus=gpus) as cluster:
         print(f"slurm_cluster: node {cluster.host} idle after {time.monotonic() - t0:.1f} s "
               f"(SLURM_CONF={cluster.conf})", file=sys.stderr, flush=True)
         t1 = time.monotonic()

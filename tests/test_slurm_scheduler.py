@@ -43,3 +43,21 @@ def test_cluster_test_skips_with_one_line_without_apt(monkeypatch):
     monkeypatch.setattr(slurm_cluster.shutil, "which", lambda name: None)
     reason = slurm_cluster.ensure_slurm()
     assert reason == "Slurm not installed (slurmctld missing) and apt-get unavailable"
+
+
+def test_worker_job_script_asks_for_what_the_address_says():
+    """The sbatch script dask-jobqueue writes: partition, one GPU, CPUs, memory, one thread."""
+    pytest.importorskip("dask_jobqueue")
+    from dask_jobqueue.slurm import SLURMJob
+
+    from jaxflock.sweep.slurm import cluster_kwargs
+
+    _, opts = parse_slurm("slurm:4,partition=gpu,gpus=1,cores=8,memory=32GB,walltime=02:00:00")
+    kw = cluster_kwargs(opts)
+    kw.pop("scheduler_options")
+    script = SLURMJob(scheduler="tcp://127.0.0.1:1", **kw).job_script()
+    for line in ("#SBATCH -p gpu", "#SBATCH --gres=gpu:1", "#SBATCH --cpus-per-task=8",
+                 "#SBATCH -t 02:00:00", "#SBATCH -J jaxflock-worker", "#SBATCH -n 1",
+                 "--nthreads 1", "--memory-limit 29.80GiB", sys.executable):
+        assert line in script, (line, script)
+    assert "--nworkers" not in script  # one worker process per job

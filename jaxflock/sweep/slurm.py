@@ -35,7 +35,7 @@ import sys
 
 from jaxflock.params import ParameterError
 
-__all__ = ["parse_slurm", "slurm_cluster"]
+__all__ = ["parse_slurm", "cluster_kwargs", "slurm_cluster"]
 
 _KEYS = ("partition", "account", "walltime", "memory", "cores", "gpus", "logs")
 
@@ -66,6 +66,25 @@ def parse_slurm(address: str) -> tuple[int, dict[str, str]]:
     return jobs, opts
 
 
+def cluster_kwargs(opts: dict[str, str]) -> dict:
+    """dask-jobqueue ``SLURMCluster`` arguments for the parsed keys of a slurm: address."""
+    directives = []
+    if "gpus" in opts:
+        directives.append(f"--gres=gpu:{opts['gpus']}")
+    # one Dask thread: a JAX worker runs one task at a time (XLA uses the job's CPUs itself)
+    kw = dict(cores=1, job_cpu=int(opts.get("cores", 1)), processes=1,
+              memory=opts.get("memory", "4GB"), walltime=opts.get("walltime", "01:00:00"),
+              python=sys.executable, job_name="jaxflock-worker",
+              job_extra_directives=directives, scheduler_options={"dashboard_address": None})
+    if "partition" in opts:
+        kw["queue"] = opts["partition"]
+    if "account" in opts:
+        kw["account"] = opts["account"]
+    if "logs" in opts:
+        kw["log_directory"] = opts["logs"]
+    return kw
+
+
 def slurm_cluster(address: str):
     """A started dask-jobqueue ``SLURMCluster`` with JOBS worker jobs submitted."""
     jobs, opts = parse_slurm(address)
@@ -76,23 +95,9 @@ def slurm_cluster(address: str):
     except ImportError:
         raise ParameterError("--scheduler slurm: needs dask-jobqueue: "
                              "pip install 'jaxflock[cluster]'") from None
-    cores = int(opts.get("cores", 1))
-    directives = []
-    if "gpus" in opts:
-        directives.append(f"--gres=gpu:{opts['gpus']}")
-    # one thread: a JAX worker runs one task at a time (XLA uses the job's cores itself)
-    kw = dict(cores=1, job_cpu=cores, processes=1, memory=opts.get("memory", "4GB"),
-              walltime=opts.get("walltime", "01:00:00"), python=sys.executable,
-              job_name="jaxflock-worker", job_extra_directives=directives,
-              scheduler_options={"dashboard_address": None})
-    if "partition" in opts:
-        kw["queue"] = opts["partition"]
-    if "account" in opts:
-        kw["account"] = opts["account"]
     if "logs" in opts:
         os.makedirs(opts["logs"], exist_ok=True)
-        kw["log_directory"] = opts["logs"]
-    cluster = SLURMCluster(**kw)
+    cluster = SLURMCluster(**cluster_kwargs(opts))
     cluster.scale(jobs=jobs)
     print(f"jaxflock sweep: {jobs} Slurm worker job(s) submitted (dask-jobqueue, scheduler "
           f"{cluster.scheduler_address}); tasks start when they run", file=sys.stderr)
