@@ -38,7 +38,7 @@ step() {  # step NAME LIMIT_S LOGFILE CMD...: run with a time limit, record rc a
     echo "== $name (limit ${limit} s): $*" | tee -a "$OUT/run.log"
     timeout --kill-after=10 "$limit" "$@" > "$log" 2>&1
     local rc=$?
-    local dt=$(python3 -c "import sys; print(f'{float(sys.argv[2]) - float(sys.argv[1]):.1f}')" "$t0" "$(date +%s.%N)")
+    local dt=$(awk -v a="$t0" -v b="$(date +%s.%N)" 'BEGIN { printf "%.1f", b - a }')
     [ $rc -eq 124 ] && echo "   $name: TIMED OUT after ${limit} s" | tee -a "$OUT/run.log"
     echo "   $name: rc $rc, ${dt} s (log: $log)" | tee -a "$OUT/run.log"
     printf '%s\t%s\t%s\t%s\n' "$name" "$rc" "$dt" "$*" >> "$OUT/steps.tsv"
@@ -68,7 +68,7 @@ if [ $QUICK -eq 1 ]; then
     step herding-B64 300 "$OUT/herding-B64.log" "$PY" benchmarks/bench_herding.py --batch 64 --steps 200 --repeats 1
     SPEC="$OUT/dpmin_tiny.toml"
     sed -e 's/^repeats = .*/repeats = 1/' -e 's/^buckets = .*/buckets = [8]/' \
-        -e 's/^n = .*/n = [3, 5]/' -e 's/^candidates = .*/candidates = 4/' \
+        -e 's/^n = .*/n = [3, 5, 8]/' -e 's/^candidates = .*/candidates = 4/' \
         -e 's/^tol = .*/tol = 100.0/' -e 's/^name = .*/name = "dpmin_tiny"/' \
         sweeps/dpmin_vs_n.toml > "$SPEC"
     STUDY_LIMIT=420

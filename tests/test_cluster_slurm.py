@@ -6,7 +6,10 @@ starts munged/slurmctld/slurmd on this host, and checks that
 
 1. ``jaxflock sweep sweeps/smoke.toml --scheduler slurm:2`` writes the same results.parquet as an
    in-process run, row for row and bit for bit;
-2. cancelling one of the two worker jobs (``scancel``) while the sweep runs loses no row and
+2. the GPU-partition recipe of docs/cluster.md (``slurm:2,partition=gpu,gpus=1``: one GPU per
+   worker job) is scheduled as asked, on a node whose two GPUs are stand-ins (Slurm counts them;
+   the workers compute on the CPU), and gives the same rows;
+3. cancelling one of the two worker jobs (``scancel``) while the sweep runs loses no row and
    duplicates none: the killed worker's task runs again on the other one, the command exits 0
    and its results equal the in-process run's.
 
@@ -37,7 +40,7 @@ def cluster():
     reason = slurm_cluster.ensure_slurm()
     if reason:
         pytest.skip(f"Slurm cluster test skipped: {reason}")
-    with slurm_cluster.SingleNodeSlurm() as c:
+    with slurm_cluster.SingleNodeSlurm(gpus=2) as c:
         assert c.node_idle()
         yield c
     assert not os.path.exists(c.dir)
@@ -116,3 +119,28 @@ def test_scancel_a_worker_mid_sweep_loses_and_duplicates_nothing(cluster, local_
     assert_same_rows(local_results, out)
     # the surviving worker wrote the rest: 8 one-scenario parts in all
     assert len(glob.glob(parts)) == 8 > done_at_cancel
+
+
+@pytest.mark.timeout(480)
+def test_gpu_partition_one_gpu_per_worker_job(cluster, local_results, tmp_path):
+    out = tmp_path / "slurm"
+    proc = subprocess.Popen(sweep_cmd(out, "--scheduler", "slurm:2,partition=gpu,gpus=1"),
+                            env=cluster.env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    seen = set()
+    try:
+        end = time.monotonic() + 360
+        while time.monotonic() < end and proc.poll() is None:
+            for line in cluster.cmd("squeue", "-h", "-n", WORKER, "-t", "RUNNING",
+                                    "-o", "%i %P %b").splitlines():
+                seen.add(tuple(line.split()))
+            time.sleep(0.3)
+        stdout, stderr = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    assert proc.returncode == 0, stderr[-2000:]
+    assert len({job for job, _, _ in seen}) == 2, seen  # both worker jobs ran at once...
+    assert {(p, g) for _, p, g in seen} == {("gpu", "gres:gpu:1")}, seen  # ...1 GPU each
+    assert_same_rows(local_results, out)
