@@ -14,6 +14,8 @@
 #   then summary.md: device, each step's exit status and wall time, the study's law
 #   (analysis/dpmin_law.py). Target (issue 16): step 4 under 60 s on an H100-class card.
 #
+# Needs a CUDA build of JAX in the venv (make install gives the CPU one):
+#   .venv/bin/pip install "jax[cuda12]==$(.venv/bin/python -c 'import jax; print(jax.__version__)')"
 # Environment: PYTHON (default .venv/bin/python), CHUNK (default 256), LANES (default 64).
 # One process uses the one GPU, so XLA's default preallocation is kept; set
 # XLA_PYTHON_CLIENT_PREALLOCATE=false yourself if another process shares the card.
@@ -34,25 +36,22 @@ T_START=$(date +%s)
 
 step() {  # step NAME LIMIT_S LOGFILE CMD...: run with a time limit, record rc and seconds
     local name=$1 limit=$2 log=$3; shift 3
-    local t0=$(date +%s.%N)
-    echo "== $name (limit ${limit} s): $*" | tee -a "$OUT/run.log"
+    local t0=$(date +%s.%N) cmd="$*"
+    cmd=${cmd//$'\n'/ }; cmd=${cmd//$'\t'/ }
+    echo "== $name (limit ${limit} s): $cmd" | tee -a "$OUT/run.log"
     timeout --kill-after=10 "$limit" "$@" > "$log" 2>&1
     local rc=$?
     local dt=$(awk -v a="$t0" -v b="$(date +%s.%N)" 'BEGIN { printf "%.1f", b - a }')
     [ $rc -eq 124 ] && echo "   $name: TIMED OUT after ${limit} s" | tee -a "$OUT/run.log"
     echo "   $name: rc $rc, ${dt} s (log: $log)" | tee -a "$OUT/run.log"
-    printf '%s\t%s\t%s\t%s\n' "$name" "$rc" "$dt" "$*" >> "$OUT/steps.tsv"
+    printf '%s\t%s\t%s\t%s\n' "$name" "$rc" "$dt" "$cmd" >> "$OUT/steps.tsv"
     tail -n 3 "$log" | sed 's/^/   | /'
 }
 
 # 1. device
-step device 120 "$OUT/device.txt" "$PY" -c "
-import jax
-d = jax.devices()[0]
-print('jax', jax.__version__, 'backend', jax.default_backend())
-print('devices', jax.devices())
-print('device_kind', getattr(d, 'device_kind', '?'))
-"
+step device 30 "$OUT/device.txt" "$PY" -c "import jax; d = jax.devices()[0]; \
+print('jax', jax.__version__, 'backend', jax.default_backend()); print('devices', jax.devices()); \
+print('device_kind', getattr(d, 'device_kind', '?'))"
 if command -v nvidia-smi > /dev/null; then
     nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv >> "$OUT/device.txt" 2>&1
 fi
@@ -74,16 +73,17 @@ if [ $QUICK -eq 1 ]; then
     STUDY_LIMIT=420
     CHUNK=4; LANES=4
 else
-    step dynamics 120 "$OUT/dynamics.log" "$PY" benchmarks/bench_dynamics.py --quick --md "$OUT/dynamics.md"
-    step herding-B1024 60 "$OUT/herding-B1024.log" "$PY" benchmarks/bench_herding.py --batch 1024
-    step herding-B8192 60 "$OUT/herding-B8192.log" "$PY" benchmarks/bench_herding.py --batch 8192
+    # limits: 30 + 75 + 45 + 45 + 240 + 30 = 465 s, under 8 minutes in all
+    step dynamics 75 "$OUT/dynamics.log" "$PY" benchmarks/bench_dynamics.py --quick --md "$OUT/dynamics.md"
+    step herding-B1024 45 "$OUT/herding-B1024.log" "$PY" benchmarks/bench_herding.py --batch 1024
+    step herding-B8192 45 "$OUT/herding-B8192.log" "$PY" benchmarks/bench_herding.py --batch 8192
     SPEC=sweeps/dpmin_vs_n.toml
     STUDY_LIMIT=240
 fi
 step dpmin_vs_n "$STUDY_LIMIT" "$OUT/dpmin.log" "$PY" -m jaxflock sweep "$SPEC" --out "$OUT/dpmin_vs_n" \
     --chunk-size "$CHUNK" --set "sweep.lanes=$LANES" --no-progress --json
 if [ -f "$OUT/dpmin_vs_n/results.parquet" ]; then
-    step law 60 "$OUT/law.txt" "$PY" analysis/dpmin_law.py "$OUT/dpmin_vs_n/results.parquet" --model both --bootstrap 200
+    step law 30 "$OUT/law.txt" "$PY" analysis/dpmin_law.py "$OUT/dpmin_vs_n/results.parquet" --model both --bootstrap 200
 fi
 
 {
