@@ -14,8 +14,9 @@
 #   then summary.md: device, each step's exit status and wall time, the study's law
 #   (analysis/dpmin_law.py). Target (issue 16): step 4 under 60 s on an H100-class card.
 #
-# Needs a CUDA build of JAX in the venv (make install gives the CPU one):
+# Needs a CUDA build of JAX in the venv (make install gives the CPU one), e.g.
 #   .venv/bin/pip install "jax[cuda12]==$(.venv/bin/python -c 'import jax; print(jax.__version__)')"
+# (the CUDA extra that matches the installed JAX version and the machine's driver).
 # Environment: PYTHON (default .venv/bin/python), CHUNK (default 256), LANES (default 64).
 # One process uses the one GPU, so XLA's default preallocation is kept; set
 # XLA_PYTHON_CLIENT_PREALLOCATE=false yourself if another process shares the card.
