@@ -1,9 +1,9 @@
 """The D_p,min law at n = 128 and 256 (issue 16): Remark 1's "~17 n for large n" where the paper
 never looked. Slow studies (``make test-slow``); the numbers are in docs/results.md 3c.
 
-* Packed Table I flock (sweeps/dpmin_large_n.toml, 2 sizes x 4 seeds, ~25 min on this CPU):
-  D_p,min keeps growing slowly (elasticity well below 1 from 128 to 256 birds) and stays far
-  below 17 n.
+* Packed Table I flock (sweeps/dpmin_large_n.toml, 2 sizes x 4 seeds, 19 min CPU / 35 min wall
+  on this shared CPU): D_p,min jumps between 64 and 128 birds (the flock stops contracting, the
+  engaged push stops growing), stays below 17 n at 128 and is above the 1025 m bracket at 256.
 * Sparse sknn:3 flock (sweeps/dpmin_sparse_large_n.toml): proportional to n up to 64 birds
   (37 m/bird, docs/results.md 3b). Hours on a CPU (a 256-bird rollout from ~9.5 km is ~5 min):
   a GPU run. It asserts that the proportionality (and its slope) continue.
@@ -26,8 +26,13 @@ def _run(name: str, out) -> pd.DataFrame:
     res = run_sweep(spec, str(out), progress=False)
     assert res["completed"] == res["scenarios"] == 8
     df = pd.read_parquet(res["results"])
-    assert (df["dpmin_status"] == "ok").all(), df[["n", "seed", "dpmin_status"]]
+    assert df["dpmin_status"].isin(["ok", "above_hi"]).all(), df[["n", "seed", "dpmin_status"]]
     return df
+
+
+def _dpmin(df: pd.DataFrame) -> pd.Series:
+    """D_p,min per row, +inf where every candidate failed (above the bracket)."""
+    return df["dpmin_m"].where(df["dpmin_status"] == "ok", np.inf)
 
 
 def _elasticity(med: pd.Series, a: int, b: int) -> float:
@@ -36,20 +41,30 @@ def _elasticity(med: pd.Series, a: int, b: int) -> float:
 
 @pytest.mark.slow
 @pytest.mark.timeout(4 * 3600)
-def test_packed_flock_dpmin_stays_far_below_17n_at_128_and_256(tmp_path):
+def test_packed_flock_dpmin_jumps_between_64_and_128_and_stays_below_17n_at_128(tmp_path):
+    """docs/results.md 3c: 229 m at n = 64 (section 3); at 128 517-977 m (one seed above the
+    1025 m bracket), below 17 n = 2176 m; at 256 above 1025 m in every seed."""
     df = _run("dpmin_large_n.toml", tmp_path / "dense")
-    med = df.groupby("n")["dpmin_m"].median()
-    assert med[256] > med[128]  # still growing with n...
-    assert _elasticity(med, 128, 256) < 0.6  # ...but much more slowly than proportional
-    assert (med / (17.0 * med.index.to_numpy())).max() < 0.25  # Remark 1: 17 n, 4x off or more
-    # eq. (20) from the run's own theta, tau_e, tau_f stays conservative (> simulated)
-    assert np.nanmedian(df["dpmin_theorem2_m"] / df["dpmin_m"]) > 1.0
+    d = _dpmin(df)
+    n128, n256 = df["n"] == 128, df["n"] == 256
+    assert d[n128].median() > 2 * 229.0  # the jump: more than twice D_p,min(64)
+    assert (df.loc[n128, "dpmin_status"] == "ok").sum() >= 3
+    assert (d[n128 & (df["dpmin_status"] == "ok")] < 17.0 * 128).all()  # not yet 17 n
+    assert (d[n256] > 1025.0).all()  # still growing: above the bracket at 256 birds
+    ok = df["dpmin_status"] == "ok"
+    assert (df.loc[ok, "initial_radius_m"] > 15.0).all()  # the flock no longer contracts
+    n_tan = df.loc[ok, "n"] * np.tan(df.loc[ok, "theta_rad"])
+    assert 6.0 < n_tan.median() < 10.0  # the engaged push stops growing (8.5 at n = 64)
+    assert np.nanmedian(df.loc[ok, "dpmin_theorem2_m"] / df.loc[ok, "dpmin_m"]) > 1.0
 
 
 @pytest.mark.slow
 @pytest.mark.timeout(24 * 3600)
 def test_sparse_flock_dpmin_stays_proportional_to_n_at_128_and_256(tmp_path):
+    """Remark 1's proportionality, which held for this flock up to n = 64 (37 m/bird), tested
+    at 128 and 256 birds (hours on a CPU: not yet run to the end, docs/results.md 3c)."""
     df = _run("dpmin_sparse_large_n.toml", tmp_path / "sparse")
+    assert (df["dpmin_status"] == "ok").all()
     med = df.groupby("n")["dpmin_m"].median()
     assert 0.8 < _elasticity(med, 128, 256) < 1.25  # Remark 1: proportional to n
     slope = med / med.index.to_numpy()
