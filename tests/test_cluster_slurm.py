@@ -78,7 +78,8 @@ def assert_same_rows(local: pd.DataFrame, out) -> pd.DataFrame:
 def test_slurm_sweep_equals_in_process(cluster, local_results, tmp_path):
     out = tmp_path / "slurm"
     r = subprocess.run(sweep_cmd(out, "--scheduler", f"slurm:2,logs={tmp_path / 'logs'}"),
-                       env=cluster.env(), capture_output=True, text=True, timeout=420)
+                       env=cluster.env(), capture_output=True, text=True, timeout=420,
+                       cwd=tmp_path)
     assert r.returncode == 0, r.stderr[-2000:]
     assert "Slurm worker job(s) submitted" in r.stderr
     got = assert_same_rows(local_results, out)
@@ -86,6 +87,7 @@ def test_slurm_sweep_equals_in_process(cluster, local_results, tmp_path):
     # the tasks ran in Slurm jobs: their worker logs exist; the jobs are gone afterwards
     assert len(glob.glob(str(tmp_path / "logs" / f"{WORKER}-*.err"))) == 2
     assert cluster.jobs(name=WORKER) == []
+    assert not glob.glob(os.path.join(ROOT, "slurm-*.out"))  # logs= went where it was told
 
 
 @pytest.mark.timeout(480)
@@ -97,7 +99,7 @@ def test_scancel_a_worker_mid_sweep_loses_and_duplicates_nothing(cluster, local_
     proc = subprocess.Popen(sweep_cmd(out, "--chunk-size", "1", "--scheduler",
                                       f"slurm:2,logs={tmp_path / 'logs'}"),
                             env=cluster.env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True)
+                            text=True, cwd=tmp_path)
     try:
         parts = os.path.join(out, "parts", "part-*.parquet")
         end = time.monotonic() + 360
@@ -124,9 +126,10 @@ def test_scancel_a_worker_mid_sweep_loses_and_duplicates_nothing(cluster, local_
 @pytest.mark.timeout(480)
 def test_gpu_partition_one_gpu_per_worker_job(cluster, local_results, tmp_path):
     out = tmp_path / "slurm"
-    proc = subprocess.Popen(sweep_cmd(out, "--scheduler", "slurm:2,partition=gpu,gpus=1"),
+    proc = subprocess.Popen(sweep_cmd(out, "--scheduler",
+                                      f"slurm:2,partition=gpu,gpus=1,logs={tmp_path / 'logs'}"),
                             env=cluster.env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True)
+                            text=True, cwd=tmp_path)
     seen = set()
     try:
         end = time.monotonic() + 360
