@@ -64,6 +64,16 @@ def local_results(tmp_path_factory):
     return run_local(tmp_path_factory.mktemp("local") / "out")
 
 
+def wait_no_jobs(cluster, timeout: float = 30.0) -> bool:
+    """True once squeue lists no worker job (a cancelled job shows as COMPLETING briefly)."""
+    end = time.monotonic() + timeout
+    while cluster.jobs(name=WORKER):
+        if time.monotonic() > end:
+            return False
+        time.sleep(0.5)
+    return True
+
+
 def assert_same_rows(local: pd.DataFrame, out) -> pd.DataFrame:
     """results.parquet of ``out`` equals ``local`` row for row; the parts hold each id once."""
     got = pd.read_parquet(os.path.join(out, "results.parquet"))
@@ -86,7 +96,7 @@ def test_slurm_sweep_equals_in_process(cluster, local_results, tmp_path):
     assert len(got) == 8 and got["herding_distance_m"].nunique() == 8
     # the tasks ran in Slurm jobs: their worker logs exist; the jobs are gone afterwards
     assert len(glob.glob(str(tmp_path / "logs" / f"{WORKER}-*.err"))) == 2
-    assert cluster.jobs(name=WORKER) == []
+    assert wait_no_jobs(cluster)  # the client cancelled its worker jobs
     assert not glob.glob(os.path.join(ROOT, "slurm-*.out"))  # logs= went where it was told
 
 
@@ -117,7 +127,7 @@ def test_scancel_a_worker_mid_sweep_loses_and_duplicates_nothing(cluster, local_
             proc.kill()
             proc.communicate()
     assert proc.returncode == 0, stderr[-2000:]
-    assert running[0] not in cluster.jobs(name=WORKER)
+    assert wait_no_jobs(cluster)
     assert_same_rows(local_results, out)
     # the surviving worker wrote the rest: 8 one-scenario parts in all
     assert len(glob.glob(parts)) == 8 > done_at_cancel
