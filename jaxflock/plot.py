@@ -3,13 +3,19 @@ from __future__ import annotations
 
 import os
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+__all__ = ["flock_figure", "herding_figure", "herding_animation", "plot_spectrum"]
 
-__all__ = ["flock_figure", "herding_figure", "herding_animation"]
+
+def _pyplot():
+    """matplotlib.pyplot on the Agg backend (imported on first use: matplotlib is heavy)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
 
 
 def flock_figure(t, x, mask, path, R_F=None, title="flock"):
@@ -18,6 +24,7 @@ def flock_figure(t, x, mask, path, R_F=None, title="flock"):
     Args:
       t: (R,) s; x: (R, n, 3) m; mask: (n,) bool; R_F: (R,) radius in m (eq. 3) or None.
     """
+    plt = _pyplot()
     t = np.asarray(t)
     x = np.asarray(x)[:, np.asarray(mask, bool)]
     cg = x.mean(1)
@@ -75,6 +82,7 @@ def herding_figure(traj, mask, path, *, R_PZ, R_div, side, v_d, title="herding",
       traj: dict from ``jaxflock.herding.herd`` (t, x, x_p, valid); mask: (n_max,) bool.
       R_PZ, R_div: m; side: +-1 chosen locus; v_d: (3,).
     """
+    plt = _pyplot()
     t, x, x_p = _herding_arrays(traj, mask)
     cg = x.mean(1)
     R_F = np.max(np.linalg.norm(x - cg[:, None], axis=-1), axis=1)
@@ -111,6 +119,7 @@ def herding_figure(traj, mask, path, *, R_PZ, R_div, side, v_d, title="herding",
 def herding_animation(traj, mask, path, *, R_PZ, R_div, side, v_d, frames=150, fps=15,
                       window=60.0):
     """GIF (PillowWriter) of a herding run in top view, following the flock (window in m)."""
+    plt = _pyplot()
     from matplotlib.animation import FuncAnimation, PillowWriter
 
     t, x, x_p = _herding_arrays(traj, mask)
@@ -140,5 +149,33 @@ def herding_animation(traj, mask, path, *, R_PZ, R_div, side, v_d, frames=150, f
     anim = FuncAnimation(fig, update, frames=idx, blit=False)
     os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
     anim.save(path, writer=PillowWriter(fps=fps))
+    plt.close(fig)
+    return path
+
+
+def plot_spectrum(report, path: str, title: str | None = None) -> str:
+    """The eigenvalues of G (a ``stability.StabilityReport``) in the complex plane (symlog real axis: the shape modes sit at
+    1e-4 - 1e-2 1/s, the velocity modes near -k_a n), zero eigenvalues and -k_g marked; PNG."""
+    plt = _pyplot()
+    ev = np.asarray(report.eigenvalues)
+    zero = np.abs(ev) <= report.zero_tol
+    fig, ax = plt.subplots(figsize=(6.4, 4.0))
+    ax.scatter(ev[~zero].real, ev[~zero].imag, s=12, color="C0", label="non-zero")
+    ax.scatter(np.zeros(int(zero.sum())), np.zeros(int(zero.sum())), s=40, marker="x",
+               color="C3", label=f"zero ({int(zero.sum())})")
+    ax.axvline(-report.k_g, color="0.5", ls="--", lw=0.8, label=f"-k_g = {-report.k_g:g} 1/s")
+    ax.axvline(0.0, color="k", lw=0.6)
+    ax.set_xscale("symlog", linthresh=1e-4)
+    re_max = float(np.abs(ev.real).max()) if ev.size else 1.0
+    ax.set_xlim(-2.0 * re_max, max(2.0 * float(ev.real.max()), 1e-3))
+    im_max = max(float(np.abs(ev.imag).max()) if ev.size else 0.0, 1e-3 * re_max)
+    ax.set_ylim(-1.2 * im_max, 1.2 * im_max)
+    ax.set_xlabel("Re lambda (1/s)")
+    ax.set_ylabel("Im lambda (1/s)")
+    shape = "planar" if report.planar else "3-D"
+    ax.set_title(title or f"Spectrum of G (eq. 9): {report.n} birds, {shape}, {report.graph}")
+    ax.legend(fontsize=7, loc="upper left")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
     plt.close(fig)
     return path
