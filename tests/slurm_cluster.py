@@ -12,7 +12,8 @@ and dask-jobqueue through them) find the cluster through ``SLURM_CONF``: ``env()
 usable, else the one-line reason they are not.
 
 As a script, it runs one command on a fresh cluster and stops it:
-``python tests/slurm_cluster.py [--gpus G] -- jaxflock sweep sweeps/smoke.toml --out o --scheduler slurm:2``
+``python tests/slurm_cluster.py [--gpus G] -- jaxflock sweep sweeps/smoke.toml --out o \
+--scheduler slurm:2``
 """
 from __future__ import annotations
 
@@ -146,7 +147,8 @@ class SingleNodeSlurm:
             f"SlurmctldPidFile={d}/slurmctld.pid", f"SlurmdPidFile={d}/slurmd.pid",
             f"SlurmctldLogFile={d}/slurmctld.log", f"SlurmdLogFile={d}/slurmd.log",
             "ProctrackType=proctrack/linuxproc", "TaskPlugin=task/none",
-            "JobAcctGatherType=jobacct_gather/none", "AccountingStorageType=accounting_storage/none",
+            "JobAcctGatherType=jobacct_gather/none",
+            "AccountingStorageType=accounting_storage/none",
             "JobCompType=jobcomp/none", "MpiDefault=none",
             "SchedulerType=sched/backfill", "SelectType=select/cons_tres",
             "SelectTypeParameters=CR_Core",
