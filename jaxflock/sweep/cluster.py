@@ -4,8 +4,9 @@
 processes; ``--scheduler slurm:JOBS[,key=value...]`` submits JOBS Slurm jobs of one worker each
 (dask-jobqueue, ``jaxflock/sweep/slurm.py``, docs/cluster.md); ``--scheduler tcp://host:port``
 joins a running scheduler (e.g. one started by dask-jobqueue by hand, docs/sweeps.md). Each task
-is one chunk of one bucket (``engine.Task``, plain data); a worker compiles the bucket's program once and keeps it for later tasks. The
-client writes each returned chunk as one part, so a cluster run is as resumable as a local one.
+is one chunk of one bucket (``engine.Task``, plain data); a worker compiles the bucket's program
+once and keeps it for later tasks. The client writes each returned chunk as one part, so a
+cluster run is as resumable as a local one.
 Dask is an optional extra (``pip install jaxflock[cluster]``); it is imported only here.
 """
 from __future__ import annotations
