@@ -29,9 +29,19 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message}\n")
 
 
+def _global_options(parser: argparse.ArgumentParser, default: Any) -> None:
+    """--debug and --no-limits, accepted before or after the command name."""
+    parser.add_argument("--debug", action="store_true", default=default,
+                        help="on an unexpected error, print the traceback")
+    parser.add_argument("--no-limits", dest="no_limits", action="store_true", default=default,
+                        help="lift the size limits (10^8 steps per scenario, 80%% of the "
+                             "available memory; docs/parameters.md)")
+
+
 def common_parent() -> argparse.ArgumentParser:
-    """Options every command has: --json and repeatable --set KEY=VALUE."""
+    """Options every command has: --json, repeatable --set KEY=VALUE, --debug, --no-limits."""
     parent = argparse.ArgumentParser(add_help=False)
+    _global_options(parent, argparse.SUPPRESS)
     parent.add_argument("--json", action="store_true",
                         help="print exactly one JSON object on stdout (logs go to stderr)")
     parent.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
@@ -116,6 +126,7 @@ def build_parser() -> argparse.ArgumentParser:
     from jaxflock import __version__
 
     parser.add_argument("--version", action="version", version=f"jaxflock {__version__}")
+    _global_options(parser, False)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     parents = [common_parent()]
     for name in _command_modules():
@@ -124,8 +135,32 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def main(argv: Sequence[str] | None = None) -> int:
+#: OSError kinds that are the user's input (a path that is a file, a folder, unwritable ...).
+_INPUT_OS_ERRORS = (FileNotFoundError, FileExistsError, IsADirectoryError, NotADirectoryError,
+                    PermissionError)
+
+
+def _known_errors() -> tuple[type[BaseException], ...]:
     from jaxflock.params import ParameterError
+
+    return (UsageError, ParameterError) + _INPUT_OS_ERRORS
+
+
+def error_line(exc: BaseException) -> str:
+    """The one line a known error prints (without the ``jaxflock CMD: error:`` prefix)."""
+    if isinstance(exc, _INPUT_OS_ERRORS) and getattr(exc, "filename", None):
+        if isinstance(exc, FileNotFoundError):
+            return f"file not found: {exc.filename}"
+        return f"{exc.strerror or type(exc).__name__}: {exc.filename}"
+    msg = exc.args[0] if exc.args else str(exc)
+    return str(msg).replace("\n", " ")
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Parse, dispatch and turn every error into one line: bad input (UsageError,
+    ParameterError and the input kinds of OSError) exits 2; anything unexpected exits 1 with
+    its name and "rerun with --debug for the traceback"."""
+    from jaxflock import validate
 
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -133,17 +168,26 @@ def main(argv: Sequence[str] | None = None) -> int:
     if func is None:
         parser.print_help(sys.stderr)
         return 2
+    name = args.command + (f" {args.fit_command}" if getattr(args, "fit_command", None) else "")
+    debug = bool(getattr(args, "debug", False))
     try:
-        rc = func(args)
-    except (UsageError, ParameterError, FileNotFoundError, KeyError) as exc:
-        msg = exc.args[0] if exc.args else str(exc)
-        if isinstance(exc, FileNotFoundError) and getattr(exc, "filename", None):
-            msg = f"file not found: {exc.filename}"
-        sys.stderr.write(f"jaxflock {args.command}: error: {msg}\n")
+        with validate.limits(enforce=not getattr(args, "no_limits", False)):
+            rc = func(args)
+    except _known_errors() as exc:
+        sys.stderr.write(f"jaxflock {name}: error: {error_line(exc)}\n")
         return 2
     except KeyboardInterrupt:
         sys.stderr.write("interrupted\n")
         return 130
+    except Exception as exc:  # noqa: BLE001 - the one place that catches everything
+        if debug:
+            raise
+        text = " ".join(str(exc).split())
+        if len(text) > 300:
+            text = text[:300] + "..."
+        sys.stderr.write(f"jaxflock {name}: unexpected error: {type(exc).__name__}: {text} "
+                         "(rerun with --debug for the traceback)\n")
+        return 1
     return int(rc or 0)
 
 

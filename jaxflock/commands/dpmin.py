@@ -3,6 +3,8 @@
 theta, tau_e and tau_f."""
 from __future__ import annotations
 
+from jaxflock.validate import finite_float
+
 import sys
 
 
@@ -17,11 +19,11 @@ def register(sub, parents):
     p.add_argument("--preset", default="paper-fig17", help="named scenario (jaxflock.presets)")
     p.add_argument("--seed", type=int, default=0,
                    help="initial-condition seed and root of the herding key")
-    p.add_argument("--lo", type=float, default=25.0, help="least candidate start distance, m")
-    p.add_argument("--hi", type=float, default=1025.0, help="largest candidate start distance, m")
+    p.add_argument("--lo", type=finite_float, default=25.0, help="least candidate start distance, m")
+    p.add_argument("--hi", type=finite_float, default=1025.0, help="largest candidate start distance, m")
     p.add_argument("--candidates", type=int, default=8,
                    help="start distances evaluated together in each round")
-    p.add_argument("--tol", type=float, default=5.0, help="bracket width to stop at, m")
+    p.add_argument("--tol", type=finite_float, default=5.0, help="bracket width to stop at, m")
     p.add_argument("--lanes", type=int, default=4, help="vmap width of the compiled rollout")
     p.add_argument("--devices", type=int, default=1, help="local JAX devices to shard over")
     p.set_defaults(func=run)

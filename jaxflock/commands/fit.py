@@ -8,6 +8,8 @@ Sub-commands:
 """
 from __future__ import annotations
 
+from jaxflock.validate import finite_float
+
 import json
 import math
 import os
@@ -31,11 +33,11 @@ def register(sub, parents):
                       description="Fit v_cg(t) = v_par + (v_d - v_par) exp(-k_g (t - t0)) "
                                   "(as positions) to a centroid track t, x, y, z.")
     s.add_argument("track", help="centroid track, CSV or Parquet (t, x, y, z)")
-    s.add_argument("--pursuer-distance", type=float, default=None, metavar="D",
+    s.add_argument("--pursuer-distance", type=finite_float, default=None, metavar="D",
                    help="distance D (m) between the pursuer and the engaged birds (for k_p)")
-    s.add_argument("--engaged-fraction", type=float, default=1.0, metavar="F",
+    s.add_argument("--engaged-fraction", type=finite_float, default=1.0, metavar="F",
                    help="fraction of the flock engaged, |N_p| / n (default 1)")
-    s.add_argument("--t-engage", type=float, default=None, metavar="T",
+    s.add_argument("--t-engage", type=finite_float, default=None, metavar="T",
                    help="engagement time t0 (s); default: detected by the fit")
     s.add_argument("--paper-egret", action="store_true",
                    help="show the paper's egret figures beside the fit (automatic when the "
@@ -59,7 +61,7 @@ def register(sub, parents):
                                   "Levenberg-Marquardt refinement.", **common)
     _track_args(g)
     g.add_argument("--steps", type=int, default=300, help="Adam steps (default 300)")
-    g.add_argument("--lr", type=float, default=0.05, help="peak learning rate (default 0.05)")
+    g.add_argument("--lr", type=finite_float, default=0.05, help="peak learning rate (default 0.05)")
     g.add_argument("--segment", type=int, default=20,
                    help="samples per shooting segment (default 20)")
     g.add_argument("--substeps", type=int, default=4, help="model steps per sample (default 4)")
@@ -69,7 +71,7 @@ def register(sub, parents):
     g.add_argument("--fixed-initial", action="store_true",
                    help="start every segment from the observed state as is (default: the "
                         "segment-start states are fitted too)")
-    g.add_argument("--relax-width", type=float, default=0.0, metavar="W",
+    g.add_argument("--relax-width", type=finite_float, default=0.0, metavar="W",
                    help="smooth relaxation: sigmoid cut-offs of width W m (default 0: exact)")
     g.add_argument("--init", choices=("paper", "lstsq"), default="paper",
                    help="initial guess: Table I gains (v_d = mean centroid velocity), or the "
@@ -83,12 +85,12 @@ def register(sub, parents):
                                    "flock with a scripted pursuer (known, non-default gains).")
     sy.add_argument("--kind", choices=("egret", "flock"), default="flock")
     sy.add_argument("--out", required=True, help="output folder")
-    sy.add_argument("--noise", type=float, default=0.0, help="position noise sigma, m")
+    sy.add_argument("--noise", type=finite_float, default=0.0, help="position noise sigma, m")
     sy.add_argument("--seed", type=int, default=0)
     sy.add_argument("--n", type=int, default=16, help="birds (flock)")
-    sy.add_argument("--duration", type=float, default=60.0, help="s (flock)")
+    sy.add_argument("--duration", type=finite_float, default=60.0, help="s (flock)")
     sy.add_argument("--no-pursuer", action="store_true", help="the pursuer never engages")
-    sy.add_argument("--k-g", type=float, default=math.log(2.0), help="egret k_g, 1/s")
+    sy.add_argument("--k-g", type=finite_float, default=math.log(2.0), help="egret k_g, 1/s")
     sy.set_defaults(func=run_synthetic)
 
 
@@ -109,6 +111,16 @@ def _track_args(p):
     p.add_argument("--order", type=int, default=3, help="Savitzky-Golay order (default 3)")
     p.add_argument("--velocities", action="store_true",
                    help="use the file's vx, vy, vz instead of differenced velocities")
+
+
+def _no_sets(args, name):
+    """Commands whose parameters are all options: any --set key is unknown to them."""
+    from jaxflock.cli import UsageError, parse_sets
+
+    sets = parse_sets(args.sets)
+    if sets:
+        raise UsageError(f"unknown key(s) for {name}: {', '.join(sorted(sets))} ({name} takes "
+                         "no --set; see --help for its options)")
 
 
 def _x64():
@@ -166,12 +178,19 @@ def _guard(fn):
 
 @_guard
 def run_step_response(args):
-    from jaxflock.cli import emit
+    from jaxflock.cli import UsageError, emit
     from jaxflock.identify.step_response import fit_step_response, is_egret_case, paper_egret
     from jaxflock.identify.tracks import load_point
 
+    _no_sets(args, "fit step-response")
     track = load_point(args.track)
     res = fit_step_response(track, args.pursuer_distance, args.engaged_fraction, args.t_engage)
+    if not res.identifiable:
+        if not args.json:
+            raise UsageError(f"{args.track}: {res.reason}")
+        print(f"jaxflock fit step-response: {res.reason}", file=sys.stderr)
+        emit(res.as_dict(), args)
+        return 0
     if args.paper_egret or is_egret_case(res):
         res.paper = paper_egret(res)
         print("jaxflock fit: egret case (Section VII-A): paper k_g 1.5, ||F_p|| 7.8, k_p 1755, "
@@ -215,10 +234,27 @@ def run_gradient(args):
         raise UsageError("--steps, --polish must be >= 0 and --segment, --substeps >= 1")
     if not (args.lr > 0 and math.isfinite(args.lr)):
         raise UsageError(f"--lr must be > 0, got {args.lr}")
-    if args.relax_width < 0 or (args.relax_width > 0 and args.graph != "undirected"):
-        raise UsageError("--relax-width must be >= 0 and needs --graph undirected")
+    if not math.isfinite(args.relax_width) or args.relax_width < 0 or (
+            args.relax_width > 0 and args.graph != "undirected"):
+        raise UsageError("--relax-width must be a finite number >= 0 and needs --graph "
+                         f"undirected, got {args.relax_width}")
+    need = G.min_segment(not args.fixed_initial)
+    if args.segment < need:
+        raise UsageError(
+            f"--segment {args.segment} is too short: the model needs >= {need} samples per "
+            "segment (each segment fits 6n start positions and velocities against 3n "
+            "positions per sample; with K <= 2 the starts absorb the data and the gains are "
+            "not identified; --fixed-initial needs >= 1)")
+    from jaxflock.validate import check_out_dir, check_run, estimate_run_bytes
+
+    if args.out:
+        check_out_dir(args.out)
     r = _radii(args)
     birds, dt, x_p, sm = _load(args)
+    check_run("fit gradient", steps=args.segment * args.substeps,
+              # the Jacobians: every segment at once, 7 + 6n tangent directions each
+              bytes_=estimate_run_bytes(birds.n, lanes=max(len(birds.t) // args.segment, 1)
+                                        * (7 + 6 * birds.n), records=len(birds.t)))
     radii = tuple(r[k] for k in RADII)
     data = G.make_shooting_data(birds.x, dt, x_p=x_p, segment=args.segment, smoothing=sm,
                                 radii=radii, v=birds.v if args.velocities else None)
@@ -247,9 +283,22 @@ def run_gradient(args):
     res = G.fit_jit(jnp.asarray(phi0), data, cfg)
     jax.block_until_ready(res)
     phi = np.asarray(res.phi)
-    se = np.asarray(res.stderr)
+    se = np.asarray(res.stderr).astype(object)
     gains = np.exp(phi[:4])
     messages = []
+    singular = G.singular_parameters(res.fisher)
+    scale = max(float(np.abs(birds.x).max()), 1.0)
+    roundoff = float(res.loss) <= (1e-10 * scale) ** 2
+    if roundoff:
+        messages.append(f"loss {float(res.loss):.3g} m^2 is at round-off level: the model "
+                        "interpolates the data (noise-free tracks from this very model, or more "
+                        "free values than the data constrain); standard errors are undefined")
+        singular[:] = True
+    if singular.any() and not roundoff:
+        messages.append("covariance singular for " + ", ".join(
+            n for n, s_ in zip(G.PARAM_NAMES, singular) if s_) + ": no standard error")
+    se = [None if singular[i] or not math.isfinite(float(se[i])) else float(se[i])
+          for i in range(7)]
     k_p_ok = n_eng >= 6
     if not k_p_ok:
         messages.append("k_p not identifiable: no pursuer track given" if x_p is None else
@@ -260,9 +309,9 @@ def run_gradient(args):
         k_s=None if single else float(gains[0]), k_a=None if single else float(gains[1]),
         k_g=float(gains[2]), k_p=float(gains[3]) if k_p_ok else None,
         v_d=phi[4:7].tolist(), loss=float(res.loss),
-        stderr=dict(k_s=None if single else float(se[0]), k_a=None if single else float(se[1]),
-                    k_g=float(se[2]), k_p=float(se[3]) if k_p_ok else None,
-                    v_d=se[4:7].tolist()),
+        stderr=dict(k_s=None if single else se[0], k_a=None if single else se[1],
+                    k_g=se[2], k_p=se[3] if k_p_ok else None, v_d=se[4:7]),
+        loss_at_roundoff=roundoff,
         k_p_identifiable=k_p_ok, engaged_samples=n_eng, loss_initial=float(res.loss_curve[0])
         if args.steps else None, loss_after_adam=float(res.loss_curve[-1]) if args.steps
         else None, rms_position_error_m=float(np.sqrt(res.loss)), segments=int(data.x0.shape[0]),
@@ -295,8 +344,18 @@ def run_synthetic(args):
     from jaxflock.identify import synthetic
     from jaxflock.identify.tracks import point_to_frame
 
-    if args.noise < 0:
-        raise UsageError(f"--noise must be >= 0, got {args.noise}")
+    from jaxflock.validate import check_out_dir, check_run, estimate_run_bytes
+
+    _no_sets(args, "fit synthetic")
+    if not (math.isfinite(args.noise) and args.noise >= 0):
+        raise UsageError(f"--noise must be a finite number >= 0, got {args.noise}")
+    check_out_dir(args.out)
+    if args.kind == "flock":
+        if args.n < 1 or not args.duration > 1:
+            raise UsageError("--n must be >= 1 and --duration > 1 s")
+        steps = args.duration / 0.01  # flock_tracks: 10 fine steps per 0.1 s sample
+        check_run("fit synthetic", steps=steps,
+                  bytes_=estimate_run_bytes(args.n, records=int(args.duration / 0.1) + 1))
     os.makedirs(args.out, exist_ok=True)
     if args.kind == "egret":
         if not args.k_g > 0:

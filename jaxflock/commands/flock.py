@@ -1,6 +1,8 @@
 """``jaxflock flock``: a flock-only simulation (no pursuer) with its figure and summary."""
 from __future__ import annotations
 
+from jaxflock.validate import finite_float
+
 import json
 import os
 import sys
@@ -17,8 +19,8 @@ def register(sub, parents):
                                    "without a pursuer; writes flock.png and summary.json.")
     p.add_argument("--preset", default="dense16", help=f"flock shape: {', '.join(SHAPES)}")
     p.add_argument("--n", type=int, default=None, help="number of birds (overrides the preset)")
-    p.add_argument("--t", type=float, default=120.0, help="simulated time, s")
-    p.add_argument("--dt", type=float, default=0.05, help="time step, s")
+    p.add_argument("--t", type=finite_float, default=120.0, help="simulated time, s")
+    p.add_argument("--dt", type=finite_float, default=0.05, help="time step, s")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", default=None, help="output folder (figure, summary.json)")
     p.set_defaults(func=run)

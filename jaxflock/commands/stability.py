@@ -1,6 +1,8 @@
 """``jaxflock stability``: the Section III certificate for n relaxed birds (CONTRACT.md)."""
 from __future__ import annotations
 
+from jaxflock.validate import finite_float
+
 import math
 import sys
 
@@ -24,9 +26,9 @@ def register(sub, parents):
                    help="start shape: 3d (default), dense (planar), linear (planar) or split "
                         "(two clusters 3 R_com apart: a disconnected flock)")
     p.add_argument("--seed", type=int, default=0, help="seed of the start-shape noise")
-    p.add_argument("--t-relax", dest="t_relax", type=float, default=1000.0,
+    p.add_argument("--t-relax", dest="t_relax", type=finite_float, default=1000.0,
                    help="relaxation time per round, s")
-    p.add_argument("--dt", type=float, default=0.05, help="relaxation time step, s")
+    p.add_argument("--dt", type=finite_float, default=0.05, help="relaxation time step, s")
     p.add_argument("--spectrum", action="store_true",
                    help="also print every eigenvalue of G as [re, im]")
     p.add_argument("--out", default=None,

@@ -5,6 +5,8 @@ theta and eq. (20) when ``--R-div``, ``--F-p``, ``--tau-e`` and ``--tau-f`` are 
 """
 from __future__ import annotations
 
+from jaxflock.validate import finite_float
+
 import math
 
 #: Presets whose flock model is Table I. The herding presets (paper-fig16/17/18) differ only in
@@ -59,17 +61,17 @@ def register(sub, parents):
                     "and, given the herding quantities, the start distances of eq. 18 and "
                     "Theorem 2 (eq. 20).")
     p.add_argument("--preset", default="paper", help=f"one of {', '.join(PRESET_FLOCKS)}")
-    p.add_argument("--c", type=float, default=0.5,
+    p.add_argument("--c", type=finite_float, default=0.5,
                    help="eq. 11: least permissible spacing as a fraction of R_safe, in (0, 1)")
-    p.add_argument("--R-div", dest="R_div", type=float, default=None,
+    p.add_argument("--R-div", dest="R_div", type=finite_float, default=None,
                    help="R_div = R_PZ + s, m (eqs. 18, 20)")
-    p.add_argument("--rho-F", dest="rho_F", type=float, default=None,
+    p.add_argument("--rho-F", dest="rho_F", type=finite_float, default=None,
                    help="upper bound on ||F_p||, m/s^2 (eq. 18)")
-    p.add_argument("--F-p", dest="F_p", type=float, default=None,
+    p.add_argument("--F-p", dest="F_p", type=finite_float, default=None,
                    help="average ||F_p|| during an engagement, m/s^2 (theta below eq. 19)")
-    p.add_argument("--tau-e", dest="tau_e", type=float, default=None,
+    p.add_argument("--tau-e", dest="tau_e", type=finite_float, default=None,
                    help="engagement duration, s (eq. 20)")
-    p.add_argument("--tau-f", dest="tau_f", type=float, default=None,
+    p.add_argument("--tau-f", dest="tau_f", type=finite_float, default=None,
                    help="flight time between waypoints, s (eq. 20)")
     p.set_defaults(func=run)
 
@@ -109,13 +111,18 @@ def _run(args):
         if result[f"R_min_{key}"] > result["R_fear"]:
             result.setdefault("warnings", []).append(
                 f"R_min_{key} exceeds R_fear: the permissible set of eq. 13 is empty")
-    v_d_norm = float(np.linalg.norm(np.asarray(p.v_d, dtype=float)))
+    v_d_norm = float(np.linalg.norm(np.asarray(p.v_d, dtype=finite_float)))
     result["v_d_norm"] = v_d_norm
     if args.rho_F is not None or args.R_div is not None and args.F_p is None:
         if args.rho_F is None or args.R_div is None:
             raise UsageError("eq. 18 needs both --R-div and --rho-F")
         result["theta_max_rad"] = float(theory.theta_max(args.rho_F, p.k_g, v_d_norm))
-        result["dpmin_eq18_m"] = float(theory.dpmin_eq18(args.R_div, args.rho_F, p.k_g, v_d_norm))
+        d18 = float(theory.dpmin_eq18(args.R_div, args.rho_F, p.k_g, v_d_norm))
+        # rho_F = 0 (no force): no start distance suffices; JSON null means "unbounded"
+        result["dpmin_eq18_m"] = d18 if math.isfinite(d18) else None
+        if not math.isfinite(d18):
+            result.setdefault("warnings", []).append(
+                "eq. 18 is unbounded: with rho_F = 0 the pursuer cannot turn the flock")
     if args.F_p is not None:
         theta = float(theory.theta_from_force(v_d_norm, args.F_p, p.k_g))
         result["v_par_norm"] = float(theory.v_par_norm(v_d_norm, args.F_p, p.k_g))

@@ -55,9 +55,32 @@ from jaxflock.params import PAPER_TABLE_I, FlockParams
 
 __all__ = ["ShootingData", "GradientConfig", "FitResult", "make_shooting_data", "fit",
            "fit_batch", "loss_fn", "residuals", "to_params", "from_params",
-           "soft_acceleration_T", "PARAM_NAMES", "bootstrap_segments", "stack"]
+           "soft_acceleration_T", "PARAM_NAMES", "bootstrap_segments", "stack", "min_segment",
+           "singular_parameters"]
 
 PARAM_NAMES = ("k_s", "k_a", "k_g", "k_p", "v_d_x", "v_d_y", "v_d_z")
+
+
+def min_segment(free_initial: bool) -> int:
+    """The least samples per segment the model can fit. With free segment starts each segment
+    fits 6n start values (positions and velocities of n birds) against 3nK positions: K <= 2
+    leaves nothing for the gains (the starts absorb the data, the loss drops to round-off and
+    the gains stay where the optimiser put them), so K >= 3. With fixed starts K >= 1."""
+    return 3 if free_initial else 1
+
+
+def singular_parameters(fisher, rtol: float = 1e-10) -> np.ndarray:
+    """(7,) bool: parameters with a share in a null direction of the Gauss-Newton matrix
+    (their standard errors are undefined)."""
+    H = np.asarray(fisher, float)
+    if not np.all(np.isfinite(H)):
+        return np.ones(H.shape[0], bool)
+    d = np.sqrt(np.maximum(np.diag(H), 0.0))
+    scale = np.where(d > 0, d, 1.0)
+    w, V = np.linalg.eigh(H / scale[:, None] / scale[None, :])
+    null = w <= rtol * max(float(np.abs(w).max()), 1e-300)
+    share = np.sum(V[:, null] ** 2, axis=1) if null.any() else np.zeros(H.shape[0])
+    return (share > 1e-6) | (d == 0)
 
 
 @struct.dataclass
@@ -123,6 +146,7 @@ class FitResult(NamedTuple):
     stderr: jnp.ndarray  # (7,) Gauss-Newton standard errors on the natural scale
     cov_phi: jnp.ndarray  # (7, 7) covariance of phi
     n_resid: jnp.ndarray  # () number of residuals
+    fisher: jnp.ndarray = None  # (7, 7) Gauss-Newton matrix J^T J of phi (z marginalised)
 
 
 def to_params(phi, radii) -> FlockParams:
@@ -360,7 +384,7 @@ def fit(phi0, data: ShootingData, cfg: GradientConfig) -> FitResult:
     se_phi = jnp.sqrt(jnp.maximum(jnp.diag(cov), 0.0))
     scale = jnp.concatenate([jnp.exp(phi[:4]), jnp.ones(3, phi.dtype)])
     return FitResult(phi=phi, loss=rss / jnp.maximum(N, 1.0), loss_curve=curve,
-                     stderr=se_phi * scale, cov_phi=cov, n_resid=N)
+                     stderr=se_phi * scale, cov_phi=cov, n_resid=N, fisher=H)
 
 
 @functools.partial(jax.jit, static_argnames=("cfg",))

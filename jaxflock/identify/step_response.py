@@ -23,6 +23,14 @@ The paper's own arithmetic has a slip (PAPER-NOTES.md): it reads 50 % of the ste
 and for a first-order system t_50 = ln 2 / k_g, so k_g = ln 2 / 1 s = 0.69 1/s, not the 1.5 it
 reports (1.5 ~ 1 / (ln 2 * 1 s)). Its ||F_p|| = 7.8 and k_p = 1755 inherit the slip;
 k_p / k_g = ||v_par - v_d|| D^2 / f = 1175 does not depend on k_g and agrees with its 1170.
+
+When the fit cannot answer it says so. Times are shifted to start at 0 before fitting (epoch
+seconds would otherwise leave t0 and the exponential to round-off). The step must be in the
+data: the fit is *identifiable* only when the step model explains the track clearly better than
+one straight line (constant velocity) -- the rms residual of the line is at least
+``STEP_RATIO`` (3) times that of the step model and above round-off -- and the velocity change
+||v_par - v_d|| is at least ``STEP_SIGMAS`` (5) of its standard errors. Otherwise the gains are
+None with ``reason``. Standard errors are None where the Gauss-Newton matrix is singular.
 """
 from __future__ import annotations
 
@@ -35,7 +43,14 @@ import numpy as np
 from jaxflock.identify.tracks import PointTrack, TrackError
 
 __all__ = ["StepResponseResult", "fit_step_response", "position_model", "paper_egret",
-           "is_egret_case"]
+           "is_egret_case", "STEP_RATIO", "STEP_SIGMAS", "singular_parameters"]
+
+#: A step is identifiable when the straight line's rms residual is >= STEP_RATIO x the step
+#: model's and the velocity change is >= STEP_SIGMAS standard errors.
+STEP_RATIO = 3.0
+STEP_SIGMAS = 5.0
+#: relative singular value below which a direction of the Gauss-Newton matrix counts as null
+SINGULAR_RTOL = 1e-10
 
 
 def position_model(t, x0, v_d, v_par, k_g, t0):
@@ -50,20 +65,24 @@ def position_model(t, x0, v_d, v_par, k_g, t0):
 class StepResponseResult:
     """Estimates of the step-response fit (Section VII-A), SI units."""
 
-    k_g: float
-    v_d: list
-    v_par: list
-    F_p_over_k_g: list
-    F_p_norm: float
+    k_g: Optional[float]
+    v_d: Optional[list]
+    v_par: Optional[list]
+    F_p_over_k_g: Optional[list]
+    F_p_norm: Optional[float]
     k_p: Optional[float]
     k_p_over_k_g: Optional[float]
-    t_engage: float
+    t_engage: Optional[float]
     t_engage_detected: bool
-    t_50: float
+    t_50: Optional[float]
     stderr: dict
     rms_residual_m: float
     pursuer_distance_m: Optional[float]
     engaged_fraction: float
+    identifiable: bool = True
+    reason: Optional[str] = None
+    rms_line_residual_m: Optional[float] = None
+    step_sigmas: Optional[float] = None
     paper: Optional[dict] = None
 
     def as_dict(self) -> dict:
@@ -71,6 +90,27 @@ class StepResponseResult:
         if d["paper"] is None:
             d.pop("paper")
         return d
+
+
+def singular_parameters(jac, rtol: float = SINGULAR_RTOL) -> np.ndarray:
+    """(P,) bool: parameters with a share in a null direction of J^T J (their standard errors
+    are undefined: the data do not constrain them)."""
+    jac = np.asarray(jac, float)
+    if not np.all(np.isfinite(jac)):
+        return np.ones(jac.shape[1], bool)
+    col = np.linalg.norm(jac, axis=0)
+    scale = np.where(col > 0, col, 1.0)
+    _, sv, vt = np.linalg.svd(jac / scale, full_matrices=True)
+    sv = np.concatenate([sv, np.zeros(vt.shape[0] - sv.size)])
+    null = sv <= rtol * max(sv.max(), 1e-300)
+    share = np.sum(vt[null] ** 2, axis=0) if null.any() else np.zeros(vt.shape[0])
+    return (share > 1e-6) | (col == 0)
+
+
+def _line_rms(t, x) -> float:
+    A = np.column_stack([np.ones_like(t), t])
+    c, *_ = np.linalg.lstsq(A, x, rcond=None)
+    return float(np.sqrt(np.mean((A @ c - x) ** 2)))
 
 
 def _fit(t, x, t0, k_g0, free_t0, bounds_t0):
@@ -125,15 +165,21 @@ def fit_step_response(track: PointTrack, pursuer_distance: Optional[float] = Non
     Returns:
       StepResponseResult (k_p None without a pursuer distance).
     """
-    t = np.asarray(track.t, float)
+    t_raw = np.asarray(track.t, float)
     x = np.asarray(track.x, float)
-    if len(t) < 8:
-        raise TrackError(f"step response needs at least 8 samples, got {len(t)}")
+    if len(t_raw) < 8:
+        raise TrackError(f"step response needs at least 8 samples, got {len(t_raw)}")
     if not (0 < engaged_fraction <= 1):
         raise TrackError(f"engaged fraction must be in (0, 1], got {engaged_fraction}")
     if pursuer_distance is not None and not (pursuer_distance > 0 and
                                              math.isfinite(pursuer_distance)):
         raise TrackError(f"pursuer distance must be > 0, got {pursuer_distance}")
+    # fit in time since the first sample (epoch seconds would drown t0 and exp in round-off)
+    t_origin = float(t_raw[0])
+    t = t_raw - t_origin
+    # and positions relative to the first one (the same reason)
+    x_origin = x[0].copy()
+    x = x - x_origin
     span = (t[1], t[-3])
     detected = t_engage is None
     if detected:
@@ -143,40 +189,77 @@ def fit_step_response(track: PointTrack, pursuer_distance: Optional[float] = Non
         g0 = float(grid[int(np.argmin(costs))])
         sol, (x0, v_d, v_par, k_g, t0) = _fit(t, x, g0, k_g0, True, span)
     else:
-        if not (t[0] <= t_engage < t[-1]):
+        if not (t_raw[0] <= t_engage < t_raw[-1]):
             raise TrackError(f"--t-engage {t_engage} s is outside the track "
-                             f"({t[0]:.6g}..{t[-1]:.6g} s)")
-        sol, (x0, v_d, v_par, k_g, t0) = _fit(t, x, float(t_engage), k_g0, False, span)
+                             f"({t_raw[0]:.6g}..{t_raw[-1]:.6g} s)")
+        sol, (x0, v_d, v_par, k_g, t0) = _fit(t, x, float(t_engage) - t_origin, k_g0, False,
+                                              span)
     resid = sol.fun
     dof = max(resid.size - sol.x.size, 1)
     s2 = float(resid @ resid) / dof
+    singular = singular_parameters(sol.jac)
     try:
         cov = s2 * np.linalg.pinv(sol.jac.T @ sol.jac)
     except np.linalg.LinAlgError:
         cov = np.full((sol.x.size, sol.x.size), np.nan)
+        singular[:] = True
     se = np.sqrt(np.maximum(np.diag(cov), 0.0))
+
+    def err(i, factor=1.0):
+        return None if singular[i] or not math.isfinite(se[i]) else float(factor * se[i])
+
     dv = v_par - v_d
     F_over = dv
     F_norm = float(k_g * np.linalg.norm(dv))
-    stderr = dict(k_g=float(k_g * se[9]), v_d=se[3:6].tolist(), v_par=se[6:9].tolist())
+    stderr = dict(k_g=err(9, k_g), v_d=[err(i) for i in range(3, 6)],
+                  v_par=[err(i) for i in range(6, 9)])
     if detected:
-        stderr["t_engage"] = float(se[10])
+        stderr["t_engage"] = err(10)
+    rms = float(np.sqrt(np.mean(resid**2)))
+    rms_line = _line_rms(t, x)
+    # the velocity change in units of its standard error (v_d and v_par errors combined)
+    cov_dv = cov[6:9, 6:9] + cov[3:6, 3:6] - cov[3:6, 6:9] - cov[6:9, 3:6]
+    u = dv / max(float(np.linalg.norm(dv)), 1e-300)
+    se_dv = math.sqrt(max(float(u @ cov_dv @ u), 0.0))
+    sigmas = float(np.linalg.norm(dv)) / se_dv if se_dv > 0 else math.inf
+    roundoff = 1e-9 * max(float(np.abs(x).max()), 1.0)
+    reason = None
+    if not rms_line > roundoff:
+        reason = ("not identifiable: the track is a straight line (constant velocity, rms "
+                  f"deviation {rms_line:.3g} m): no step of the centroid velocity to fit")
+    elif rms_line < STEP_RATIO * rms:
+        reason = (f"not identifiable: no step in the centroid velocity (a straight line fits "
+                  f"with rms {rms_line:.3g} m, the step model {rms:.3g} m; a step needs a "
+                  f"ratio >= {STEP_RATIO:g})")
+    elif singular[9] or not sigmas >= STEP_SIGMAS:
+        reason = (f"not identifiable: the velocity change ||v_par - v_d|| = "
+                  f"{float(np.linalg.norm(dv)):.3g} m/s is {sigmas:.3g} standard errors (a step "
+                  f"needs >= {STEP_SIGMAS:g})")
+    common = dict(stderr=stderr, rms_residual_m=rms, pursuer_distance_m=pursuer_distance,
+                  engaged_fraction=float(engaged_fraction), t_engage_detected=detected,
+                  rms_line_residual_m=rms_line,
+                  step_sigmas=sigmas if math.isfinite(sigmas) else None)
+    if reason is not None:
+        nulls = dict(k_g=None, v_d=None, v_par=None, F_p_over_k_g=None, F_p_norm=None, k_p=None,
+                     k_p_over_k_g=None, t_engage=None, t_50=None)
+        common["stderr"] = {k: None for k in stderr}
+        return StepResponseResult(identifiable=False, reason=reason, **nulls, **common)
     k_p = k_p_over = None
     if pursuer_distance is not None:
         k_p = F_norm * pursuer_distance**2 / engaged_fraction
         k_p_over = k_p / k_g
     return StepResponseResult(
         k_g=float(k_g), v_d=v_d.tolist(), v_par=v_par.tolist(), F_p_over_k_g=F_over.tolist(),
-        F_p_norm=F_norm, k_p=k_p, k_p_over_k_g=k_p_over, t_engage=float(t0),
-        t_engage_detected=detected, t_50=math.log(2.0) / k_g, stderr=stderr,
-        rms_residual_m=float(np.sqrt(np.mean(resid**2))), pursuer_distance_m=pursuer_distance,
-        engaged_fraction=float(engaged_fraction))
+        F_p_norm=F_norm, k_p=k_p, k_p_over_k_g=k_p_over, t_engage=float(t0) + t_origin,
+        t_50=math.log(2.0) / k_g, **common)
 
 
 def is_egret_case(res: StepResponseResult, tol: float = 1.0) -> bool:
     """True if v_d and v_par are within ``tol`` m/s of the egret case of Section VII-A."""
     from jaxflock.identify.synthetic import EGRET
 
+    if not res.identifiable:
+        return False
     return (np.linalg.norm(np.subtract(res.v_d, EGRET["v_d"])) < tol
             and np.linalg.norm(np.subtract(res.v_par, EGRET["v_par"])) < tol)
 
