@@ -60,11 +60,19 @@ class FlockParams:
     def paper(cls, v_d=DEFAULT_V_D, **overrides: float) -> "FlockParams":
         """Table I of the paper with ``v_d`` (default 1 m/s north); keyword overrides win."""
         values: dict[str, Any] = dict(PAPER_TABLE_I)
+        overrides = dict(overrides)
         unknown = set(overrides) - set(values) - {"v_d"}
         if unknown:
             raise ParameterError(f"unknown FlockParams field(s): {', '.join(sorted(unknown))}")
+        v_d = overrides.pop("v_d", v_d)
+        for k, v in overrides.items():
+            if isinstance(v, bool) or not isinstance(v, (int, float, np.number, np.ndarray)):
+                raise ParameterError(f"{k} must be a number, got {v!r}")
         values.update({k: float(v) for k, v in overrides.items()})
-        values["v_d"] = np.asarray(v_d, dtype=float)
+        try:
+            values["v_d"] = np.asarray(v_d, dtype=float)
+        except (TypeError, ValueError):
+            raise ParameterError(f"v_d must be 3 numbers (m/s), got {v_d!r}") from None
         p = cls(**values)
         p.validate()
         return p

@@ -94,13 +94,13 @@ def build(name: str, overrides: dict[str, Any] | None = None, pursuer_on: bool =
             raise ParameterError(f"{k} must be a number, got {v!r}")
     flock = FlockParams.paper(v_d=v_d, **fp)
     herd = HerdParams.calibrated(**hp)
-    n = _int(sc, "n")
+    n = _int(sc, "n", 1)
     start = _num(sc, "start_distance")
     if not start > 0:
         raise ParameterError(f"start_distance must be > 0, got {start}")
-    speed = math.hypot(v_d[0], v_d[1])
-    if speed <= 0:
-        raise ParameterError("v_d must have a horizontal component")
+    from jaxflock import validate
+
+    speed = validate.check_heading(v_d)
     dt = _num(values, "dt")
     if not dt > 0:
         raise ParameterError(f"dt must be > 0, got {dt}")
@@ -111,13 +111,18 @@ def build(name: str, overrides: dict[str, Any] | None = None, pursuer_on: bool =
     t_max = float(t_max)
     if not t_max > 0:
         raise ParameterError(f"t_max must be > 0, got {t_max}")
-    steps = int(values["steps"]) if "steps" in values else int(math.ceil(t_max / dt))
-    block = _int(values, "block")
+    steps = (validate.check_int("steps", values["steps"], 1) if "steps" in values
+             else math.ceil(t_max / dt))
+    block = _int(values, "block", 1)
     stride = values.get("stride")
-    stride = int(stride) if stride else 0
+    stride = validate.check_int("stride", stride, 0) if stride else 0
     if stride and stride % block:
         stride = block * max(1, round(stride / block))
-    cfg = HerdConfig(n_max=int(values.get("n_max", n)), steps=steps, dt=dt, m=_int(values, "m"),
+    n_max = validate.check_int("n_max", values.get("n_max", n), 1)
+    # refuse what cannot run before anything is allocated (steps, pair temporaries, records)
+    validate.check_run(f"preset {name}", steps=steps, bytes_=validate.estimate_run_bytes(
+        max(n_max, n), records=steps // stride if stride else 0))
+    cfg = HerdConfig(n_max=n_max, steps=steps, dt=dt, m=_int(values, "m"),
                      n_samples=_int(values, "n_samples"),
                      n_eval=_int(values, "n_eval") if values.get("n_eval") else None,
                      block=block, stride=stride or None,
@@ -145,8 +150,7 @@ def _num(d, k) -> float:
     return float(v)
 
 
-def _int(d, k) -> int:
-    v = d[k]
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or float(v) != int(v):
-        raise ParameterError(f"{k} must be an integer, got {v!r}")
-    return int(v)
+def _int(d, k, lo: int | None = None) -> int:
+    from jaxflock.validate import check_int
+
+    return check_int(k, d[k], lo)

@@ -340,6 +340,18 @@ class Equilibrium:
     kicks: int
     drift: np.ndarray
     motion: dict
+    diverged: bool = False  # the relaxation blew up (dt too large): never converged
+
+
+def _relaxation_diverged(x, R_com) -> bool:
+    """True if relaxed positions are non-finite or some bird ended > 10 R_com from its nearest
+    neighbour (the semi-implicit Euler relaxation was unstable at this dt)."""
+    x = np.asarray(x, float)
+    if not np.all(np.isfinite(x)):
+        return True
+    d = np.linalg.norm(x[:, None] - x[None], axis=-1)
+    np.fill_diagonal(d, np.inf)
+    return bool(d.min(axis=1).max() > 10.0 * float(R_com))
 
 
 def _plane(x, R_safe):
@@ -446,6 +458,7 @@ def find_equilibrium(x0, p: FlockParams, graph: str = "undirected", t_relax: flo
     normal = vt[2] if planar0 else None
     mask = np.ones(x.shape[0], bool)
     relax_time, newton, kicks, res_relax, res, motion = 0.0, 0, 0, np.inf, np.inf, {}
+    diverged = False
     target = RESIDUAL_RTOL * float(p.k_s) * R_safe
     while True:
         for _ in range(rounds):
@@ -456,13 +469,16 @@ def find_equilibrium(x0, p: FlockParams, graph: str = "undirected", t_relax: flo
             xr = xr - xr.mean(0)
             motion = _rigid_motion(xr, np.asarray(vr, float) - np.asarray(p.v_d, float))
             relax_time += t_relax
+            if _relaxation_diverged(xr, p.R_com):
+                diverged = True
+                break
             res_relax = float(np.abs(_evaluate(xr, p, graph)["force"]).max())
             x, res, k = _polish(xr, p, graph, normal)
             newton += k
             if res <= target:
                 break
         x = x - x.mean(0)
-        if kicks >= max_kicks:
+        if kicks >= max_kicks or diverged:
             break
         G = jacobian(x, p, graph)
         ev, V = np.linalg.eig(G)
@@ -485,9 +501,10 @@ def find_equilibrium(x0, p: FlockParams, graph: str = "undirected", t_relax: flo
         kicks += 1
     planar, _, vt = _plane(x, R_safe)
     drift = _evaluate(x, p, graph)["mean_force"] / float(p.k_g)
-    return Equilibrium(x=x, residual=res, residual_relax=res_relax, converged=bool(res <= target),
+    return Equilibrium(x=x, residual=res, residual_relax=res_relax,
+                       converged=bool(res <= target and not diverged),
                        planar=planar, normal=vt[2], relax_time=relax_time, newton_steps=newton,
-                       kicks=kicks, drift=drift, motion=motion)
+                       kicks=kicks, drift=drift, motion=motion, diverged=diverged)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -742,6 +759,9 @@ def analyse(x, p: FlockParams, graph: str = "undirected",
         messages.append(f"after relaxation the flock moves rigidly: it rotates at "
                         f"{mo['omega_rad_s']:.3g} rad/s and drifts at {mo['cg_drift_m_s']:.3g} m/s "
                         f"relative to v_d (non-rigid part {mo['nonrigid_m_s']:.2g} m/s)")
+    if equilibrium is not None and equilibrium.diverged:
+        messages.append("the relaxation diverged (dt too large for semi-implicit Euler on this "
+                        "flock): no equilibrium was found; lower --dt")
     if equilibrium is not None and not equilibrium.converged:
         messages.append(f"the equilibrium search did not converge (residual "
                         f"{equilibrium.residual:.3g} m/s^2): the spectrum is of a near-equilibrium "

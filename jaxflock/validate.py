@@ -127,7 +127,7 @@ def check_out_dir(path: str | os.PathLike, flag: str = "--out") -> str:
     if os.path.exists(path):
         if not os.path.isdir(path):
             raise ParameterError(f"{flag} {path} exists and is not a folder")
-        if not os.access(path, os.W_OK | os.X_OK):
+        if not _can_write_in(path):
             raise ParameterError(f"{flag} {path} is not writable")
         return path
     parent = os.path.abspath(path)
@@ -139,9 +139,28 @@ def check_out_dir(path: str | os.PathLike, flag: str = "--out") -> str:
         parent = up
     if not os.path.isdir(parent):
         raise ParameterError(f"{flag} {path} cannot be created: {parent} is not a folder")
-    if not os.access(parent, os.W_OK | os.X_OK):
+    if not _can_write_in(parent):
         raise ParameterError(f"{flag} {path} cannot be created: {parent} is not writable")
     return path
+
+
+def _can_write_in(folder: str) -> bool:
+    """Whether a file can be created in ``folder``: tried (a probe file, removed at once),
+    since permission bits do not tell for root or for special file systems (/sys, /proc)."""
+    import tempfile
+
+    if not os.access(folder, os.W_OK | os.X_OK):
+        return False
+    try:
+        fd, probe = tempfile.mkstemp(prefix=".jaxflock-probe-", dir=folder)
+    except OSError:
+        return False
+    os.close(fd)
+    try:
+        os.remove(probe)
+    except OSError:  # pragma: no cover
+        pass
+    return True
 
 
 def read_text(path: str | os.PathLike, what: str = "file") -> str:

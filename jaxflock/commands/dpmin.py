@@ -74,6 +74,11 @@ def run(args):
         raise UsageError(f"--lanes must be >= 1, got {args.lanes}")
     if not 0 <= args.seed < 2**31:
         raise UsageError(f"--seed must be in [0, 2^31), got {args.seed}")
+    from jaxflock.validate import check_run, estimate_run_bytes
+
+    # the candidates of a round are built and held at once: refuse before building any
+    check_run(f"dpmin --candidates {args.candidates}", bytes_=estimate_run_bytes(
+        64, lanes=args.lanes, scenarios=max(args.candidates, 1)))
     ensure_cpu_devices(args.devices)
     from jaxflock.sweep.engine import run_task, scenario_table_for, sweep_tasks
     from jaxflock.sweep.spec import parse_spec

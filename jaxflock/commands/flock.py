@@ -37,15 +37,22 @@ def run(args):
         raise UsageError(f"unknown preset {args.preset!r}; choose from {', '.join(SHAPES)}")
     if not (args.t > 0 and np.isfinite(args.t)):
         raise UsageError(f"--t must be a positive number of seconds, got {args.t}")
+    from jaxflock.validate import check_out_dir, check_run, estimate_run_bytes
+
+    if not (args.dt > 0 and np.isfinite(args.dt)):
+        raise UsageError(f"--dt must be a positive number of seconds, got {args.dt}")
     shape, n = SHAPES[args.preset]
     n = args.n if args.n is not None else n
     if n < 1:
         raise UsageError(f"--n must be >= 1, got {n}")
+    if args.out:
+        check_out_dir(args.out)
+    check_run("flock", steps=args.t / args.dt, bytes_=estimate_run_bytes(n, records=201))
     p = FlockParams.paper(**parse_sets(args.sets))
     x0, mask = flocks.dense(n, p.R_safe) if shape == "dense" else flocks.linear(n, 8.0)
     x0 = flocks.perturb(jax.random.PRNGKey(args.seed), x0, mask, sigma=0.5)
     v0 = np.where(mask[:, None], np.asarray(p.v_d)[None, :], 0.0)
-    steps = int(round(args.t / args.dt))
+    steps = max(1, int(round(args.t / args.dt)))
     cfg = SimConfig(n_max=len(mask), steps=steps, dt=args.dt, stride=max(1, steps // 200))
     print(f"jaxflock flock: n={n}, {steps} steps of {args.dt} s", file=sys.stderr)
     _, _, traj = rollout(x0, v0, p, cfg, mask=mask)

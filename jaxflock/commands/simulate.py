@@ -42,11 +42,10 @@ def _load_config(path):
 
     from jaxflock.cli import UsageError
 
-    if not os.path.isfile(path):
-        raise FileNotFoundError(2, "no such file", path)
+    from jaxflock.validate import read_text
+
     try:
-        with open(path, "rb") as fh:
-            data = tomllib.load(fh)
+        data = tomllib.loads(read_text(path, "config"))
     except tomllib.TOMLDecodeError as exc:
         raise UsageError(f"cannot parse config {path}: {exc}") from exc
     flat = {}
@@ -70,6 +69,10 @@ def run(args):
             f"unknown preset {args.preset!r}; choose from {', '.join(presets.names())}")
     if args.animate and not args.out:
         raise UsageError("--animate needs --out DIR")
+    if args.out:
+        from jaxflock.validate import check_out_dir
+
+        check_out_dir(args.out)  # before anything runs
     overrides = {}
     if args.config:
         overrides.update(_load_config(args.config))

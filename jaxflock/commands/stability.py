@@ -62,6 +62,11 @@ def _run(args):
         value = getattr(args, name)
         if not (math.isfinite(value) and value > 0):
             raise UsageError(f"--{name.replace('_', '-')} must be a positive number, got {value}")
+    from jaxflock.validate import check_out_dir, check_run
+
+    if args.out:
+        check_out_dir(args.out)
+    check_run("stability", steps=args.t_relax / args.dt)
     print(f"jaxflock stability: n={n}, shape={shape}, graph={args.graph}, relaxing "
           f"{args.t_relax:g} s per round", file=sys.stderr)
     report = stability.certify(n, p, args.graph, shape, seed=args.seed, t_relax=args.t_relax,

@@ -54,6 +54,13 @@ def run(args):
         raise UsageError(f"--chunk-size must be >= 1, got {args.chunk_size}")
     if args.devices > 1 and args.scheduler:
         raise UsageError("--devices and --scheduler cannot be combined (a worker uses one device)")
+    from jaxflock.validate import check_out_dir
+
+    if args.scheduler is not None:
+        from jaxflock.sweep.cluster import check_scheduler
+
+        check_scheduler(args.scheduler)  # before anything is written
+    check_out_dir(args.out)
     ensure_cpu_devices(args.devices)  # before JAX starts its backend
     from jaxflock.sweep.engine import run_sweep
 

@@ -162,6 +162,15 @@ class HerdConfig:
                 raise ParameterError(f"{name} must be >= 1, got {getattr(self, name)}")
         if int(self.steps) < 1:
             raise ParameterError(f"steps must be >= 1, got {self.steps}")
+        for name in ("early_exit", "progress", "sample_3d"):
+            if not isinstance(getattr(self, name), bool):
+                raise ParameterError(f"{name} must be true or false, got {getattr(self, name)!r}")
+        if self.n_eval is not None:
+            if isinstance(self.n_eval, bool) or int(self.n_eval) < 0:
+                raise ParameterError(f"n_eval must be an integer >= 0 (0: all samples), got "
+                                     f"{self.n_eval!r}")
+            if int(self.n_eval) == 0:  # documented: 0 evaluates rho at every sample
+                object.__setattr__(self, "n_eval", None)
         if not (math.isfinite(self.dt) and self.dt > 0):
             raise ParameterError(f"dt must be finite and > 0, got {self.dt}")
         if int(self.block) % int(self.control_every):

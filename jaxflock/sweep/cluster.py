@@ -50,12 +50,11 @@ def ensure_cpu_devices(count: int) -> None:
             pass
 
 
-def make_client(address: str):
-    """A ``(client, cluster_or_None)`` for ``local:W`` or ``tcp://host:port``."""
-    try:
-        from dask.distributed import Client, LocalCluster
-    except ImportError:
-        raise ParameterError("--scheduler needs Dask: pip install 'jaxflock[cluster]'") from None
+def check_scheduler(address: str) -> int | None:
+    """Check a ``--scheduler`` address without connecting: ``local:W`` (returns W) or
+    ``tcp://host:port`` (returns None); ParameterError otherwise."""
+    if not isinstance(address, str):
+        raise ParameterError(f"--scheduler must be local:W or tcp://host:port, got {address!r}")
     if address.startswith("local:"):
         try:
             workers = int(address[len("local:"):])
@@ -63,6 +62,20 @@ def make_client(address: str):
             workers = 0
         if workers < 1:
             raise ParameterError(f"--scheduler local:W needs W >= 1 workers, got {address!r}")
+        return workers
+    if re.match(r"^(tcp|tls|ucx|inproc)://", address):
+        return None
+    raise ParameterError(f"--scheduler must be local:W or tcp://host:port, got {address!r}")
+
+
+def make_client(address: str):
+    """A ``(client, cluster_or_None)`` for ``local:W`` or ``tcp://host:port``."""
+    workers = check_scheduler(address)
+    try:
+        from dask.distributed import Client, LocalCluster
+    except ImportError:
+        raise ParameterError("--scheduler needs Dask: pip install 'jaxflock[cluster]'") from None
+    if address.startswith("local:"):
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                                dashboard_address=None, silence_logs=40)
         return Client(cluster), cluster

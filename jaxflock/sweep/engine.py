@@ -285,7 +285,6 @@ def run_sweep(spec, out: str, chunk_size: int | None = None, devices: int = 1,
       progress: a tqdm bar on stderr (scenarios done, scenarios/s, ETA).
     """
     import jax
-    from tqdm import tqdm
 
     import jaxflock
     from jaxflock.sweep.store import ResultStore
@@ -297,6 +296,13 @@ def run_sweep(spec, out: str, chunk_size: int | None = None, devices: int = 1,
         raise ParameterError(f"--devices must be >= 1, got {devices}")
     if scheduler is None:
         make_mesh(devices)  # fail early with one line if there are too few devices
+    else:
+        from jaxflock.sweep.cluster import check_scheduler
+
+        check_scheduler(scheduler)  # before the manifest is touched
+    from jaxflock.validate import check_out_dir
+
+    check_out_dir(out)
     rounded = round_chunk(chunk_size, spec.lanes, devices if scheduler is None else 1)
     if rounded != chunk_size and progress:
         print(f"jaxflock sweep: chunk size {chunk_size} rounded up to {rounded} "
@@ -306,7 +312,16 @@ def run_sweep(spec, out: str, chunk_size: int | None = None, devices: int = 1,
                     spec=spec.canonical(), scenarios=int(len(table)),
                     jaxflock_version=jaxflock.__version__, jax_version=jax.__version__,
                     x64=bool(jax.config.read("jax_enable_x64")))
-    store = ResultStore(out, manifest)
+    with ResultStore(out, manifest) as store:
+        return _run_in_store(store, spec, table, manifest, out, chunk_size, devices, scheduler,
+                             progress, consolidate_every_s)
+
+
+def _run_in_store(store, spec, table, manifest, out, chunk_size, devices, scheduler, progress,
+                  consolidate_every_s):
+    import jax
+    from tqdm import tqdm
+
     if store.manifest.get("x64", manifest["x64"]) != manifest["x64"]:
         raise ParameterError(
             f"{out} was written with jax_enable_x64={store.manifest.get('x64')}, this run has "

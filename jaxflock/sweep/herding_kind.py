@@ -216,8 +216,9 @@ class HerdingKind:
         h = _herd()
         r = resolve(row)
         p = flock_params_from_row(r)
-        if math.hypot(float(p.v_d[0]), float(p.v_d[1])) <= 0:
-            raise ParameterError("v_d must have a horizontal component (the flock's heading)")
+        from jaxflock.validate import check_heading
+
+        check_heading(p.v_d)
         h.HerdParams.calibrated(**{k: float(r[k]) for k in h.HerdParams.field_names() if k in r})
 
     def make_config(self, config: dict, n_max: int):
@@ -226,9 +227,14 @@ class HerdingKind:
         h = _herd()
         common = {k: v for k, v in presets.PRESETS[DEFAULT_PRESET].items()
                   if k in presets.CONFIG_KEYS and k not in _CONFIG_SKIP}
+        from jaxflock.validate import check_number
+
         kw = dict(common)
         kw.update({k: v for k, v in config.items() if k != "t_max"})
-        dt = float(kw.get("dt", h.HerdConfig().dt))
+        dt = check_number("dt", kw.get("dt", h.HerdConfig().dt), lo=0, lo_open=True)
+        check_number("t_max", config["t_max"], lo=0, lo_open=True)
+        if kw.get("n_eval") == 0:
+            kw["n_eval"] = None  # as the presets: 0 evaluates rho at every sample
         return h.HerdConfig(n_max=int(n_max), steps=max(1, int(math.ceil(config["t_max"] / dt))),
                             stride=0, **kw)
 

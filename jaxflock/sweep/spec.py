@@ -61,7 +61,7 @@ import pandas as pd
 
 from jaxflock.params import ParameterError
 
-__all__ = ["SweepSpec", "SpecError", "load_spec", "parse_spec", "scenario_table",
+__all__ = ["SweepSpec", "SpecError", "load_spec", "parse_spec", "scenario_table", "count_scenarios",
            "DEFAULT_BUCKETS", "DpminSettings", "tomllib"]
 
 DEFAULT_BUCKETS = (8, 16, 32, 64)
@@ -149,14 +149,14 @@ def load_spec(path: str | os.PathLike, kinds: Mapping[str, Any] | None = None,
               edit: Callable[[dict], dict] | None = None) -> SweepSpec:
     """Read and validate a TOML spec; ``edit`` may change the raw table first (the CLI's
     ``--set`` overrides). Raises FileNotFoundError or SpecError."""
+    from jaxflock.validate import read_text
+
     path = os.fspath(path)
-    if not os.path.isfile(path):
-        raise FileNotFoundError(2, "No such file", path)
-    with open(path, "rb") as fh:
-        try:
-            data = tomllib.load(fh)
-        except tomllib.TOMLDecodeError as exc:
-            raise SpecError(f"{path}: not valid TOML: {exc}") from None
+    text = read_text(path, "sweep spec")
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise SpecError(f"{path}: not valid TOML: {exc}") from None
     if edit is not None:
         data = edit(data)
     return parse_spec(data, source=path, kinds=kinds)
@@ -339,6 +339,9 @@ def parse_spec(data: Mapping[str, Any], source: str = "<spec>",
                      kind=kind_name, mode=mode, seed=seed, seeds=seeds, buckets=buckets,
                      chunk_size=chunk_size, lanes=lanes, base=base, config=config, grid=grid, zip=zipped,
                      random=random, dpmin=dpmin, source=src)
+    # Count the scenarios from the axes (never build a table to find out) and refuse what
+    # cannot fit in memory, before the table is built.
+    _check_table_size(spec, kind)
     # The largest flock must fit the largest bucket; every row must build valid parameters.
     table = scenario_table(spec, kind)
     n_big = int(table["n"].max())
@@ -355,7 +358,50 @@ def parse_spec(data: Mapping[str, Any], source: str = "<spec>",
             raise _err(src, "scenario" + (f" ({vals})" if vals else ""), msg) from None
     if hasattr(kind, "finalize_config"):
         spec = dataclasses.replace(spec, config=kind.finalize_config(dict(config), table, spec))
+    _check_run_size(spec, n_big)
     return spec
+
+
+def count_scenarios(spec: SweepSpec) -> int:
+    """Rows of the scenario table, counted from the axes (the table is not built)."""
+    n = 1
+    for values in spec.grid.values():
+        n *= len(values)
+    if spec.zip:
+        n *= len(next(iter(spec.zip.values())))
+    if spec.random:
+        n *= int(spec.random["samples"])
+    return n * len(spec.seeds)
+
+
+def _check_table_size(spec: SweepSpec, kind) -> None:
+    from jaxflock import validate
+
+    rows = count_scenarios(spec)
+    cols = len(kind.defaults()) + 4
+    try:
+        validate.check_run(f"{spec.source}: sweep of {rows:.3g} scenarios",
+                           bytes_=validate.estimate_run_bytes(
+                               max(spec.buckets), lanes=spec.lanes,
+                               scenarios=spec.chunk_size * (spec.dpmin.candidates
+                                                            if spec.mode == "dpmin" else 1),
+                               table_rows=rows, table_columns=cols))
+    except ParameterError as exc:
+        raise SpecError(exc.args[0]) from None
+
+
+def _check_run_size(spec: SweepSpec, n_big: int) -> None:
+    """Steps per scenario (t_max / dt, or t / dt) against the limits in force."""
+    from jaxflock import validate
+
+    cfg = spec.config
+    t = cfg.get("t_max", cfg.get("t"))
+    dt = cfg.get("dt", 0.05)
+    if _is_number(t) and _is_number(dt) and dt > 0:
+        try:
+            validate.check_run(f"{spec.source}: [config]", steps=float(t) / float(dt))
+        except ParameterError as exc:
+            raise SpecError(exc.args[0]) from None
 
 
 def _lhs(samples: int, dims: int, seed: int) -> np.ndarray:

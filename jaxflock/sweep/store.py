@@ -6,12 +6,20 @@ place with ``os.replace`` (atomic on POSIX), so a killed run leaves either a who
 never half a row. The parts are the source of truth: resuming reads the scenario ids they hold
 and runs only the others, so no row is lost or written twice. ``results.parquet`` is rebuilt from
 the parts (also atomically) at the end of a run and from time to time during it.
+
+One run at a time: a ``ResultStore`` holds an OS lock (``fcntl.flock``) on DIR/.lock for its
+lifetime, released on close, exit or death; a second run on the same folder is refused with the
+holder's pid, host and start time. Parts and the manifest are fsynced before their rename. A
+part that cannot be read back (truncated, empty, not Parquet) is detected on resume, set aside
+as ``parts/damaged-*`` (renamed, never deleted) and its scenarios are computed again.
 """
 from __future__ import annotations
 
 import glob
 import json
 import os
+import socket
+import sys
 import time
 from typing import Any
 
@@ -21,11 +29,52 @@ import pyarrow.parquet as pq
 
 from jaxflock.params import ParameterError
 
-__all__ = ["ResultStore", "ManifestMismatch"]
+__all__ = ["ResultStore", "ManifestMismatch", "FolderLocked", "lock_folder"]
 
 MANIFEST = "manifest.json"
 RESULTS = "results.parquet"
 PARTS = "parts"
+LOCK = ".lock"
+
+
+class FolderLocked(ParameterError):
+    """Another run holds the output folder (the CLI exits 2)."""
+
+
+def _fsync_dir(path: str) -> None:
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError:  # pragma: no cover - platforms without directory fds
+        return
+    try:
+        os.fsync(fd)
+    except OSError:  # pragma: no cover
+        pass
+    finally:
+        os.close(fd)
+
+
+def lock_folder(out: str):
+    """Take the OS lock of ``out`` (an open file object; closing it releases the lock) or raise
+    FolderLocked naming the holder."""
+    import fcntl
+
+    path = os.path.join(out, LOCK)
+    fh = open(path, "a+")
+    try:
+        fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        fh.seek(0)
+        holder = fh.read().strip() or "another process"
+        fh.close()
+        raise FolderLocked(f"{out} is in use by another run ({holder}); wait for it to finish "
+                           "or use a new --out folder") from None
+    fh.seek(0)
+    fh.truncate()
+    fh.write(f"pid {os.getpid()} on {socket.gethostname()} since "
+             f"{time.strftime('%Y-%m-%dT%H:%M:%SZ', time.gmtime())}\n")
+    fh.flush()
+    return fh
 
 
 class ManifestMismatch(ParameterError):
@@ -39,6 +88,7 @@ def _atomic_write_bytes(path: str, data: bytes) -> None:
         fh.flush()
         os.fsync(fh.fileno())
     os.replace(tmp, path)
+    _fsync_dir(os.path.dirname(path) or ".")
 
 
 def _atomic_write_table(path: str, df: pd.DataFrame, fsync: bool = True) -> None:
@@ -50,6 +100,8 @@ def _atomic_write_table(path: str, df: pd.DataFrame, fsync: bool = True) -> None
         with open(tmp, "rb") as fh:
             os.fsync(fh.fileno())
     os.replace(tmp, path)
+    if fsync:
+        _fsync_dir(os.path.dirname(path) or ".")
 
 
 class ResultStore:
@@ -68,6 +120,31 @@ class ResultStore:
         self.manifest_path = os.path.join(self.out, MANIFEST)
         if os.path.exists(self.out) and not os.path.isdir(self.out):
             raise ParameterError(f"--out {self.out} exists and is not a folder")
+        self._lock = None
+        os.makedirs(self.out, exist_ok=True)
+        self._lock = lock_folder(self.out)
+        try:
+            self._open(manifest)
+        except BaseException:
+            self.close()
+            raise
+
+    def close(self) -> None:
+        """Release the folder's lock (also on exit or death of the process)."""
+        if getattr(self, "_lock", None) is not None:
+            self._lock.close()
+            self._lock = None
+
+    def __enter__(self) -> "ResultStore":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def __del__(self):  # pragma: no cover - a safety net; run_sweep closes explicitly
+        self.close()
+
+    def _open(self, manifest: dict[str, Any]) -> None:
         old = self._read_manifest()
         if old is not None and old.get("spec_hash") != manifest["spec_hash"]:
             raise ManifestMismatch(
@@ -107,12 +184,35 @@ class ResultStore:
         return sorted(glob.glob(os.path.join(self.parts_dir, "part-*.parquet")))
 
     def completed_ids(self) -> set[int]:
-        """Scenario ids already on disk (read from the parts' scenario_id column only)."""
+        """Scenario ids already on disk. Every part is read back whole; a damaged one is set
+        aside (``set_aside``) and its scenarios count as not done."""
         done: set[int] = set()
         for f in self.part_files():
-            ids = pq.read_table(f, columns=["scenario_id"]).column(0).to_pylist()
+            try:
+                table = pq.read_table(f)
+                if "scenario_id" not in table.column_names or table.num_rows == 0:
+                    raise ValueError("no scenario_id rows")
+                ids = table.column("scenario_id").to_pylist()
+            except Exception as exc:  # noqa: BLE001 - any unreadable part is damaged
+                self.set_aside(f, exc)
+                continue
             done.update(int(i) for i in ids)
         return done
+
+    def set_aside(self, path: str, why: BaseException | str) -> str:
+        """Rename a damaged part to parts/damaged-NAME-TIME (never deleted); one line says so."""
+        stamp = time.strftime("%Y%m%dT%H%M%S", time.gmtime())
+        base = os.path.basename(path)
+        target = os.path.join(self.parts_dir, f"damaged-{base}-{stamp}")
+        k = 1
+        while os.path.exists(target):
+            target = os.path.join(self.parts_dir, f"damaged-{base}-{stamp}-{k}")
+            k += 1
+        os.replace(path, target)
+        reason = " ".join(str(why).split())[:200] or type(why).__name__
+        print(f"jaxflock sweep: part {base} is damaged ({reason}); set aside as "
+              f"{os.path.basename(target)}, its scenarios run again", file=sys.stderr)
+        return target
 
     def write_part(self, df: pd.DataFrame, bucket: int) -> str:
         """Write one chunk's rows as a part (atomically). Name: bucket and first scenario id."""
@@ -120,8 +220,8 @@ class ResultStore:
         path = os.path.join(self.parts_dir, f"part-{bucket:05d}-{first:010d}.parquet")
         if os.path.exists(path):  # cannot happen: parts hold only finished, disjoint ids
             raise RuntimeError(f"part {path} exists already")
-        # no fsync per part (a killed process cannot leave half a part; see _atomic_write_table)
-        _atomic_write_table(path, df, fsync=False)
+        # fsynced before the rename: a power loss cannot leave a renamed but empty part
+        _atomic_write_table(path, df, fsync=True)
         return path
 
     def read_parts(self) -> pd.DataFrame:
