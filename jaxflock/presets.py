@@ -108,9 +108,7 @@ def build(name: str, overrides: dict[str, Any] | None = None, pursuer_on: bool =
     if t_max is None:
         # enough time for the CG to fly past the PZ at 1.5 |v_d| slower than nominal
         t_max = (start + float(herd.R_PZ) + float(herd.R_div)) / speed * 1.5
-    t_max = float(t_max)
-    if not t_max > 0:
-        raise ParameterError(f"t_max must be > 0, got {t_max}")
+    t_max = validate.check_number("t_max", t_max, lo=0, lo_open=True)
     steps = (validate.check_int("steps", values["steps"], 1) if "steps" in values
              else math.ceil(t_max / dt))
     block = _int(values, "block", 1)
@@ -119,9 +117,6 @@ def build(name: str, overrides: dict[str, Any] | None = None, pursuer_on: bool =
     if stride and stride % block:
         stride = block * max(1, round(stride / block))
     n_max = validate.check_int("n_max", values.get("n_max", n), 1)
-    # refuse what cannot run before anything is allocated (steps, pair temporaries, records)
-    validate.check_run(f"preset {name}", steps=steps, bytes_=validate.estimate_run_bytes(
-        max(n_max, n), records=steps // stride if stride else 0))
     cfg = HerdConfig(n_max=n_max, steps=steps, dt=dt, m=_int(values, "m"),
                      n_samples=_int(values, "n_samples"),
                      n_eval=_int(values, "n_eval") if values.get("n_eval") else None,
@@ -129,14 +124,30 @@ def build(name: str, overrides: dict[str, Any] | None = None, pursuer_on: bool =
                      integrator=str(values.get("integrator", "euler")),
                      graph=str(values.get("graph", "undirected")))
     shape = str(sc["shape"])
-    scen = make_scenario(
-        flock, herd, n=n, shape=shape, start_distance=start, seed=_int(sc, "seed"), cfg=cfg,
+    seed = _int(sc, "seed", 0)
+    if seed >= 2**31:
+        raise ParameterError(f"seed must be an integer in [0, 2^31), got {seed}")
+    scen_kw = dict(
+        n=n, shape=shape, start_distance=start, seed=seed, cfg=cfg,
         lateral_offset=_num(sc, "lateral_offset"), altitude=_num(sc, "altitude"),
-        spacing=None if sc["spacing"] is None else _num(sc, "spacing"),
-        sigma=_num(sc, "sigma"), relax_t=None if sc["relax_t"] is None else _num(sc, "relax_t"),
+        spacing=None if sc["spacing"] is None else validate.check_number(
+            "spacing", sc["spacing"], lo=0, lo_open=True),
+        sigma=validate.check_number("sigma", sc["sigma"], lo=0),
+        relax_t=None if sc["relax_t"] is None else validate.check_number(
+            "relax_t", sc["relax_t"], lo=0),
         pursuer_offset=(_num(sc, "pursuer_along"), _num(sc, "pursuer_lateral"),
                         _num(sc, "pursuer_up")),
         linear_angle_deg=_num(sc, "linear_angle_deg"), pursuer_on=pursuer_on)
+    from jaxflock.herding import SHAPES
+
+    if shape not in SHAPES:
+        raise ParameterError(f"shape must be one of {', '.join(SHAPES)}, got {sc['shape']!r}")
+    if n > n_max:
+        raise ParameterError(f"n={n} exceeds n_max={n_max}")
+    # refuse what cannot run before anything is allocated (steps, pair temporaries, records)
+    validate.check_run(f"preset {name}", steps=steps, bytes_=validate.estimate_run_bytes(
+        n_max, records=steps // stride if stride else 0))
+    scen = make_scenario(flock, herd, **scen_kw)
     info = dict(preset=name, **{k: v for k, v in sc.items()}, steps=steps)
     info.update({f.name: float(getattr(herd, f.name)) for f in dataclasses.fields(herd)})
     info.update(dict(dt=dt, m=cfg.m, n_samples=cfg.n_samples, block=cfg.block, v_d=list(v_d)))

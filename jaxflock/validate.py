@@ -24,7 +24,7 @@ from jaxflock.params import ParameterError
 
 __all__ = ["Limits", "LIMITS", "limits", "finite_float", "check_number", "check_int",
            "check_bool", "check_out_dir", "read_text", "available_memory", "estimate_run_bytes",
-           "check_run", "check_count", "V_D_MIN", "check_heading", "human_bytes"]
+           "check_run", "check_count", "V_D_MIN", "check_heading", "human_bytes", "seed_int"]
 
 #: The least horizontal ||v_d|| (m/s) a herding scenario accepts: its flight time, and so its
 #: loop length, grows as 1 / ||v_d|| (a vanishing heading never reaches the PZ).
@@ -251,3 +251,14 @@ def check_count(what: str, count: float, limit: float) -> None:
     if LIMITS.enforce and count > limit:
         raise ParameterError(f"{what}: {count:.3g} exceeds the limit {limit:.3g} "
                              "(jaxflock --no-limits lifts the limit)")
+
+
+def seed_int(text: str) -> int:
+    """argparse ``type=``: a seed, an integer in [0, 2^31)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"invalid integer {text!r}") from None
+    if not 0 <= value < 2**31:
+        raise argparse.ArgumentTypeError(f"a seed must be in [0, 2^31), got {text!r}")
+    return value

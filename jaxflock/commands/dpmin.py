@@ -3,7 +3,7 @@
 theta, tau_e and tau_f."""
 from __future__ import annotations
 
-from jaxflock.validate import finite_float
+from jaxflock.validate import finite_float, seed_int
 
 import sys
 
@@ -17,7 +17,7 @@ def register(sub, parents):
                     "(eq. 20: R_div cot(theta) (1 + tau_f/tau_e) from the run at dpmin_m) and "
                     "theta_rad, tau_e_s, tau_f_s. --set KEY=VALUE overrides any preset key.")
     p.add_argument("--preset", default="paper-fig17", help="named scenario (jaxflock.presets)")
-    p.add_argument("--seed", type=int, default=0,
+    p.add_argument("--seed", type=seed_int, default=0,
                    help="initial-condition seed and root of the herding key")
     p.add_argument("--lo", type=finite_float, default=25.0, help="least candidate start distance, m")
     p.add_argument("--hi", type=finite_float, default=1025.0, help="largest candidate start distance, m")

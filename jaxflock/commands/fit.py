@@ -8,7 +8,7 @@ Sub-commands:
 """
 from __future__ import annotations
 
-from jaxflock.validate import finite_float
+from jaxflock.validate import finite_float, seed_int
 
 import json
 import math
@@ -86,7 +86,7 @@ def register(sub, parents):
     sy.add_argument("--kind", choices=("egret", "flock"), default="flock")
     sy.add_argument("--out", required=True, help="output folder")
     sy.add_argument("--noise", type=finite_float, default=0.0, help="position noise sigma, m")
-    sy.add_argument("--seed", type=int, default=0)
+    sy.add_argument("--seed", type=seed_int, default=0)
     sy.add_argument("--n", type=int, default=16, help="birds (flock)")
     sy.add_argument("--duration", type=finite_float, default=60.0, help="s (flock)")
     sy.add_argument("--no-pursuer", action="store_true", help="the pursuer never engages")
@@ -138,7 +138,9 @@ def _radii(args):
     if unknown:
         raise UsageError(f"unknown key(s) for fit: {', '.join(sorted(unknown))} (known: "
                          f"{', '.join(RADII)})")
-    r = {k: float(sets.get(k, PAPER_TABLE_I[k])) for k in RADII}
+    from jaxflock.validate import check_number
+
+    r = {k: check_number(k, sets.get(k, PAPER_TABLE_I[k])) for k in RADII}
     if not (0 < r["R_safe"] < r["R_com"]) or not (0 < r["R_agg"] < r["R_fear"]):
         raise ParameterError(f"radii must satisfy 0 < R_safe < R_com and 0 < R_agg < R_fear, "
                              f"got {r}")

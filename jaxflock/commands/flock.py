@@ -1,7 +1,7 @@
 """``jaxflock flock``: a flock-only simulation (no pursuer) with its figure and summary."""
 from __future__ import annotations
 
-from jaxflock.validate import finite_float
+from jaxflock.validate import finite_float, seed_int
 
 import json
 import os
@@ -21,7 +21,7 @@ def register(sub, parents):
     p.add_argument("--n", type=int, default=None, help="number of birds (overrides the preset)")
     p.add_argument("--t", type=finite_float, default=120.0, help="simulated time, s")
     p.add_argument("--dt", type=finite_float, default=0.05, help="time step, s")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=seed_int, default=0)
     p.add_argument("--out", default=None, help="output folder (figure, summary.json)")
     p.set_defaults(func=run)
 
@@ -47,8 +47,8 @@ def run(args):
         raise UsageError(f"--n must be >= 1, got {n}")
     if args.out:
         check_out_dir(args.out)
-    check_run("flock", steps=args.t / args.dt, bytes_=estimate_run_bytes(n, records=201))
     p = FlockParams.paper(**parse_sets(args.sets))
+    check_run("flock", steps=args.t / args.dt, bytes_=estimate_run_bytes(n, records=201))
     x0, mask = flocks.dense(n, p.R_safe) if shape == "dense" else flocks.linear(n, 8.0)
     x0 = flocks.perturb(jax.random.PRNGKey(args.seed), x0, mask, sigma=0.5)
     v0 = np.where(mask[:, None], np.asarray(p.v_d)[None, :], 0.0)

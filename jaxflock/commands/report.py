@@ -45,8 +45,11 @@ def run(args):
     if args.sets:
         raise UsageError("report takes no --set (it reproduces the paper's settings)")
     only = None
-    if args.only:
+    if args.only is not None:
         only = [s.strip() for s in args.only.split(",") if s.strip()]
+        if not only:
+            raise UsageError(f"--only {args.only!r} names no section; choose from "
+                             f"{', '.join(SECTIONS)}")
         bad = [s for s in only if s not in SECTIONS]
         if bad:
             raise UsageError(f"unknown section(s) {', '.join(bad)} in --only; choose from "
@@ -57,8 +60,9 @@ def run(args):
             raise FileNotFoundError(2, "no such file", path)
     if args.bootstrap is not None and args.bootstrap < 0:
         raise UsageError(f"--bootstrap must be >= 0, got {args.bootstrap}")
-    if os.path.exists(args.out) and not os.path.isdir(args.out):
-        raise UsageError(f"--out {args.out} exists and is not a folder")
+    from jaxflock.validate import check_out_dir
+
+    check_out_dir(args.out)
     cmd = "jaxflock report --out " + args.out + (" --quick" if args.quick else "")
     res = build_report(args.out, quick=args.quick, dpmin_results=args.dpmin_results,
                        theorem2_results=args.theorem2_results, only=only,

@@ -10,6 +10,8 @@ import json
 import os
 import sys
 
+from jaxflock.validate import seed_int
+
 CONTRACT_FIELDS = (
     "success", "entered_pz", "fragmented", "start_distance_m", "herding_distance_m",
     "min_pz_clearance_m", "initial_radius_m", "max_radius_m", "final_radius_m",
@@ -27,7 +29,7 @@ def register(sub, parents):
                     "fields (n, shape, start_distance, lateral_offset, ...) and dt, m, n_samples.")
     p.add_argument("--preset", required=True, help=f"one of {', '.join(presets.names())}")
     p.add_argument("--config", default=None, help="TOML file of parameter overrides")
-    p.add_argument("--seed", type=int, default=None, help="seed of the flock and of Alg. 2")
+    p.add_argument("--seed", type=seed_int, default=None, help="seed of the flock and of Alg. 2")
     p.add_argument("--no-pursuer", action="store_true", help="fly the flock without the pursuer")
     p.add_argument("--out", default=None, help="output folder")
     p.add_argument("--animate", action="store_true", help="also write anim.gif (needs --out)")

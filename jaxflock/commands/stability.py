@@ -1,7 +1,7 @@
 """``jaxflock stability``: the Section III certificate for n relaxed birds (CONTRACT.md)."""
 from __future__ import annotations
 
-from jaxflock.validate import finite_float
+from jaxflock.validate import finite_float, seed_int
 
 import math
 import sys
@@ -25,7 +25,7 @@ def register(sub, parents):
     p.add_argument("--shape", default=None, choices=SHAPES,
                    help="start shape: 3d (default), dense (planar), linear (planar) or split "
                         "(two clusters 3 R_com apart: a disconnected flock)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the start-shape noise")
+    p.add_argument("--seed", type=seed_int, default=0, help="seed of the start-shape noise")
     p.add_argument("--t-relax", dest="t_relax", type=finite_float, default=1000.0,
                    help="relaxation time per round, s")
     p.add_argument("--dt", type=finite_float, default=0.05, help="relaxation time step, s")

@@ -111,7 +111,7 @@ def _run(args):
         if result[f"R_min_{key}"] > result["R_fear"]:
             result.setdefault("warnings", []).append(
                 f"R_min_{key} exceeds R_fear: the permissible set of eq. 13 is empty")
-    v_d_norm = float(np.linalg.norm(np.asarray(p.v_d, dtype=finite_float)))
+    v_d_norm = float(np.linalg.norm(np.asarray(p.v_d, dtype=float)))
     result["v_d_norm"] = v_d_norm
     if args.rho_F is not None or args.R_div is not None and args.F_p is None:
         if args.rho_F is None or args.R_div is None:

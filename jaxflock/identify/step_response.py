@@ -51,6 +51,8 @@ STEP_RATIO = 3.0
 STEP_SIGMAS = 5.0
 #: relative singular value below which a direction of the Gauss-Newton matrix counts as null
 SINGULAR_RTOL = 1e-10
+#: the largest pursuer distance D (m) accepted for k_p = ||F_p|| D^2 / f
+MAX_PURSUER_DISTANCE = 1e4
 
 
 def position_model(t, x0, v_d, v_par, k_g, t0):
@@ -171,9 +173,9 @@ def fit_step_response(track: PointTrack, pursuer_distance: Optional[float] = Non
         raise TrackError(f"step response needs at least 8 samples, got {len(t_raw)}")
     if not (0 < engaged_fraction <= 1):
         raise TrackError(f"engaged fraction must be in (0, 1], got {engaged_fraction}")
-    if pursuer_distance is not None and not (pursuer_distance > 0 and
-                                             math.isfinite(pursuer_distance)):
-        raise TrackError(f"pursuer distance must be > 0, got {pursuer_distance}")
+    if pursuer_distance is not None and not (0 < pursuer_distance <= MAX_PURSUER_DISTANCE):
+        raise TrackError(f"pursuer distance must be in (0, {MAX_PURSUER_DISTANCE:g}] m (eq. 14 "
+                         f"holds within R_fear of the birds), got {pursuer_distance}")
     # fit in time since the first sample (epoch seconds would drown t0 and exp in round-off)
     t_origin = float(t_raw[0])
     t = t_raw - t_origin
