@@ -249,7 +249,7 @@ def run_gradient(args):
             "not identified; --fixed-initial needs >= 1)")
     from jaxflock.validate import check_out_dir, check_run, estimate_run_bytes
 
-    if args.out:
+    if args.out is not None:
         check_out_dir(args.out)
     r = _radii(args)
     birds, dt, x_p, sm = _load(args)
@@ -325,7 +325,7 @@ def run_gradient(args):
     )
     for m in messages:
         print(f"jaxflock fit gradient: {m}", file=sys.stderr)
-    if args.out:
+    if args.out is not None:
         os.makedirs(args.out, exist_ok=True)
         curve = os.path.join(args.out, "loss_curve.csv")
         np.savetxt(curve, np.column_stack([np.arange(len(res.loss_curve)),

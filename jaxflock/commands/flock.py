@@ -45,7 +45,7 @@ def run(args):
     n = args.n if args.n is not None else n
     if n < 1:
         raise UsageError(f"--n must be >= 1, got {n}")
-    if args.out:
+    if args.out is not None:
         check_out_dir(args.out)
     p = FlockParams.paper(**parse_sets(args.sets))
     check_run("flock", steps=args.t / args.dt, bytes_=estimate_run_bytes(n, records=201))
@@ -65,7 +65,7 @@ def run(args):
         fragmented=bool(comps.max() > 1),
         final_v_cg=v_cg.tolist(), v_d=np.asarray(p.v_d).tolist(),
     )
-    if args.out:
+    if args.out is not None:
         from jaxflock.plot import flock_figure
 
         os.makedirs(args.out, exist_ok=True)

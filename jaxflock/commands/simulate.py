@@ -71,7 +71,7 @@ def run(args):
             f"unknown preset {args.preset!r}; choose from {', '.join(presets.names())}")
     if args.animate and not args.out:
         raise UsageError("--animate needs --out DIR")
-    if args.out:
+    if args.out is not None:
         from jaxflock.validate import check_out_dir
 
         check_out_dir(args.out)  # before anything runs
@@ -132,7 +132,7 @@ def run(args):
     result.update(preset=args.preset, seed=seed, pursuer=not args.no_pursuer, n=int(info["n"]),
                   R_min_m=float(info["R_min"]), R_PZ_m=float(info["R_PZ"]),
                   R_div_m=float(info["R_PZ"] + info["s"]))
-    if args.out:
+    if args.out is not None:
         result["files"] = _write_outputs(args, scen, cfg, info, summary, traj, result)
     emit(result, args)
     return 0

@@ -64,7 +64,7 @@ def _run(args):
             raise UsageError(f"--{name.replace('_', '-')} must be a positive number, got {value}")
     from jaxflock.validate import check_out_dir, check_run
 
-    if args.out:
+    if args.out is not None:
         check_out_dir(args.out)
     check_run("stability", steps=args.t_relax / args.dt)
     print(f"jaxflock stability: n={n}, shape={shape}, graph={args.graph}, relaxing "
@@ -75,7 +75,7 @@ def _run(args):
     out.update(report.as_dict(spectrum=args.spectrum))
     for line in report.messages:
         print(f"jaxflock stability: {line}", file=sys.stderr)
-    if args.out:
+    if args.out is not None:
         import json
         import os
 

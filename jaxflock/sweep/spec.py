@@ -188,6 +188,9 @@ def parse_spec(data: Mapping[str, Any], source: str = "<spec>",
         raise _err(src, "[sweep] mode", f"must be one of {', '.join(_MODES)}, got {mode!r}")
     if mode == "dpmin" and not getattr(kind, "supports_dpmin", False):
         raise _err(src, "[sweep] mode", f"kind {kind_name!r} has no start distance to search")
+    # count the scenarios from the raw axes first: a billion repeats must not even become a
+    # tuple of seeds before it is refused
+    _check_table_size(src, _raw_count(data), kind, sw, data)
     seed = sw.get("seed", 0)
     if not (isinstance(seed, int) and not isinstance(seed, bool) and 0 <= seed < 2**31):
         raise _err(src, "[sweep] seed", f"must be an integer in [0, 2^31), got {seed!r}")
@@ -339,9 +342,8 @@ def parse_spec(data: Mapping[str, Any], source: str = "<spec>",
                      kind=kind_name, mode=mode, seed=seed, seeds=seeds, buckets=buckets,
                      chunk_size=chunk_size, lanes=lanes, base=base, config=config, grid=grid, zip=zipped,
                      random=random, dpmin=dpmin, source=src)
-    # Count the scenarios from the axes (never build a table to find out) and refuse what
-    # cannot fit in memory, before the table is built.
-    _check_table_size(spec, kind)
+    # Counted again from the validated axes (never build a table to find out).
+    _check_table_size(src, count_scenarios(spec), kind, sw, data)
     # The largest flock must fit the largest bucket; every row must build valid parameters.
     table = scenario_table(spec, kind)
     n_big = int(table["n"].max())
@@ -374,18 +376,50 @@ def count_scenarios(spec: SweepSpec) -> int:
     return n * len(spec.seeds)
 
 
-def _check_table_size(spec: SweepSpec, kind) -> None:
+def _raw_count(data: Mapping[str, Any]) -> int:
+    """The scenario count of an unvalidated spec dict (axes that are not lists count 1)."""
+    def length(v):
+        return len(v) if isinstance(v, (list, tuple)) else 1
+
+    sw = data.get("sweep", {}) if isinstance(data.get("sweep"), dict) else {}
+    n = 1
+    for section in ("grid",):
+        axes = data.get(section, {})
+        if isinstance(axes, dict):
+            for v in axes.values():
+                n *= length(v)
+    zipped = data.get("zip", {})
+    if isinstance(zipped, dict) and zipped:
+        n *= max(length(v) for v in zipped.values())
+    rnd = data.get("random", {})
+    if isinstance(rnd, dict) and _is_number(rnd.get("samples")):
+        n *= max(int(rnd["samples"]), 1)
+    if "seeds" in sw:
+        n *= length(sw["seeds"])
+    elif _is_number(sw.get("repeats")):
+        n *= max(int(sw["repeats"]), 1)
+    return n
+
+
+def _check_table_size(src: str, rows: int, kind, sw: Mapping[str, Any],
+                      data: Mapping[str, Any]) -> None:
+    """Refuse a sweep whose scenario table (and one chunk's inputs) would not fit in memory."""
     from jaxflock import validate
 
-    rows = count_scenarios(spec)
-    cols = len(kind.defaults()) + 4
+    def num(v, default):
+        return int(v) if _is_number(v) and v >= 1 else default
+
+    buckets = sw.get("buckets", list(DEFAULT_BUCKETS))
+    big = max([int(b) for b in buckets if _is_number(b)] or [max(DEFAULT_BUCKETS)]) \
+        if isinstance(buckets, list) else max(DEFAULT_BUCKETS)
+    chunk = num(sw.get("chunk_size"), 16)
+    dp = data.get("dpmin", {}) if isinstance(data.get("dpmin"), dict) else {}
+    candidates = num(dp.get("candidates"), 8) if sw.get("mode") == "dpmin" else 1
     try:
-        validate.check_run(f"{spec.source}: sweep of {rows:.3g} scenarios",
+        validate.check_run(f"{src}: sweep of {rows:.3g} scenarios",
                            bytes_=validate.estimate_run_bytes(
-                               max(spec.buckets), lanes=spec.lanes,
-                               scenarios=spec.chunk_size * (spec.dpmin.candidates
-                                                            if spec.mode == "dpmin" else 1),
-                               table_rows=rows, table_columns=cols))
+                               big, lanes=num(sw.get("lanes"), 4), scenarios=chunk * candidates,
+                               table_rows=rows, table_columns=len(kind.defaults()) + 4))
     except ParameterError as exc:
         raise SpecError(exc.args[0]) from None
 
