@@ -216,13 +216,14 @@ PAIR_TEMPORARIES = 24
 
 def estimate_run_bytes(n_max: int, *, lanes: int = 1, records: int = 0, scenarios: int = 1,
                        per_scenario_bytes: int = 0, table_rows: int = 0,
-                       table_columns: int = 0, itemsize: int = 8) -> int:
+                       table_columns: int = 0, itemsize: int = 8,
+                       pair_temporaries: int = PAIR_TEMPORARIES) -> int:
     """Estimated peak bytes of a run: per lane the state (positions, velocities, scratch) and
     the pair temporaries of eq. (4), the recorded frames, the scenario inputs held at once and
     the scenario table (counted, never built)."""
     n = int(n_max)
     state = 16 * n * 3 * itemsize
-    pairs = PAIR_TEMPORARIES * n * n * itemsize
+    pairs = int(pair_temporaries) * n * n * itemsize
     rec = int(records) * n * 6 * itemsize
     inputs = int(scenarios) * (int(per_scenario_bytes) or (8 * n * 3 * itemsize + 512))
     table = int(table_rows) * max(int(table_columns), 1) * 64

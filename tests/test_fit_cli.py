@@ -88,10 +88,10 @@ def test_lstsq_without_pursuer_reports_k_p_null(capsys, files):
 
 
 def test_gradient_json_and_loss_curve(capsys, files, tmp_path):
-    rc, out, _ = _run(capsys, ["fit", "gradient", str(files / "tracks.csv"), "--pursuer",
+    rc, out, _e = _run(capsys, ["fit", "gradient", str(files / "tracks.csv"), "--pursuer",
                                str(files / "pursuer.csv"), "--steps", "40", "--polish", "4",
                                "--segment", "10", "--json", "--out", str(tmp_path / "g")])
-    assert rc == 0
+    assert rc == 0, _e
     r = json.loads(out)
     for k in ("k_s", "k_a", "k_g", "k_p", "v_d", "loss", "stderr"):
         assert k in r

@@ -254,9 +254,11 @@ def run_gradient(args):
     r = _radii(args)
     birds, dt, x_p, sm = _load(args)
     check_run("fit gradient", steps=args.segment * args.substeps,
-              # the Jacobians: every segment at once, 7 + 6n tangent directions each
+              # the Jacobians: every segment at once, 7 + 6n tangent directions each (a
+              # tangent carries a few (n, n) arrays; the primal's distances are shared)
               bytes_=estimate_run_bytes(birds.n, lanes=max(len(birds.t) // args.segment, 1)
-                                        * (7 + 6 * birds.n), records=len(birds.t)))
+                                        * (7 + 6 * birds.n), records=len(birds.t),
+                                        pair_temporaries=4))
     radii = tuple(r[k] for k in RADII)
     data = G.make_shooting_data(birds.x, dt, x_p=x_p, segment=args.segment, smoothing=sm,
                                 radii=radii, v=birds.v if args.velocities else None)

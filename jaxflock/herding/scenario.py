@@ -255,8 +255,9 @@ def make_scenario(flock_params: FlockParams, herd_params: HerdParams, *, n: int,
     herd_params.validate()
     v_d = np.asarray(flock_params.v_d, dtype=float)
     vh = np.array([v_d[0], v_d[1], 0.0])
-    if np.linalg.norm(vh) == 0:
-        raise ParameterError("v_d must have a horizontal component")
+    from jaxflock.validate import check_heading
+
+    check_heading(v_d)  # a heading of >= 0.01 m/s: flight times grow as 1/||v_d||
     vh /= np.linalg.norm(vh)
     vp = np.cross([0.0, 0.0, 1.0], vh)
     if shape == "dense":
