@@ -127,6 +127,20 @@ def test_step_response_singular_standard_errors_are_null():
     assert singular_parameters(J).tolist() == [True, True, False]
 
 
+def test_lstsq_constant_velocity_gives_null_k_g_not_a_confident_zero():
+    """Birds out of each other's range at one constant velocity: the k_g column (-v) is
+    collinear with the constant b columns, so k_g and v_d are not identified."""
+    from jaxflock.identify.lstsq import fit_lstsq_arrays
+
+    t = np.arange(50) * 0.1
+    x = np.array([[0, 0, 0], [50, 0, 0], [0, 50, 0]], float)[None] + \
+        t[:, None, None] * np.array([1.0, 0.5, 0.0])
+    r = fit_lstsq_arrays(x, 0.1)
+    assert r.k_g is None and r.v_d is None
+    assert r.stderr["k_g"] is None and r.stderr["v_d"] is None
+    assert any("singular covariance" in m for m in r.messages)
+
+
 @pytest.mark.parametrize("segment", ["1", "2"])
 def test_gradient_refuses_too_short_segments(files, segment):
     refused(["fit", "gradient", files / "tracks.csv", "--segment", segment], "--segment",

@@ -219,18 +219,27 @@ def fit_lstsq_arrays(x, dt, x_p=None, smoothing: Smoothing | None = None,
     idx = np.flatnonzero(active)
     cov[np.ix_(idx, idx)] = cov_a
     se = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    # collinear columns: the covariance is singular there and their errors are undefined
+    from jaxflock.identify.step_response import singular_parameters
+
+    singular = np.zeros(7, bool)
+    singular[idx] = singular_parameters(Xa / sc) if Xa.shape[1] else False
+    se[singular] = np.nan
+    if singular.any():
+        messages.append("not identifiable (singular covariance: the data do not separate "
+                        "them): " + ", ".join(names[j] for j in np.flatnonzero(singular)))
     stderr = {}
 
-    def val(j):
-        return float(theta[j]) if active[j] else None
+    def val(j):  # a parameter in a null direction has no value the data determine
+        return float(theta[j]) if active[j] and not singular[j] else None
 
     for j, name in enumerate(names):
         if name.startswith("b_"):
             continue
-        stderr[name] = float(se[j]) if active[j] else None
+        stderr[name] = float(se[j]) if active[j] and not singular[j] else None
     k_g = val(2)
     v_d = None
-    if active[2] and all(active[3:6]):
+    if k_g is not None and all(active[3:6]) and not singular[3:6].any():
         b = theta[3:6]
         v_d = (b / k_g).tolist()
         # delta method for v_d = b / k_g: dv/db = I / k_g, dv/dk_g = -b / k_g^2
@@ -238,12 +247,14 @@ def fit_lstsq_arrays(x, dt, x_p=None, smoothing: Smoothing | None = None,
         Jd[:, 3:6] = np.eye(3) / k_g
         Jd[:, 2] = -b / k_g**2
         C = np.nan_to_num(cov)
-        stderr["v_d"] = np.sqrt(np.maximum(np.diag(Jd @ C @ Jd.T), 0.0)).tolist()
+        stderr["v_d"] = (None if singular[2:6].any() else
+                         np.sqrt(np.maximum(np.diag(Jd @ C @ Jd.T), 0.0)).tolist())
         if abs(k_g) < 2 * se[2]:
             messages.append(f"k_g = {k_g:.3g} +- {se[2]:.2g} is not significantly different from "
                             f"0: v_d = b / k_g is not identifiable (cf. the loons, Sec. VII-B)")
             v_d = None
             stderr["v_d"] = None
+    stderr.setdefault("v_d", None)
     for j in (0, 1, 2, 6):
         if active[j] and theta[j] < 0:
             messages.append(f"{names[j]} = {theta[j]:.3g} < 0 is not a valid gain of eq. (4): "
