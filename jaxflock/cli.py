@@ -163,7 +163,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     from jaxflock import validate
 
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # a usage error (one line, 2), --help or --version (0)
+        return exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 2)
     func: Callable[[argparse.Namespace], int | None] | None = getattr(args, "func", None)
     if func is None:
         parser.print_help(sys.stderr)

@@ -48,7 +48,7 @@ def test_theory_herding_distances(capsys):
 @pytest.mark.parametrize("argv, needle", [
     (["theory", "--preset", "nope"], "unknown preset"),
     (["theory", "--c", "1.5"], "c must be in (0, 1)"),
-    (["theory", "--c", "nan"], "--c must be finite"),
+    (["theory", "--c", "nan"], "--c: must be a finite number"),
     (["theory", "--set", "foo=1"], "foo"),
     (["theory", "--set", "k_s=-1"], "k_s"),
     (["theory", "--set", "k_p"], "KEY=VALUE"),
