@@ -170,7 +170,7 @@ def test_gradient_flags_roundoff_loss_and_nulls_singular_errors(files, monkeypat
 
     def fake_fit2(phi0, data, cfg):
         res = fake_fit(phi0, data, cfg)
-        return res._replace(loss=jnp.asarray(0.01))
+        return res.replace(loss=jnp.asarray(0.01))
 
     monkeypatch.setattr(G, "fit_jit", fake_fit2)
     rc, out, err = run(["fit", "gradient", files / "tracks.csv", "--steps", "3", "--json"])
@@ -225,10 +225,12 @@ OUT_COMMANDS = [
                                  "/proc/jaxflock-x", ""])
 def test_bad_out_paths_are_refused_before_any_run(files, cmd, out, monkeypatch):
     # a run that got past the check would fail loudly here: nothing may be simulated
+    import jaxflock.commands.simulate as sim
     import jaxflock.herding as H
 
     for name in ("herd", "herd_jit"):
         monkeypatch.setattr(H, name, lambda *a, **k: pytest.fail("simulated"))
+    monkeypatch.setattr(sim, "herd_jit", lambda *a, **k: pytest.fail("simulated"))
     before = (files / "file.txt").read_text()
     refused([a.format(d=files) for a in cmd] + ["--out", out.format(d=files)], "--out")
     assert (files / "file.txt").read_text() == before

@@ -10,7 +10,14 @@ import json
 import os
 import sys
 
-from jaxflock.validate import seed_int
+import jax
+import numpy as np
+
+from jaxflock.cli import UsageError, emit, parse_sets
+from jaxflock.encode import jsonable
+from jaxflock.herding import herd_jit, rollout as hr
+from jaxflock import plot, presets
+from jaxflock.validate import read_text, seed_int
 
 CONTRACT_FIELDS = (
     "success", "entered_pz", "fragmented", "start_distance_m", "herding_distance_m",
@@ -20,8 +27,6 @@ CONTRACT_FIELDS = (
 
 
 def register(sub, parents):
-    from jaxflock import presets
-
     p = sub.add_parser(
         "simulate", parents=parents, help="herd a flock with the m-waypoint algorithm",
         description="Run one herding simulation of a preset (Figs. 16-18 of the paper) and print "
@@ -42,10 +47,6 @@ def _load_config(path):
     except ImportError:  # Python 3.10
         import tomli as tomllib
 
-    from jaxflock.cli import UsageError
-
-    from jaxflock.validate import read_text
-
     try:
         data = tomllib.loads(read_text(path, "config"))
     except tomllib.TOMLDecodeError as exc:
@@ -60,12 +61,6 @@ def _load_config(path):
 
 
 def run(args):
-    import numpy as np
-
-    from jaxflock import presets
-    from jaxflock.cli import UsageError, emit, parse_sets
-    from jaxflock.params import ParameterError
-
     if args.preset not in presets.names():
         raise UsageError(
             f"unknown preset {args.preset!r}; choose from {', '.join(presets.names())}")
@@ -86,11 +81,6 @@ def run(args):
         overrides["stride"] = 0
     scen, cfg, info = presets.build(args.preset, overrides, pursuer_on=not args.no_pursuer)
     seed = int(info["seed"])
-
-    import jax
-
-    from jaxflock.herding import herd_jit
-    from jaxflock.herding import rollout as hr
 
     cfg = cfg.replace(progress=True)
     t_max = cfg.steps * cfg.dt
@@ -139,10 +129,7 @@ def run(args):
 
 
 def _write_outputs(args, scen, cfg, info, summary, traj, result):
-    import numpy as np
     import pandas as pd
-
-    from jaxflock import plot
 
     out = args.out
     os.makedirs(out, exist_ok=True)
@@ -181,11 +168,10 @@ def _write_outputs(args, scen, cfg, info, summary, traj, result):
         print("jaxflock simulate: writing anim.gif", file=sys.stderr)
         plot.herding_animation(shown, mask, path("anim.gif"), **kw)
     summary_path = path("summary.json")
-    from jaxflock.cli import _jsonable
 
-    body = dict(result, settings=_jsonable(info))
+    body = dict(result, settings=jsonable(info))
     tmp = summary_path + ".tmp"
     with open(tmp, "w") as fh:
-        json.dump(_jsonable(body), fh, indent=2)
+        json.dump(jsonable(body), fh, indent=2)
     os.replace(tmp, summary_path)
     return files

@@ -1,15 +1,23 @@
 """``jaxflock stability``: the Section III certificate for n relaxed birds (CONTRACT.md)."""
 from __future__ import annotations
 
-from jaxflock.validate import finite_float, seed_int
-
+import json
 import math
+import os
 import sys
+
+import jax
+
+from jaxflock.cli import UsageError, emit
+from jaxflock.commands.theory import load_flock_params, preset_flock
+from jaxflock.encode import jsonable
+from jaxflock.params import parse_graph
+from jaxflock.stability import SHAPES
+from jaxflock import plot, stability
+from jaxflock.validate import check_out_dir, check_run, finite_float, seed_int
 
 
 def register(sub, parents):
-    from jaxflock.stability import SHAPES
-
     p = sub.add_parser(
         "stability", parents=parents, help="equilibrium, Jacobian spectrum, Assumptions 1-2",
         description="Relax n birds of a preset's flock model to an equilibrium of eq. 7 (Newton-"
@@ -37,18 +45,11 @@ def register(sub, parents):
 
 
 def run(args):
-    import jax
-
     with jax.enable_x64(True):  # a zero count needs float64 Jacobians
         return _run(args)
 
 
 def _run(args):
-    from jaxflock import stability
-    from jaxflock.cli import UsageError, emit
-    from jaxflock.commands.theory import load_flock_params, preset_flock
-    from jaxflock.params import parse_graph
-
     p = load_flock_params(args.preset, args.sets)
     parse_graph(args.graph)
     fig = preset_flock(args.preset)
@@ -62,8 +63,6 @@ def _run(args):
         value = getattr(args, name)
         if not (math.isfinite(value) and value > 0):
             raise UsageError(f"--{name.replace('_', '-')} must be a positive number, got {value}")
-    from jaxflock.validate import check_out_dir, check_run
-
     if args.out is not None:
         check_out_dir(args.out)
     check_run("stability", steps=args.t_relax / args.dt)
@@ -76,17 +75,12 @@ def _run(args):
     for line in report.messages:
         print(f"jaxflock stability: {line}", file=sys.stderr)
     if args.out is not None:
-        import json
-        import os
-
-        from jaxflock.cli import _jsonable
-
         os.makedirs(args.out, exist_ok=True)
-        fig = stability.plot_spectrum(report, os.path.join(args.out, "spectrum.png"))
+        fig = plot.plot_spectrum(report, os.path.join(args.out, "spectrum.png"))
         full = dict(out)
         full.update(report.as_dict(spectrum=True))
         with open(os.path.join(args.out, "stability.json"), "w") as fh:
-            json.dump(_jsonable(full), fh, indent=1)
+            json.dump(jsonable(full), fh, indent=1)
         out["figures"] = [fig]
     emit(out, args)
     return 0
