@@ -12,6 +12,7 @@ from jaxflock.sweep.engine import run_task, scenario_table_for, sweep_tasks
 from jaxflock.sweep.herding_kind import resolve
 from jaxflock.sweep.registry import KINDS
 from jaxflock.sweep.spec import DEFAULT_BUCKETS, parse_spec
+from jaxflock.validate import finite_float, seed_int
 
 
 def register(sub, parents):
@@ -23,13 +24,13 @@ def register(sub, parents):
                     "(eq. 20: R_div cot(theta) (1 + tau_f/tau_e) from the run at dpmin_m) and "
                     "theta_rad, tau_e_s, tau_f_s. --set KEY=VALUE overrides any preset key.")
     p.add_argument("--preset", default="paper-fig17", help="named scenario (jaxflock.presets)")
-    p.add_argument("--seed", type=int, default=0,
+    p.add_argument("--seed", type=seed_int, default=0,
                    help="initial-condition seed and root of the herding key")
-    p.add_argument("--lo", type=float, default=25.0, help="least candidate start distance, m")
-    p.add_argument("--hi", type=float, default=1025.0, help="largest candidate start distance, m")
+    p.add_argument("--lo", type=finite_float, default=25.0, help="least candidate start distance, m")
+    p.add_argument("--hi", type=finite_float, default=1025.0, help="largest candidate start distance, m")
     p.add_argument("--candidates", type=int, default=8,
                    help="start distances evaluated together in each round")
-    p.add_argument("--tol", type=float, default=5.0, help="bracket width to stop at, m")
+    p.add_argument("--tol", type=finite_float, default=5.0, help="bracket width to stop at, m")
     p.add_argument("--lanes", type=int, default=4, help="vmap width of the compiled rollout")
     p.add_argument("--devices", type=int, default=1, help="local JAX devices to shard over")
     p.set_defaults(func=run)
@@ -71,6 +72,11 @@ def run(args):
         raise UsageError(f"--lanes must be >= 1, got {args.lanes}")
     if not 0 <= args.seed < 2**31:
         raise UsageError(f"--seed must be in [0, 2^31), got {args.seed}")
+    from jaxflock.validate import check_run, estimate_run_bytes
+
+    # the candidates of a round are built and held at once: refuse before building any
+    check_run(f"dpmin --candidates {args.candidates}", bytes_=estimate_run_bytes(
+        64, lanes=args.lanes, scenarios=max(args.candidates, 1)))
     ensure_cpu_devices(args.devices)
     data = dpmin_spec(args.preset, args.seed, parse_sets(args.sets), args.lo, args.hi,
                       args.candidates, args.tol, args.lanes)

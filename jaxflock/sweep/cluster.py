@@ -19,6 +19,7 @@ from typing import Callable, Iterator
 import jax
 
 from jaxflock.params import ParameterError
+from jaxflock.sweep.slurm import parse_slurm, slurm_cluster
 
 __all__ = ["ensure_cpu_devices", "make_client", "run_tasks_dask"]
 
@@ -52,12 +53,15 @@ def ensure_cpu_devices(count: int) -> None:
             pass
 
 
-def make_client(address: str):
-    """A ``(client, cluster_or_None)`` for ``local:W`` or ``tcp://host:port``."""
-    try:
-        from dask.distributed import Client, LocalCluster
-    except ImportError:
-        raise ParameterError("--scheduler needs Dask: pip install 'jaxflock[cluster]'") from None
+def check_scheduler(address: str) -> int | None:
+    """Check a ``--scheduler`` address without connecting: ``local:W`` (returns W),
+    ``slurm:JOBS[,key=value...]`` (returns JOBS) or ``tcp://host:port`` (returns None);
+    ParameterError otherwise."""
+    if not isinstance(address, str):
+        raise ParameterError(f"--scheduler must be local:W, slurm:JOBS[,key=value...] or "
+                             f"tcp://host:port, got {address!r}")
+    if address.startswith("slurm:"):
+        return parse_slurm(address)[0]
     if address.startswith("local:"):
         try:
             workers = int(address[len("local:"):])
@@ -65,6 +69,21 @@ def make_client(address: str):
             workers = 0
         if workers < 1:
             raise ParameterError(f"--scheduler local:W needs W >= 1 workers, got {address!r}")
+        return workers
+    if re.match(r"^(tcp|tls|ucx|inproc)://", address):
+        return None
+    raise ParameterError(f"--scheduler must be local:W, slurm:JOBS[,key=value...] or "
+                         f"tcp://host:port, got {address!r}")
+
+
+def make_client(address: str):
+    """A ``(client, cluster_or_None)`` for ``local:W`` or ``tcp://host:port``."""
+    workers = check_scheduler(address)
+    try:
+        from dask.distributed import Client, LocalCluster
+    except ImportError:
+        raise ParameterError("--scheduler needs Dask: pip install 'jaxflock[cluster]'") from None
+    if address.startswith("local:"):
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                                dashboard_address=None, silence_logs=40)
         return Client(cluster), cluster
@@ -74,8 +93,6 @@ def make_client(address: str):
         except OSError as exc:
             raise ParameterError(f"cannot reach the Dask scheduler at {address}: {exc}") from None
     if address.startswith("slurm:"):  # worker jobs on Slurm (jaxflock/sweep/slurm.py)
-        from jaxflock.sweep.slurm import slurm_cluster
-
         cluster = slurm_cluster(address)
         return Client(cluster), cluster
     raise ParameterError(f"--scheduler must be local:W, slurm:JOBS[,key=value...] or "
