@@ -17,6 +17,7 @@ from jaxflock.cli import UsageError, emit, parse_sets
 from jaxflock.encode import jsonable
 from jaxflock.herding import herd_jit, rollout as hr
 from jaxflock import plot, presets
+from jaxflock.validate import read_text, seed_int
 
 CONTRACT_FIELDS = (
     "success", "entered_pz", "fragmented", "start_distance_m", "herding_distance_m",
@@ -33,7 +34,7 @@ def register(sub, parents):
                     "fields (n, shape, start_distance, lateral_offset, ...) and dt, m, n_samples.")
     p.add_argument("--preset", required=True, help=f"one of {', '.join(presets.names())}")
     p.add_argument("--config", default=None, help="TOML file of parameter overrides")
-    p.add_argument("--seed", type=int, default=None, help="seed of the flock and of Alg. 2")
+    p.add_argument("--seed", type=seed_int, default=None, help="seed of the flock and of Alg. 2")
     p.add_argument("--no-pursuer", action="store_true", help="fly the flock without the pursuer")
     p.add_argument("--out", default=None, help="output folder")
     p.add_argument("--animate", action="store_true", help="also write anim.gif (needs --out)")
@@ -46,11 +47,8 @@ def _load_config(path):
     except ImportError:  # Python 3.10
         import tomli as tomllib
 
-    if not os.path.isfile(path):
-        raise FileNotFoundError(2, "no such file", path)
     try:
-        with open(path, "rb") as fh:
-            data = tomllib.load(fh)
+        data = tomllib.loads(read_text(path, "config"))
     except tomllib.TOMLDecodeError as exc:
         raise UsageError(f"cannot parse config {path}: {exc}") from exc
     flat = {}
@@ -68,6 +66,10 @@ def run(args):
             f"unknown preset {args.preset!r}; choose from {', '.join(presets.names())}")
     if args.animate and not args.out:
         raise UsageError("--animate needs --out DIR")
+    if args.out is not None:
+        from jaxflock.validate import check_out_dir
+
+        check_out_dir(args.out)  # before anything runs
     overrides = {}
     if args.config:
         overrides.update(_load_config(args.config))
@@ -121,7 +123,7 @@ def run(args):
     result.update(preset=args.preset, seed=seed, pursuer=not args.no_pursuer, n=int(info["n"]),
                   R_min_m=float(info["R_min"]), R_PZ_m=float(info["R_PZ"]),
                   R_div_m=float(info["R_PZ"] + info["s"]))
-    if args.out:
+    if args.out is not None:
         result["files"] = _write_outputs(args, scen, cfg, info, summary, traj, result)
     emit(result, args)
     return 0
