@@ -2,7 +2,8 @@
 from __future__ import annotations
 
 from jaxflock.cli import UsageError, emit, parse_sets
-from jaxflock.sweep.cluster import ensure_cpu_devices
+from jaxflock.sweep.cluster import check_scheduler, ensure_cpu_devices
+from jaxflock.validate import check_out_dir
 from jaxflock.sweep.engine import run_sweep
 from jaxflock.sweep.spec import load_spec
 
@@ -21,7 +22,8 @@ def register(sub, parents):
     p.add_argument("--devices", type=int, default=1,
                    help="shard each chunk over D local JAX devices (CPU: D host devices)")
     p.add_argument("--scheduler", default=None,
-                   help="Dask: local:W (LocalCluster of W processes) or tcp://host:port")
+                   help="Dask: local:W (LocalCluster of W processes), slurm:JOBS[,key=value...] "
+                        "(JOBS Slurm worker jobs, docs/cluster.md) or tcp://host:port")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     p.set_defaults(func=run)
 
@@ -50,6 +52,9 @@ def run(args):
         raise UsageError(f"--chunk-size must be >= 1, got {args.chunk_size}")
     if args.devices > 1 and args.scheduler:
         raise UsageError("--devices and --scheduler cannot be combined (a worker uses one device)")
+    if args.scheduler is not None:
+        check_scheduler(args.scheduler)  # local:, slurm: or tcp://: before anything is written
+    check_out_dir(args.out)
     ensure_cpu_devices(args.devices)  # before JAX starts its backend
 
     spec = load_with_sets(args.spec, args.sets)

@@ -219,6 +219,15 @@ class HerdConfig(StaticConfig):
                 raise ParameterError(f"{name} must be >= 1, got {getattr(self, name)}")
         if self.n_pool is not None and int(self.n_pool) < 1:
             raise ParameterError(f"n_pool must be >= 1, got {self.n_pool}")
+        for name in ("early_exit", "progress", "sample_3d"):
+            if not isinstance(getattr(self, name), bool):
+                raise ParameterError(f"{name} must be true or false, got {getattr(self, name)!r}")
+        if self.n_eval is not None:
+            if isinstance(self.n_eval, bool) or int(self.n_eval) < 0:
+                raise ParameterError(f"n_eval must be an integer >= 0 (0: all samples), got "
+                                     f"{self.n_eval!r}")
+            if int(self.n_eval) == 0:  # documented: 0 evaluates rho at every sample
+                object.__setattr__(self, "n_eval", None)
         from jaxflock.response import check_kind
         check_kind(self.response)
         tm = float(self.response_tau_max)
@@ -307,8 +316,9 @@ def make_scenario(flock_params: FlockParams, herd_params: HerdParams, *, n: int,
     herd_params.validate()
     v_d = np.asarray(flock_params.v_d, dtype=float)
     vh = np.array([v_d[0], v_d[1], 0.0])
-    if np.linalg.norm(vh) == 0:
-        raise ParameterError("v_d must have a horizontal component")
+    from jaxflock.validate import check_heading
+
+    check_heading(v_d)  # a heading of >= 0.01 m/s: flight times grow as 1/||v_d||
     vh /= np.linalg.norm(vh)
     vp = np.cross([0.0, 0.0, 1.0], vh)
     if shape == "dense":
