@@ -72,7 +72,10 @@ def evasion_T(xT, vT, x_p, v_p, p: FlockParams, mask=None):
     """Eq. (5), birds-last: H(r_pi) as (3, n). r_pi = x_i - x_p, rdot_pi = v_i - v_p.
 
     H = r_pi / ||r_pi||^3 where ||r_pi|| < R_fear and r_pi . rdot_pi < 0, else 0.
+    x_p, v_p of shape (k, 3): k pursuers, the terms summed over them (issue 12's superposition).
     """
+    if jnp.ndim(x_p) == 2:
+        return sum(evasion_T(xT, vT, x_p[i], v_p[i], p, mask) for i in range(x_p.shape[0]))
     r = xT - x_p[:, None]
     rdot = vT - v_p[:, None]
     d2 = jnp.sum(r * r, axis=0)

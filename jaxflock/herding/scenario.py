@@ -23,6 +23,9 @@ __all__ = ["HerdParams", "HerdConfig", "Scenario", "make_scenario", "SHAPES", "S
 
 SHAPES = ("dense", "linear")
 
+#: the largest number of pursuers (HerdConfig.n_pursuers)
+MAX_PURSUERS = 4
+
 #: The readings of Algorithms 1-2 as switches (docs/interpretations.md): name -> (code 0, code 1).
 #: Each is a traced HerdParams field holding 0.0 or 1.0 (so a sweep may vary it per row); the
 #: names are accepted wherever a value enters (``--set selection=paper``, TOML, sweep axes).
@@ -190,6 +193,9 @@ class HerdConfig(StaticConfig):
         run once per period and u_p is held over it (4 steps of 0.05 s: 5 Hz guidance).
       progress: call back to the host after every recorded chunk (the CLI's progress bar;
         leave False under vmap).
+      policy: the pursuer policy (``jaxflock.herding.policies`` registry: ``mwaypoint``,
+        ``hold``, ``drive``); its parameters are ``Scenario.policy_params``.
+      n_pursuers: number of pursuers k (1..4); eq. (5) is summed over them.
     """
 
     steps: int = 20000
@@ -205,6 +211,8 @@ class HerdConfig(StaticConfig):
     sample_3d: bool = False
     abort_every: int = 2
     control_every: int = 4
+    policy: str = "mwaypoint"
+    n_pursuers: int = 1
 
     min_steps: ClassVar[int] = 1
 
@@ -214,6 +222,14 @@ class HerdConfig(StaticConfig):
                 raise ParameterError(f"{name} must be >= 1, got {getattr(self, name)}")
         if self.n_pool is not None and int(self.n_pool) < 1:
             raise ParameterError(f"n_pool must be >= 1, got {self.n_pool}")
+        if not 1 <= int(self.n_pursuers) <= MAX_PURSUERS:
+            raise ParameterError(
+                f"n_pursuers must be in 1..{MAX_PURSUERS}, got {self.n_pursuers}")
+        from jaxflock.herding.policies import names
+
+        if self.policy not in names():
+            raise ParameterError(
+                f"unknown policy {self.policy!r}; choose from {', '.join(names())}")
 
     def check_stride(self) -> None:
         if int(self.block) % int(self.control_every):
@@ -245,8 +261,9 @@ class Scenario:
       flock: FlockParams. herd: HerdParams.
       x0, v0: (n_max, 3) initial bird positions (m) and velocities (m/s); padded rows zero.
       mask: (n_max,) bool, real birds.
-      x_p0: (3,) initial pursuer position, m.
+      x_p0: (3,) initial pursuer position (one pursuer) or (k, 3) positions, m.
       pursuer_on: float 1.0 (pursuer active) or 0.0 (--no-pursuer: k_p is switched off).
+      policy_params: the pursuer policy's parameters (a pytree; ``()`` for m-waypoint).
     """
 
     flock: Any
@@ -256,6 +273,7 @@ class Scenario:
     mask: Any
     x_p0: Any
     pursuer_on: Any
+    policy_params: Any = ()
 
 
 def make_scenario(flock_params: FlockParams, herd_params: HerdParams, *, n: int, shape: str,

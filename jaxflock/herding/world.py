@@ -1,0 +1,393 @@
+"""The herding world: the flock of eqs. (4)-(5) and k pursuers under a pluggable policy.
+
+One pure function of one scenario, ``herd(key, scenario, cfg)``; ``herd_batch`` vmaps it. The
+world owns the flock dynamics, the pursuers' kinematics (the speed limit v_p_max, the
+approach-bound safety filter of eq. 13 at every integration step, pursuer-pursuer separation),
+the metrics, the termination and the summary. The policy (``cfg.policy``, registry of
+``jaxflock.herding.policies``) owns the commanded velocities (policies/base.py has the
+interface; POLICY-INTERFACE notes in docs/policies.md).
+
+Loop structure (performance; STYLE.md 5): an outer loop over planning blocks of ``cfg.block``
+steps (``policy.plan`` at the start of each block); inside a block a scan over control periods
+of ``cfg.control_every`` steps (``policy.act`` once per period, its u held over the period: a
+5 Hz guidance loop by default; ``policy.after`` on the flock at the period's end); inside a
+period a scan of dynamics steps that also tracks the least PZ clearance and the least pursuer
+distance at every step. The outer loop is a ``lax.while_loop`` that stops once every scenario
+is done (``cfg.early_exit``) or a fixed-length ``lax.scan``; a ``done`` flag freezes finished
+scenarios (the policy state too), so results do not depend on the batch a scenario runs in.
+
+Keys: ``policy.init`` gets the run key, ``policy.plan`` at block b ``fold_in(key, b)``,
+``policy.act`` / ``policy.after`` at period j of block b ``fold_in(fold_in(key, b), 2 j + 1)``
+/ ``2 j + 2``; keys a policy does not use cost nothing (dead code). Keys 2**31 - 3 and below
+(``fold_in(key, 2**31 - 3 - i)``) are free for the world's own noise (issue 14's ``observe``).
+
+The flock is advanced with ``jaxflock.integrate.step_T`` on the birds-last (3, n) layout; with
+k > 1 pursuers eq. (5) is summed over them (``dynamics.evasion_T`` on (k, 3)).
+
+Termination (Alg. 1 line 3): the CG is within eps_div of x_div or has crossed the line through
+x_div parallel to v_d. A run also ends (unsuccessfully) when a bird enters the PZ or the CG has
+flown past the PZ (along-track beyond R_PZ + R_div).
+"""
+from __future__ import annotations
+
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+
+from jaxflock import metrics, struct
+from jaxflock.herding import geometry, safety
+from jaxflock.herding.policies import base as pbase
+from jaxflock.herding.policies.base import Context, Observation
+from jaxflock.herding.scenario import HerdConfig, Scenario
+from jaxflock.integrate import step_T
+
+__all__ = ["herd", "herd_batch", "herd_jit", "HerdState", "SUMMARY_FIELDS", "TRACE_COUNT",
+           "observe", "PURSUER_SEPARATION_M"]
+
+TRACE_COUNT = {"herd": 0}
+
+#: The summary keys of ``herd`` (CONTRACT.md's simulate fields, then Theorem 2's inputs).
+SUMMARY_FIELDS = (
+    "success", "entered_pz", "fragmented", "start_distance_m", "herding_distance_m",
+    "min_pz_clearance_m", "initial_radius_m", "max_radius_m", "final_radius_m",
+    "min_pursuer_distance_m", "sim_time_s", "reached_line", "side", "theta_rad", "tau_e_s",
+    "tau_f_s", "n_engagements", "n_refreshes", "final_lateral_m", "pursuer_entered_pz",
+    "min_pursuer_pz_clearance_m", "approach_violation_m", "min_pursuer_separation_m",
+)
+
+#: ``success`` needs the approach bound kept within this much (m): eq. (13) is a hard constraint
+APPROACH_TOL = 0.01
+#: least distance between two pursuers the world enforces (k > 1), m
+PURSUER_SEPARATION_M = 2.0
+
+
+@struct.dataclass
+class HerdState:
+    """What the world evolves (per scenario); the policy's state is carried beside it."""
+
+    xT: Any  # (3, n) m
+    vT: Any  # (3, n) m/s
+    x_p: Any  # (k, 3) m
+    v_p: Any  # (k, 3) m/s, the filtered velocity last applied
+    t: Any  # s
+    done: Any  # bool
+    crossed: Any  # bool: Alg. 1 termination reached
+    entered: Any  # bool: a bird was inside the PZ cylinder
+    passed: Any  # bool: the CG flew past the PZ
+    fragmented: Any  # bool
+    min_clear: Any  # least (horizontal bird distance to PZ axis - R_PZ), m
+    R_max: Any  # m
+    min_pd: Any  # least pursuer-bird distance (over pursuers), m
+    min_pclear: Any  # least (horizontal pursuer distance to PZ axis - R_PZ), m
+    min_psep: Any  # least pursuer-pursuer distance, m (inf for k = 1)
+    theta_sum: Any  # sum of v_cg heading (rad, towards the locus) over engaged periods' steps
+    eng_steps: Any  # int32
+    fly_steps: Any  # int32
+
+
+#: host-side progress hook of ``cfg.progress`` (the CLI installs a tqdm bar here)
+PROGRESS_HOOK = {"fn": None}
+
+
+def _progress(t, done):
+    fn = PROGRESS_HOOK["fn"]
+    if fn is not None:
+        fn(float(t), bool(done))
+
+
+def _cg(xT, maskf, n):
+    return jnp.sum(xT * maskf[None, :], axis=1) / n
+
+
+def _bird_metrics(xT, maskf, mask, n, x_p, R_PZ):
+    """(x_cg, v-free metrics): centroid, radius, PZ clearance, least pursuer distance."""
+    x_cg = _cg(xT, maskf, n)
+    d = xT - x_cg[:, None]
+    R_F = jnp.sqrt(jnp.max(jnp.where(mask, jnp.sum(d * d, axis=0), 0.0)))
+    h2 = xT[0] * xT[0] + xT[1] * xT[1]
+    clear = jnp.sqrt(jnp.min(jnp.where(mask, h2, jnp.inf))) - R_PZ
+    pd = jnp.min(jnp.stack([_least_dist(xT, mask, x_p[i]) for i in range(x_p.shape[0])]))
+    return x_cg, R_F, clear, pd
+
+
+def _least_dist(xT, mask, x_p):
+    dp = xT - x_p[:, None]
+    return jnp.sqrt(jnp.min(jnp.where(mask, jnp.sum(dp * dp, 0), jnp.inf)))
+
+
+def _least_sep(x_p):
+    k = x_p.shape[0]
+    if k < 2:
+        return jnp.asarray(jnp.inf, x_p.dtype)
+    d = [jnp.sqrt(jnp.sum((x_p[i] - x_p[j]) ** 2)) for i in range(k) for j in range(i + 1, k)]
+    return jnp.min(jnp.stack(d))
+
+
+def _cast(tree, dtype):
+    return jax.tree_util.tree_map(lambda a: jnp.asarray(a, dtype=dtype), tree)
+
+
+def observe(c: HerdState, x_cg, v_cg, side, sigma, ctx: Context, b, j) -> Observation:
+    """The policy's observation of the world state ``c`` (true: no noise, no delay).
+
+    The one place an observation model goes (issue 14: noise, belief, delay): it receives the
+    true state and returns what the policy sees; the world's metrics never read it.
+    """
+    return Observation(
+        xT=c.xT, vT=c.vT, mask=ctx.maskf > 0, x_cg=x_cg, v_cg=v_cg, x_p=c.x_p, v_p=c.v_p,
+        x_div=geometry.x_div(side, ctx.R_div, ctx.v_d, x_cg[2]), side=side, sigma=sigma, t=c.t,
+        block=b, period=j)
+
+
+def _filter(x_p, u, xT, vT, mask, hp, dt):
+    """Each pursuer's velocity through the safety filter: the speed limit, >= 2 m from the other
+    pursuers (their proposed velocities predicted), then the approach bound (hard, last)."""
+    k = x_p.shape[0]
+    if k == 1:
+        return safety.filter_velocity_T(x_p[0], u[0], xT, mask, hp.R_min, dt, vT=vT,
+                                        v_max=hp.v_p_max)[None]
+    out = []
+    for i in range(k):
+        others = [j for j in range(k) if j != i]
+        ui = safety.filter_velocity_T(
+            x_p[i], u[i], x_p[others].T, jnp.ones(k - 1, bool), PURSUER_SEPARATION_M, dt,
+            vT=u[others].T, v_max=hp.v_p_max)
+        out.append(safety.filter_velocity_T(x_p[i], ui, xT, mask, hp.R_min, dt, vT=vT,
+                                            v_max=hp.v_p_max))
+    return jnp.stack(out)
+
+
+def herd(key, scenario: Scenario, cfg: HerdConfig, params=None):
+    """Herd one flock with the policy ``cfg.policy`` and ``cfg.n_pursuers`` pursuers.
+
+    Args:
+      key: PRNG key (the policy's keys derive from it: module docstring).
+      scenario: Scenario (initial flock, FlockParams, HerdParams, pursuer starts, pursuer_on,
+        policy_params).
+      cfg: HerdConfig (static).
+      params: the policy's parameters (a pytree); None: ``scenario.policy_params``.
+    Returns:
+      (summary, traj): ``summary`` a dict of scalar arrays (``SUMMARY_FIELDS``); ``traj`` None
+      when ``cfg.stride`` is falsy, else a dict with ``t`` (R,), ``x``, ``v`` (R, n_max, 3),
+      ``x_p`` (R, 3) (pursuer 0), ``x_ps`` (R, k, 3) (every pursuer), ``mode`` (R,),
+      ``valid`` (R,) (False after the run ended), sampled every ``cfg.stride`` steps from t = 0.
+    """
+    TRACE_COUNT["herd"] += 1
+    policy = pbase.get(cfg.policy)
+    k = int(cfg.n_pursuers)
+    params = scenario.policy_params if params is None else params
+    x0 = jnp.asarray(scenario.x0)
+    if not jnp.issubdtype(x0.dtype, jnp.floating):
+        x0 = x0.astype(jnp.result_type(float))
+    dt_ = x0.dtype
+    p = _cast(scenario.flock, dt_)
+    hp = _cast(scenario.herd, dt_)
+    mask = jnp.asarray(scenario.mask, bool)
+    maskf = mask.astype(dt_)
+    n = jnp.maximum(jnp.sum(maskf), 1.0)
+    on = jnp.asarray(scenario.pursuer_on, dt_)
+    p_dyn = p.replace(k_p=p.k_p * on)  # --no-pursuer: eq. (5) switched off
+    dt = cfg.dt
+    R_div = hp.R_PZ + hp.s
+    v_hat, v_perp = geometry.unit_axes(p.v_d)
+    v_d = jnp.asarray(p.v_d, dt_)
+    ctx = Context(cfg=cfg, k=k, dtype=dt_, p=p, hp=hp, v_d=v_d, v_hat=v_hat, v_perp=v_perp,
+                  R_div=R_div, n=n, maskf=maskf, pursuer_on=on)
+
+    xT0 = x0.T
+    vT0 = jnp.asarray(scenario.v0, dt_).T
+    x_p0 = jnp.asarray(scenario.x_p0, dt_).reshape(-1, 3)
+    if x_p0.shape[0] != k:
+        raise ValueError(f"scenario has {x_p0.shape[0]} pursuer start(s), cfg.n_pursuers={k}")
+    x_cg0, R0, clear0, pd0 = _bird_metrics(xT0, maskf, mask, n, x_p0, hp.R_PZ)
+    side = geometry.choose_side(x_cg0, v_d)
+    sigma = geometry.sigma0(x_cg0, side, R_div, v_d)
+    ce = cfg.control_every
+    i32 = jnp.int32
+    plan = policy.plan
+    after = policy.after
+    mask_on = mask & (on > 0)
+
+    def step(carry, j, b, kb):
+        c, ps = carry
+        x_cg = _cg(c.xT, maskf, n)
+        v_cg = _cg(c.vT, maskf, n)
+        obs = observe(c, x_cg, v_cg, side, sigma, ctx, b, j)
+        u, ps1 = policy.act(jax.random.fold_in(kb, 2 * j + 1), ps, obs, params, ctx)
+        u = jnp.asarray(u, dt_).reshape(k, 3)
+
+        # the control period: u held (zero-order hold), eq. (4)-(5) stepped by integrate.step_T
+        def dyn(d, _):
+            xT, vT, x_p, v_p, t, mc, mpd, mpc, msep = d
+            # the approach bound (eq. 13) at every integration step (safety.filter_velocity)
+            u_s = _filter(x_p, u, xT, vT, mask_on, hp, dt)
+            if k == 1:
+                xT, vT, xp = step_T(xT, vT, x_p[0], u_s[0], p_dyn, dt, mask, cfg.graph,
+                                    cfg.integrator)
+                x_p = xp[None]
+            else:
+                xT, vT, x_p = step_T(xT, vT, x_p, u_s, p_dyn, dt, mask, cfg.graph,
+                                     cfg.integrator)
+            h2 = xT[0] * xT[0] + xT[1] * xT[1]
+            mc = jnp.minimum(mc, jnp.sqrt(jnp.min(jnp.where(mask, h2, jnp.inf))) - hp.R_PZ)
+            for i in range(k):
+                mpd = jnp.minimum(mpd, _least_dist(xT, mask, x_p[i]))
+                mpc = jnp.minimum(mpc, jnp.sqrt(x_p[i, 0] * x_p[i, 0] + x_p[i, 1] * x_p[i, 1])
+                                  - hp.R_PZ)
+            if k > 1:
+                msep = jnp.minimum(msep, _least_sep(x_p))
+            return (xT, vT, x_p, u_s, t + dt, mc, mpd, mpc, msep), None
+
+        (xT, vT, x_p, v_p, t, min_clear, min_pd, min_pclear, min_psep), _ = jax.lax.scan(
+            dyn, (c.xT, c.vT, c.x_p, c.v_p, c.t, c.min_clear, c.min_pd, c.min_pclear, c.min_psep),
+            None, length=ce, unroll=True)
+        c1 = c.replace(xT=xT, vT=vT, x_p=x_p, v_p=v_p, t=t)
+        x_cg1 = _cg(xT, maskf, n)
+        v_cg1 = _cg(vT, maskf, n)
+        if after is not None:
+            ps1 = after(jax.random.fold_in(kb, 2 * j + 2), ps1,
+                        observe(c1, x_cg1, v_cg1, side, sigma, ctx, b, j), params, ctx)
+        inf = policy.info(ps1)
+        engaged = inf.engaged
+        # metrics and termination on the new state
+        dr = xT - x_cg1[:, None]
+        R_F = jnp.sqrt(jnp.max(jnp.where(mask, jnp.sum(dr * dr, axis=0), 0.0)))
+        lat = geometry.lateral_to_line(x_cg1, side, R_div, v_d)
+        dv = x_cg1 - geometry.x_div(side, R_div, v_d, x_cg1[2])
+        crossed = (lat <= 0.0) | (dv[0] * dv[0] + dv[1] * dv[1] <= hp.eps_div ** 2)
+        entered = c.entered | (min_clear < 0.0)
+        passed = jnp.dot(x_cg1, v_hat) > hp.R_PZ + R_div
+        heading = jnp.arctan2(side * jnp.dot(v_cg1, v_perp), jnp.dot(v_cg1, v_hat))
+        new = c1.replace(
+            done=c.done | crossed | entered | passed,
+            crossed=crossed, entered=entered, passed=passed,
+            min_clear=min_clear, R_max=jnp.maximum(c.R_max, R_F), min_pd=min_pd,
+            min_pclear=min_pclear, min_psep=min_psep,
+            theta_sum=c.theta_sum + jnp.where(engaged, ce * heading, 0.0),
+            eng_steps=c.eng_steps + ce * engaged.astype(i32),
+            fly_steps=c.fly_steps + ce * inf.flying.astype(i32),
+        )
+        out = jax.tree_util.tree_map(lambda a, b_: jnp.where(c.done, a, b_), (c, ps),
+                                     (new, ps1))
+        return out, None
+
+    def block(carry, b):
+        c, ps = carry
+        kb = jax.random.fold_in(key, b)
+        if plan is not None:
+            x_cg = _cg(c.xT, maskf, n)
+            v_cg = _cg(c.vT, maskf, n)
+            ps = plan(kb, ps, observe(c, x_cg, v_cg, side, sigma, ctx, b, jnp.zeros((), i32)),
+                      params, ctx)
+        (c, ps), _ = jax.lax.scan(lambda cc, j: step(cc, j, b, kb), (c, ps),
+                                  jnp.arange(cfg.block // ce))
+        frag = jax.lax.cond(
+            (b % cfg.frag_every) == cfg.frag_every - 1,
+            lambda: metrics.n_components(c.xT.T, p.R_com, mask) > 1,
+            lambda: jnp.asarray(False))
+        # (a finished scenario is frozen, so a check after its end sees its final flock)
+        return (c.replace(fragmented=c.fragmented | frag), ps), None
+
+    zero = jnp.zeros((), dt_)
+    c0 = HerdState(
+        xT=xT0, vT=vT0, x_p=x_p0, v_p=jnp.zeros_like(x_p0), t=zero, done=jnp.asarray(False),
+        crossed=jnp.asarray(False), entered=clear0 < 0.0, passed=jnp.asarray(False),
+        fragmented=metrics.n_components(x0, p.R_com, mask) > 1, min_clear=clear0,
+        R_max=R0, min_pd=pd0,
+        min_pclear=jnp.min(jnp.sqrt(x_p0[:, 0] * x_p0[:, 0] + x_p0[:, 1] * x_p0[:, 1]) - hp.R_PZ),
+        min_psep=_least_sep(x_p0), theta_sum=zero, eng_steps=jnp.zeros((), i32),
+        fly_steps=jnp.zeros((), i32),
+    )
+    ps0 = policy.init(key, observe(c0, x_cg0, _cg(vT0, maskf, n), side, sigma, ctx,
+                                   jnp.zeros((), i32), jnp.zeros((), i32)), params, ctx)
+
+    n_blocks = cfg.n_blocks
+    per_rec = (int(cfg.stride) // cfg.block) if cfg.record else 1
+    n_chunks = -(-n_blocks // per_rec)
+
+    def rec_of(c, ps, valid):
+        return (c.t, c.xT.T, c.vT.T, c.x_p, policy.info(ps).mode, valid)
+
+    def chunk(carry, j):
+        carry, _ = jax.lax.scan(block, carry, j * per_rec + jnp.arange(per_rec))
+        c, ps = carry
+        if cfg.progress:
+            jax.debug.callback(_progress, c.t, c.done)
+        return carry, rec_of(c, ps, ~c.done)
+
+    if cfg.early_exit:
+        recs0 = None
+        if cfg.record:
+            recs0 = jax.tree_util.tree_map(
+                lambda a: jnp.zeros((n_chunks,) + a.shape, a.dtype),
+                rec_of(c0, ps0, jnp.asarray(True)))
+
+        def cond(state):
+            (c, _), j, _ = state
+            return (j < n_chunks) & ~c.done
+
+        def body(state):
+            carry, j, recs = state
+            carry, rec = chunk(carry, j)
+            if recs is not None:
+                recs = jax.tree_util.tree_map(lambda buf, r: buf.at[j].set(r), recs, rec)
+            return carry, j + 1, recs
+
+        (c, ps), _, recs = jax.lax.while_loop(cond, body, ((c0, ps0), jnp.zeros((), i32), recs0))
+    else:
+        (c, ps), recs = jax.lax.scan(chunk, (c0, ps0), jnp.arange(n_chunks))
+    traj = None
+    if cfg.record:
+        fr = rec_of(c0, ps0, jnp.asarray(True))
+        t, xs, vs, xps, modes, valid = [jnp.concatenate([a[None], b]) for a, b in zip(fr, recs)]
+        # a record is valid if the run was still going at the end of the previous chunk
+        valid = jnp.concatenate([jnp.ones(1, bool), valid[:-1]])
+        traj = dict(t=t, x=xs, v=vs, x_p=xps[:, 0], x_ps=xps, mode=modes, valid=valid)
+
+    x_cg1, R_F, _, _ = _bird_metrics(c.xT, maskf, mask, n, c.x_p, hp.R_PZ)
+    inf = policy.info(ps)
+    # the end of the run is checked too: a flock that split in its last block is fragmented
+    fragmented = c.fragmented | (metrics.n_components(c.xT.T, p.R_com, mask) > 1)
+    violation = jnp.where(on > 0, jnp.maximum(hp.R_min - c.min_pd, 0.0), 0.0)
+    success = c.crossed & ~c.entered & ~fragmented & (violation <= APPROACH_TOL)
+    start = -jnp.dot(x_cg0, v_hat)
+    herd_dist = jnp.dot(x_cg1 - x_cg0, v_hat)
+    nan = jnp.asarray(jnp.nan, dt_)
+    n_eng = inf.n_engagements
+    n_e = jnp.maximum(n_eng, 1).astype(dt_)
+    summary = dict(
+        success=success,
+        entered_pz=c.entered,
+        fragmented=fragmented,
+        start_distance_m=start,
+        herding_distance_m=jnp.where(success, herd_dist, nan),
+        min_pz_clearance_m=c.min_clear,
+        initial_radius_m=R0,
+        max_radius_m=c.R_max,
+        final_radius_m=R_F,
+        min_pursuer_distance_m=jnp.where(on > 0, c.min_pd, nan),
+        sim_time_s=c.t,
+        reached_line=c.crossed,
+        side=side,
+        theta_rad=jnp.where((c.eng_steps > 0) & (on > 0),
+                            c.theta_sum / jnp.maximum(c.eng_steps, 1), nan),
+        tau_e_s=jnp.where((n_eng > 0) & (on > 0), c.eng_steps * dt / n_e, nan),
+        tau_f_s=jnp.where((n_eng > 0) & (on > 0), c.fly_steps * dt / n_e, nan),
+        n_engagements=jnp.where(on > 0, n_eng, 0),
+        n_refreshes=inf.n_refreshes,
+        final_lateral_m=geometry.lateral_to_line(x_cg1, side, R_div, v_d),
+        # Section VIII: "the pursuer itself may end up intruding into PZ" (Fig. 16)
+        pursuer_entered_pz=(on > 0) & (c.min_pclear < 0.0),
+        min_pursuer_pz_clearance_m=jnp.where(on > 0, c.min_pclear, nan),
+        # eq. (13): the largest (R_min - least pursuer-bird distance) over the run, 0 if kept
+        approach_violation_m=violation,
+        # k > 1: the least distance between two pursuers (NaN for one pursuer)
+        min_pursuer_separation_m=jnp.where(k > 1, c.min_psep, nan),
+    )
+    return summary, traj
+
+
+herd_jit = jax.jit(herd, static_argnames="cfg")
+#: vmap over (key, scenario) with a shared static cfg: ``herd_batch(keys, scenarios, cfg)``.
+herd_batch = jax.jit(jax.vmap(herd, in_axes=(0, 0, None)), static_argnames="cfg")
