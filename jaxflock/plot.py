@@ -55,8 +55,8 @@ def _herding_arrays(traj, mask):
     valid = np.asarray(traj["valid"], bool)
     t = np.asarray(traj["t"])[valid]
     x = np.asarray(traj["x"])[valid][:, np.asarray(mask, bool)]
-    x_p = np.asarray(traj["x_p"])[valid]
-    return t, x, x_p
+    x_p = np.asarray(traj["x_ps"] if "x_ps" in traj else np.asarray(traj["x_p"])[:, None])[valid]
+    return t, x, x_p  # x_p (R, k, 3): every pursuer
 
 
 def _pz_axes(ax, R_PZ, R_div, side, v_d):
@@ -88,12 +88,15 @@ def herding_figure(traj, mask, path, *, R_PZ, R_div, side, v_d, title="herding",
     R_F = np.max(np.linalg.norm(x - cg[:, None], axis=-1), axis=1)
     fig, (ax, ax2) = plt.subplots(1, 2, figsize=(12, 5.5), gridspec_kw=dict(width_ratios=[1.5, 1]))
     _pz_axes(ax, R_PZ, R_div, side, v_d)
-    ax.plot(x_p[:, 1], x_p[:, 0], color="0.55", lw=0.6, label="pursuer path")
+    k_p = x_p.shape[1]
+    for i in range(k_p):
+        ax.plot(x_p[:, i, 1], x_p[:, i, 0], color=f"{0.35 + 0.4 * i / max(k_p - 1, 1):.2f}",
+                lw=0.6, label="pursuer path" if k_p == 1 else f"pursuer {i + 1} path")
     ax.plot(cg[:, 1], cg[:, 0], "k--", lw=1.0, label="CG track")
     for j, k in enumerate(np.linspace(0, len(t) - 1, n_snap).astype(int)):
         col = plt.cm.viridis(j / max(n_snap - 1, 1))
         ax.plot(x[k, :, 1], x[k, :, 0], "o", ms=3, color=col, label=f"t = {t[k]:.0f} s")
-        ax.plot([x_p[k, 1]], [x_p[k, 0]], "^", ms=6, color=col, mec="k", mew=0.5)
+        ax.plot(x_p[k, :, 1], x_p[k, :, 0], "^", ms=6, color=col, mec="k", mew=0.5, ls="none")
     lo = np.minimum(x[..., :2].reshape(-1, 2).min(0), [-R_PZ, -R_PZ]) - 20
     hi = np.maximum(x[..., :2].reshape(-1, 2).max(0), [R_PZ, R_PZ]) + 20
     ax.set_xlim(min(lo[1], -R_div - 20), max(hi[1], R_div + 20))
@@ -130,7 +133,7 @@ def herding_animation(traj, mask, path, *, R_PZ, R_div, side, v_d, frames=150, f
     ax.plot(cg[:, 1], cg[:, 0], "k--", lw=0.6)
     birds, = ax.plot([], [], "o", ms=4, color="tab:blue")
     purs, = ax.plot([], [], "^", ms=7, color="tab:orange", mec="k")
-    trail, = ax.plot([], [], color="tab:orange", lw=0.6)
+    trails = [ax.plot([], [], color="tab:orange", lw=0.6)[0] for _ in range(x_p.shape[1])]
     label = ax.text(0.02, 0.96, "", transform=ax.transAxes, fontsize=9)
     ax.set_xlabel("east (m)")
     ax.set_ylabel("north (m)")
@@ -138,13 +141,14 @@ def herding_animation(traj, mask, path, *, R_PZ, R_div, side, v_d, frames=150, f
 
     def update(k):
         birds.set_data(x[k, :, 1], x[k, :, 0])
-        purs.set_data([x_p[k, 1]], [x_p[k, 0]])
+        purs.set_data(x_p[k, :, 1], x_p[k, :, 0])
         lo = max(0, k - 30)
-        trail.set_data(x_p[lo:k + 1, 1], x_p[lo:k + 1, 0])
+        for i, trail in enumerate(trails):
+            trail.set_data(x_p[lo:k + 1, i, 1], x_p[lo:k + 1, i, 0])
         ax.set_xlim(cg[k, 1] - window / 2, cg[k, 1] + window / 2)
         ax.set_ylim(cg[k, 0] - window / 2, cg[k, 0] + window / 2)
         label.set_text(f"t = {t[k]:.0f} s")
-        return birds, purs, trail, label
+        return (birds, purs, *trails, label)
 
     anim = FuncAnimation(fig, update, frames=idx, blit=False)
     os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)

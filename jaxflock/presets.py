@@ -25,12 +25,14 @@ PAPER_HERDING_M = paper.HERDING_DISTANCE_M
 SCENARIO_DEFAULTS: dict[str, Any] = dict(
     n=16, shape="dense", start_distance=1000.0, lateral_offset=0.0, altitude=0.0,
     spacing=None, sigma=0.5, relax_t=None, linear_angle_deg=0.0, pursuer_along=30.0,
-    pursuer_lateral=0.0, pursuer_up=0.0, seed=0, t_max=None,
+    pursuer_lateral=0.0, pursuer_up=0.0, pursuer_spacing=10.0, seed=0, t_max=None,
 )
 SCENARIO_KEYS = tuple(SCENARIO_DEFAULTS)
 #: HerdConfig keys that a preset or --set may change
 CONFIG_KEYS = ("dt", "m", "n_samples", "n_eval", "n_pool", "block", "stride", "integrator", "graph",
-               "n_max")
+               "n_max", "policy", "n_pursuers")
+#: ``policy.KEY`` keys set the pursuer policy's parameters (Scenario.policy_params)
+POLICY_PREFIX = "policy."
 
 _COMMON: dict[str, Any] = dict(dt=0.05, m=5, n_samples=200, n_eval=64, n_pool=400, block=40,
                                stride=40)
@@ -60,8 +62,20 @@ def names() -> tuple[str, ...]:
 
 
 def all_keys() -> set[str]:
+    """The plain keys (``policy.KEY`` keys are accepted too: ``is_key``)."""
     return (set(FlockParams.field_names()) | set(HerdParams.field_names()) | set(SCENARIO_KEYS)
             | set(CONFIG_KEYS) | {"steps"})
+
+
+def is_key(k: str) -> bool:
+    return k in all_keys() or (isinstance(k, str) and k.startswith(POLICY_PREFIX)
+                               and len(k) > len(POLICY_PREFIX))
+
+
+def policy_overrides(values: dict[str, Any]) -> dict[str, Any]:
+    """The ``policy.KEY`` entries of ``values`` as {KEY: value}."""
+    return {k[len(POLICY_PREFIX):]: v for k, v in values.items()
+            if isinstance(k, str) and k.startswith(POLICY_PREFIX) and v is not None}
 
 
 def get(name: str) -> dict[str, Any]:
@@ -74,7 +88,7 @@ def build(name: str, overrides: dict[str, Any] | None = None, pursuer_on: bool =
     """Preset ``name`` with ``overrides`` -> (Scenario, HerdConfig, info dict of all settings)."""
     values = get(name)
     overrides = dict(overrides or {})
-    unknown = set(overrides) - all_keys()
+    unknown = {k for k in overrides if not is_key(k)}
     if unknown:
         raise ParameterError(f"unknown parameter(s): {', '.join(sorted(unknown))}")
     values.update(overrides)
@@ -121,13 +135,24 @@ def build(name: str, overrides: dict[str, Any] | None = None, pursuer_on: bool =
     stride = int(stride) if stride else 0
     if stride and stride % block:
         stride = block * max(1, round(stride / block))
+    policy_name = values.get("policy", "mwaypoint")
+    if not isinstance(policy_name, str):
+        raise ParameterError(f"policy must be a name, got {policy_name!r}")
+    k_p = _int(values, "n_pursuers") if "n_pursuers" in values else 1
+    from jaxflock.herding import policies
+
+    pol = policies.get(policy_name)
+    if not 1 <= k_p <= 4:
+        raise ParameterError(f"n_pursuers must be in 1..4, got {k_p}")
+    pol_params = pol.make_params(k_p, herd, policy_overrides(values))
     cfg = HerdConfig(n_max=int(values.get("n_max", n)), steps=steps, dt=dt, m=_int(values, "m"),
                      n_samples=_int(values, "n_samples"),
                      n_eval=_int(values, "n_eval") if values.get("n_eval") else None,
                      n_pool=_int(values, "n_pool") if values.get("n_pool") else None,
                      block=block, stride=stride or None,
                      integrator=str(values.get("integrator", "euler")),
-                     graph=str(values.get("graph", "undirected")))
+                     graph=str(values.get("graph", "undirected")), policy=policy_name,
+                     n_pursuers=k_p)
     shape = str(sc["shape"])
     scen = make_scenario(
         flock, herd, n=n, shape=shape, start_distance=start, seed=_int(sc, "seed"), cfg=cfg,
@@ -136,8 +161,12 @@ def build(name: str, overrides: dict[str, Any] | None = None, pursuer_on: bool =
         sigma=_num(sc, "sigma"), relax_t=None if sc["relax_t"] is None else _num(sc, "relax_t"),
         pursuer_offset=(_num(sc, "pursuer_along"), _num(sc, "pursuer_lateral"),
                         _num(sc, "pursuer_up")),
-        linear_angle_deg=_num(sc, "linear_angle_deg"), pursuer_on=pursuer_on)
-    info = dict(preset=name, **{k: v for k, v in sc.items()}, steps=steps)
+        linear_angle_deg=_num(sc, "linear_angle_deg"), pursuer_on=pursuer_on,
+        n_pursuers=k_p, pursuer_spacing=_num(sc, "pursuer_spacing"))
+    scen = scen.replace(policy_params=pol_params)
+    info = dict(preset=name, **{k: v for k, v in sc.items()}, steps=steps, policy=policy_name,
+                n_pursuers=k_p)
+    info.update({POLICY_PREFIX + k: v for k, v in policy_overrides(values).items()})
     info.update({f.name: float(getattr(herd, f.name)) for f in dataclasses.fields(herd)})
     info.update({k: switch_name(k, getattr(herd, k)) for k in SWITCHES})
     info.update(dict(dt=dt, m=cfg.m, n_samples=cfg.n_samples, block=cfg.block, v_d=list(v_d)))

@@ -62,9 +62,10 @@ def acceleration(x, v, x_p, v_p, p: dict, mask=None, knn=None, symmetric=False):
             a += p["k_s"] * (1 - p["R_safe"] ** 3 / d**3) * r_ij
             a += p["k_a"] * (v[j] - v[i])
         a += p["k_g"] * (v_d - v[i])
-        if x_p is not None:
-            a += p["k_p"] * evasion(x[i], v[i], np.asarray(x_p, float), np.asarray(v_p, float),
-                                    p["R_fear"], p["R_safe"])
+        if x_p is not None:  # x_p, v_p (3,) or (k, 3): k pursuers, their terms summed
+            for xp, vp in zip(np.asarray(x_p, float).reshape(-1, 3),
+                              np.asarray(v_p, float).reshape(-1, 3)):
+                a += p["k_p"] * evasion(x[i], v[i], xp, vp, p["R_fear"], p["R_safe"])
         out[i] = a
     return out
 

@@ -39,3 +39,81 @@ def test_mwaypoint_bit_identical_fast(i):
 @pytest.mark.parametrize("i", range(len(fx.SCENARIOS)))
 def test_mwaypoint_bit_identical_all(i):
     _check(i)
+
+
+# ------------------------------------------------------------------ several pursuers, eq. (5)
+import dataclasses  # noqa: E402
+
+import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
+
+import reference_numpy as ref  # noqa: E402
+from jaxflock import FlockParams, presets  # noqa: E402
+from jaxflock.dynamics import acceleration  # noqa: E402
+from jaxflock.herding import herd_jit  # noqa: E402
+from jaxflock.herding.policies import base as pbase  # noqa: E402
+from jaxflock.params import ParameterError  # noqa: E402
+
+
+@pytest.mark.parametrize("dtype,tol", [(np.float32, 2e-4), (np.float64, 1e-11)])
+def test_evasion_summed_over_pursuers_matches_numpy(dtype, tol):
+    rng = np.random.default_rng(3)
+    p = FlockParams.paper()
+    x = rng.normal(0, 4, (9, 3))
+    v = rng.normal(0, 1, (9, 3))
+    x_p = rng.normal(0, 6, (3, 3))
+    v_p = rng.normal(0, 1, (3, 3))
+    want = ref.acceleration(x, v, x_p, v_p, {f.name: np.asarray(getattr(p, f.name))
+                                             for f in dataclasses.fields(p)})
+    got = np.asarray(acceleration(jnp.asarray(x, dtype), jnp.asarray(v, dtype),
+                                  jnp.asarray(x_p, dtype), jnp.asarray(v_p, dtype), p))
+    np.testing.assert_allclose(got, want, rtol=tol, atol=tol)
+    # the sum is the superposition: not the single-pursuer term of any one of them
+    one = ref.acceleration(x, v, x_p[0], v_p[0], {f.name: np.asarray(getattr(p, f.name))
+                                                  for f in dataclasses.fields(p)})
+    assert np.max(np.abs(want - one)) > 1e-3
+
+
+def test_registry_and_bad_names():
+    assert {"mwaypoint", "hold", "drive"} <= set(pbase.names())
+    with pytest.raises(ParameterError, match="unknown policy"):
+        presets.build("paper-fig17", dict(policy="nope"))
+    with pytest.raises(ParameterError, match="policy.bogus"):
+        presets.build("paper-fig17", dict(policy="hold", **{"policy.bogus": 1.0}))
+    with pytest.raises(ParameterError, match="n_pursuers"):
+        presets.build("paper-fig17", dict(n_pursuers=5))
+    with pytest.raises(ParameterError, match="list of 2"):
+        presets.build("paper-fig17", dict(policy="hold", n_pursuers=2,
+                                          **{"policy.angle_deg": [1.0, 2.0, 3.0]}))
+
+
+def _short(policy, k, steps=1200, **over):
+    sc, cfg, _ = presets.build("paper-fig17", dict(policy=policy, n_pursuers=k,
+                                                   start_distance=60.0, steps=steps,
+                                                   stride=200, **over))
+    return sc, cfg, herd_jit(jax.random.PRNGKey(0), sc, cfg)
+
+
+@pytest.mark.parametrize("policy", ["mwaypoint", "drive"])
+def test_two_pursuers_kept_apart_and_off_the_birds(policy):
+    sc, cfg, (s, traj) = _short(policy, 2)
+    assert np.asarray(sc.x_p0).shape == (2, 3)
+    assert traj["x_ps"].shape[1:] == (2, 3) and traj["x_p"].shape[1:] == (3,)
+    np.testing.assert_array_equal(np.asarray(traj["x_p"]), np.asarray(traj["x_ps"])[:, 0])
+    assert float(s["min_pursuer_separation_m"]) >= 2.0 - 0.05
+    assert float(s["min_pursuer_distance_m"]) >= 5.0 - 0.01
+    # both pursuers moved (each got its own command)
+    moved = np.linalg.norm(np.asarray(traj["x_ps"])[-1] - np.asarray(traj["x_ps"])[0], axis=-1)
+    assert np.all(moved > 5.0)
+
+
+def test_policy_params_are_traced_and_change_the_run():
+    # hold at two radii through the same compiled program (params are a pytree, not static)
+    sc, cfg, _ = presets.build("paper-fig17", dict(policy="hold", start_distance=60.0,
+                                                   steps=800, stride=0))
+    a = herd_jit(jax.random.PRNGKey(0), sc, cfg)[0]
+    from jaxflock.herding.policies.simple import HOLD
+
+    p2 = HOLD.make_params(1, sc.herd, {"radius": 20.0})
+    b = herd_jit(jax.random.PRNGKey(0), sc.replace(policy_params=p2), cfg)[0]
+    assert float(a["min_pursuer_distance_m"]) != float(b["min_pursuer_distance_m"])

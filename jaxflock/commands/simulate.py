@@ -116,9 +116,11 @@ def run(args):
                  n_refreshes=int(summary["n_refreshes"]),
                  pursuer_entered_pz=bool(summary["pursuer_entered_pz"]),
                  min_pursuer_pz_clearance_m=float(summary["min_pursuer_pz_clearance_m"]),
-                 approach_violation_m=float(summary["approach_violation_m"]))
+                 approach_violation_m=float(summary["approach_violation_m"]),
+                 min_pursuer_separation_m=float(summary["min_pursuer_separation_m"]))
     result.update(extra)
-    result.update(preset=args.preset, seed=seed, pursuer=not args.no_pursuer, n=int(info["n"]),
+    result.update(preset=args.preset, seed=seed, pursuer=not args.no_pursuer,
+                  policy=cfg.policy, n_pursuers=int(cfg.n_pursuers), n=int(info["n"]),
                   R_min_m=float(info["R_min"]), R_PZ_m=float(info["R_PZ"]),
                   R_div_m=float(info["R_PZ"] + info["s"]))
     if args.out:
@@ -143,9 +145,13 @@ def _write_outputs(args, scen, cfg, info, summary, traj, result):
         t=np.repeat(t, n), id=np.tile(np.arange(n), R),
         x=x[..., 0].ravel(), y=x[..., 1].ravel(), z=x[..., 2].ravel(),
         vx=v[..., 0].ravel(), vy=v[..., 1].ravel(), vz=v[..., 2].ravel()))
-    xp = traj["x_p"][valid]
-    purs = pd.DataFrame(dict(t=t, x=xp[:, 0], y=xp[:, 1], z=xp[:, 2],
-                             mode=np.where(traj["mode"][valid] == 1, "ENGAGE", "FLY")))
+    xp = traj["x_ps"][valid]  # (R, k, 3): one row per (t, pursuer)
+    k_p = xp.shape[1]
+    purs = pd.DataFrame(dict(t=np.repeat(t, k_p), x=xp[..., 0].ravel(), y=xp[..., 1].ravel(),
+                             z=xp[..., 2].ravel(),
+                             mode=np.repeat(np.where(traj["mode"][valid] == 1, "ENGAGE", "FLY"),
+                                            k_p),
+                             pursuer=np.tile(np.arange(k_p), len(t))))
     files = []
 
     def path(name):
@@ -158,7 +164,8 @@ def _write_outputs(args, scen, cfg, info, summary, traj, result):
         purs.to_parquet(path("pursuer.parquet"), index=False)
     kw = dict(R_PZ=float(info["R_PZ"]), R_div=float(info["R_PZ"] + info["s"]),
               side=float(summary["side"]), v_d=np.asarray(scen.flock.v_d, float))
-    shown = traj if not args.no_pursuer else dict(traj, x_p=np.full_like(traj["x_p"], np.nan))
+    shown = traj if not args.no_pursuer else dict(traj, x_p=np.full_like(traj["x_p"], np.nan),
+                                                  x_ps=np.full_like(traj["x_ps"], np.nan))
     hd = result["herding_distance_m"]
     title = (f"{args.preset}{' (no pursuer)' if args.no_pursuer else ''}, n={info['n']}"
              + (f", herding distance {hd:.0f} m" if hd == hd else ""))

@@ -281,7 +281,8 @@ def make_scenario(flock_params: FlockParams, herd_params: HerdParams, *, n: int,
                   lateral_offset: float = 0.0, altitude: float = 0.0, spacing: float | None = None,
                   sigma: float = 0.5, relax_t: float | None = None,
                   pursuer_offset=(30.0, 0.0, 0.0), linear_angle_deg: float = 0.0,
-                  pursuer_on: bool = True) -> Scenario:
+                  pursuer_on: bool = True, n_pursuers: int = 1,
+                  pursuer_spacing: float = 10.0) -> Scenario:
     """Build a scenario on the NumPy side (the geometry is not traced).
 
     The flock is a ``dense`` hexagonal patch (spacing R_safe) or a ``linear`` line abreast
@@ -290,7 +291,9 @@ def make_scenario(flock_params: FlockParams, herd_params: HerdParams, *, n: int,
     dense, 0 for linear: relaxing a line folds it up), then placed with its CG at
     ``-start_distance * v_hat + lateral_offset * v_perp + altitude * k``, every bird at v_d.
     The pursuer starts at x_cg + pursuer_offset given in (along v_hat, along v_perp, up) m:
-    by default 30 m ahead of the flock, between it and the PZ (Section VII's advice).
+    by default 30 m ahead of the flock, between it and the PZ (Section VII's advice). With
+    ``n_pursuers`` k > 1 the pursuers start on a line abreast through that point, along v_perp,
+    ``pursuer_spacing`` m apart (x_p0 then (k, 3)).
 
     Args:
       n: number of birds (<= cfg.n_max; padded to cfg.n_max).
@@ -335,5 +338,13 @@ def make_scenario(flock_params: FlockParams, herd_params: HerdParams, *, n: int,
     v = np.where(mask[:, None], v_d[None, :], 0.0)
     off = np.asarray(pursuer_offset, dtype=float)
     x_p0 = cg + off[0] * vh + off[1] * vp + np.array([0.0, 0.0, off[2]])
+    k = int(n_pursuers)
+    if not 1 <= k <= MAX_PURSUERS:
+        raise ParameterError(f"n_pursuers must be in 1..{MAX_PURSUERS}, got {n_pursuers}")
+    if k > 1:
+        if not float(pursuer_spacing) >= 2.0:
+            raise ParameterError(f"pursuer_spacing must be >= 2 m, got {pursuer_spacing}")
+        lat = (np.arange(k) - 0.5 * (k - 1)) * float(pursuer_spacing)
+        x_p0 = x_p0[None, :] + lat[:, None] * vp[None, :]
     return Scenario(flock=flock_params, herd=herd_params, x0=x, v0=v, mask=mask, x_p0=x_p0,
                     pursuer_on=1.0 if pursuer_on else 0.0)

@@ -56,7 +56,16 @@ def _row_keys() -> tuple[str, ...]:
     """Keys a herding row may set: preset, FlockParams, HerdParams, scenario (not seed/t_max)."""
     keys = ["preset"] + list(FLOCK_FIELDS) + ["v_d"] + list(h.HerdParams.field_names())
     keys += [k for k in presets.SCENARIO_KEYS if k not in ("seed", "t_max")]
+    keys += _policy_keys()
     return tuple(dict.fromkeys(keys))
+
+
+def _policy_keys() -> list[str]:
+    """``policy.KEY`` of every registered policy (the policy itself is a [config] key)."""
+    from jaxflock.herding import policies
+
+    return [presets.POLICY_PREFIX + k for name in policies.names()
+            for k in policies.get(name).keys]
 
 
 def resolve(row: dict) -> dict[str, Any]:
@@ -80,7 +89,8 @@ def _freeze(v):
 
 
 @functools.lru_cache(maxsize=4096)
-def _base_scenario(frozen: tuple, n_max: int, graph: str = "undirected"):
+def _base_scenario(frozen: tuple, n_max: int, graph: str = "undirected",
+                   policy: str = "mwaypoint", n_pursuers: int = 1):
     """The preset's scenario at the reference start distance, cached by everything else.
 
     The flock is relaxed on the sweep's neighbour graph (``graph``, a config field), the graph
@@ -88,8 +98,9 @@ def _base_scenario(frozen: tuple, n_max: int, graph: str = "undirected"):
     vals = {k: (list(v) if isinstance(v, tuple) else v) for k, v in frozen}
     name = vals.pop("preset")
     over = {k: v for k, v in vals.items()
-            if k in presets.all_keys() and k not in presets.CONFIG_KEYS and v is not None}
-    over.update(start_distance=_D_REF, t_max=1.0, n_max=int(n_max), stride=0, graph=str(graph))
+            if presets.is_key(k) and k not in presets.CONFIG_KEYS and v is not None}
+    over.update(start_distance=_D_REF, t_max=1.0, n_max=int(n_max), stride=0, graph=str(graph),
+                policy=str(policy), n_pursuers=int(n_pursuers))
     scen, _, _ = presets.build(name, over)
     return _as_numpy(scen)
 
@@ -117,7 +128,9 @@ class HerdingKind:
         for k in _row_keys():
             out[k] = ("named preset (jaxflock.presets)" if k == "preset" else
                       f"FlockParams.{k}" if k in FLOCK_FIELDS or k == "v_d" else
-                      f"HerdParams.{k}" if k in herd_fields else "initial condition")
+                      f"HerdParams.{k}" if k in herd_fields else
+                      "pursuer policy parameter" if k.startswith(presets.POLICY_PREFIX) else
+                      "initial condition")
         return out
 
     def defaults(self) -> dict[str, Any]:
@@ -142,6 +155,11 @@ class HerdingKind:
         if check_flock_value(key, value):
             return
         if key == "R_min" and value == "R_agg":
+            return
+        if key.startswith(presets.POLICY_PREFIX):  # checked by the policy's make_params
+            vals = value if isinstance(value, list) else [value]
+            for v in vals:
+                _number(key, v)
             return
         from jaxflock.herding.scenario import SWITCHES, switch_code
 
@@ -216,7 +234,8 @@ class HerdingKind:
         r = {k: v for k, v in row.items() if k not in ("scenario_id", "bucket")}
         d = float(r.pop("start_distance"))
         frozen = tuple(sorted((k, _freeze(v)) for k, v in r.items()))
-        sc = _base_scenario(frozen, int(cfg.n_max), str(cfg.graph))
+        sc = _base_scenario(frozen, int(cfg.n_max), str(cfg.graph), str(cfg.policy),
+                            int(cfg.n_pursuers))
         v_d = np.asarray(sc.flock.v_d, dtype=np.float64)
         vh = np.array([v_d[0], v_d[1], 0.0]) / math.hypot(v_d[0], v_d[1])
         shift = (_D_REF - d) * vh
