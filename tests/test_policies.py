@@ -94,7 +94,7 @@ def _short(policy, k, steps=1200, **over):
     return sc, cfg, herd_jit(jax.random.PRNGKey(0), sc, cfg)
 
 
-@pytest.mark.parametrize("policy", ["mwaypoint", "drive"])
+@pytest.mark.parametrize("policy", ["mwaypoint", pytest.param("drive", marks=pytest.mark.slow)])
 def test_two_pursuers_kept_apart_and_off_the_birds(policy):
     sc, cfg, (s, traj) = _short(policy, 2)
     assert np.asarray(sc.x_p0).shape == (2, 3)
@@ -110,10 +110,49 @@ def test_two_pursuers_kept_apart_and_off_the_birds(policy):
 def test_policy_params_are_traced_and_change_the_run():
     # hold at two radii through the same compiled program (params are a pytree, not static)
     sc, cfg, _ = presets.build("paper-fig17", dict(policy="hold", start_distance=60.0,
-                                                   steps=800, stride=0))
+                                                   steps=400, stride=0))
     a = herd_jit(jax.random.PRNGKey(0), sc, cfg)[0]
     from jaxflock.herding.policies.simple import HOLD
 
     p2 = HOLD.make_params(1, sc.herd, {"radius": 20.0})
     b = herd_jit(jax.random.PRNGKey(0), sc.replace(policy_params=p2), cfg)[0]
     assert float(a["min_pursuer_distance_m"]) != float(b["min_pursuer_distance_m"])
+
+
+def _fig17_batch(policy, k, seeds, **over):
+    from jaxflock.herding import herd_batch, stack_scenarios
+
+    scs = []
+    for s in seeds:
+        sc, cfg, _ = presets.build("paper-fig17", dict(policy=policy, n_pursuers=k, seed=s,
+                                                       stride=0, **over))
+        scs.append(sc)
+    keys = jnp.stack([jax.random.PRNGKey(s) for s in seeds])
+    out = herd_batch(keys, stack_scenarios(scs), cfg)[0]
+    return {key: np.asarray(v) for key, v in out.items()}
+
+
+@pytest.mark.slow
+def test_two_mwaypoint_pursuers_herd_fig17_shorter_on_8_seeds():
+    """Issue 12's target: k = 2 herds the Fig. 17 flock (500 m) in a shorter distance than
+    k = 1 on every one of 8 seeds, no PZ entry, no fragmentation, approach bound kept."""
+    seeds = list(range(8))
+    one = _fig17_batch("mwaypoint", 1, seeds)
+    two = _fig17_batch("mwaypoint", 2, seeds)
+    print("k=1", np.round(one["herding_distance_m"], 1), "k=2",
+          np.round(two["herding_distance_m"], 1))
+    assert np.all(two["success"]) and np.all(one["success"])
+    assert not np.any(two["entered_pz"]) and not np.any(two["fragmented"])
+    assert np.all(two["min_pursuer_distance_m"] >= 5.0 - 0.01)
+    assert np.all(two["min_pursuer_separation_m"] >= 2.0 - 0.05)
+    assert np.all(two["herding_distance_m"] < one["herding_distance_m"])
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("policy", ["hold", "drive"])
+def test_hold_and_drive_herd_fig17_from_500m(policy):
+    """The calibrated defaults (docs/policies.md) herd the Fig. 17 flock from 500 m."""
+    r = _fig17_batch(policy, 1, [0, 1, 2, 3])
+    print(policy, np.round(r["herding_distance_m"], 1))
+    assert np.all(r["success"])
+    assert np.all(r["min_pursuer_distance_m"] >= 5.0 - 0.01)

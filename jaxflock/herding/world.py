@@ -150,9 +150,10 @@ def _filter(x_p, u, xT, vT, mask, hp, dt):
     out = []
     for i in range(k):
         others = [j for j in range(k) if j != i]
-        ui = safety.filter_velocity_T(
-            x_p[i], u[i], x_p[others].T, jnp.ones(k - 1, bool), PURSUER_SEPARATION_M, dt,
-            vT=u[others].T, v_max=hp.v_p_max)
+        xo = jnp.stack([x_p[j] for j in others], axis=1)  # (3, k - 1)
+        uo = jnp.stack([u[j] for j in others], axis=1)
+        ui = safety.filter_velocity_T(x_p[i], u[i], xo, jnp.ones(k - 1, bool),
+                                      PURSUER_SEPARATION_M, dt, vT=uo, v_max=hp.v_p_max)
         out.append(safety.filter_velocity_T(x_p[i], ui, xT, mask, hp.R_min, dt, vT=vT,
                                             v_max=hp.v_p_max))
     return jnp.stack(out)
@@ -268,8 +269,10 @@ def herd(key, scenario: Scenario, cfg: HerdConfig, params=None):
             eng_steps=c.eng_steps + ce * engaged.astype(i32),
             fly_steps=c.fly_steps + ce * inf.flying.astype(i32),
         )
-        out = jax.tree_util.tree_map(lambda a, b_: jnp.where(c.done, a, b_), (c, ps),
-                                     (new, ps1))
+        # freeze a finished scenario; leaves the period left untouched (the same tracer, e.g.
+        # a policy's constant tables) are not copied through a select
+        out = jax.tree_util.tree_map(lambda a, b_: a if a is b_ else jnp.where(c.done, a, b_),
+                                     (c, ps), (new, ps1))
         return out, None
 
     def block(carry, b):
