@@ -14,6 +14,7 @@ from jaxflock.encode import jsonable
 from jaxflock.params import parse_graph
 from jaxflock.stability import SHAPES
 from jaxflock import plot, stability
+from jaxflock.validate import check_out_dir, check_run, finite_float, seed_int
 
 
 def register(sub, parents):
@@ -32,10 +33,10 @@ def register(sub, parents):
     p.add_argument("--shape", default=None, choices=SHAPES,
                    help="start shape: 3d (default), dense (planar), linear (planar) or split "
                         "(two clusters 3 R_com apart: a disconnected flock)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the start-shape noise")
-    p.add_argument("--t-relax", dest="t_relax", type=float, default=1000.0,
+    p.add_argument("--seed", type=seed_int, default=0, help="seed of the start-shape noise")
+    p.add_argument("--t-relax", dest="t_relax", type=finite_float, default=1000.0,
                    help="relaxation time per round, s")
-    p.add_argument("--dt", type=float, default=0.05, help="relaxation time step, s")
+    p.add_argument("--dt", type=finite_float, default=0.05, help="relaxation time step, s")
     p.add_argument("--spectrum", action="store_true",
                    help="also print every eigenvalue of G as [re, im]")
     p.add_argument("--out", default=None,
@@ -62,6 +63,9 @@ def _run(args):
         value = getattr(args, name)
         if not (math.isfinite(value) and value > 0):
             raise UsageError(f"--{name.replace('_', '-')} must be a positive number, got {value}")
+    if args.out is not None:
+        check_out_dir(args.out)
+    check_run("stability", steps=args.t_relax / args.dt)
     print(f"jaxflock stability: n={n}, shape={shape}, graph={args.graph}, relaxing "
           f"{args.t_relax:g} s per round", file=sys.stderr)
     report = stability.certify(n, p, args.graph, shape, seed=args.seed, t_relax=args.t_relax,
@@ -70,7 +74,7 @@ def _run(args):
     out.update(report.as_dict(spectrum=args.spectrum))
     for line in report.messages:
         print(f"jaxflock stability: {line}", file=sys.stderr)
-    if args.out:
+    if args.out is not None:
         os.makedirs(args.out, exist_ok=True)
         fig = plot.plot_spectrum(report, os.path.join(args.out, "spectrum.png"))
         full = dict(out)

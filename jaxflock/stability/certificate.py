@@ -266,6 +266,9 @@ def analyse(x, p: FlockParams, graph: str = "undirected",
         messages.append(f"after relaxation the flock moves rigidly: it rotates at "
                         f"{mo['omega_rad_s']:.3g} rad/s and drifts at {mo['cg_drift_m_s']:.3g} m/s "
                         f"relative to v_d (non-rigid part {mo['nonrigid_m_s']:.2g} m/s)")
+    if equilibrium is not None and equilibrium.diverged:
+        messages.append("the relaxation diverged (dt too large for semi-implicit Euler on this "
+                        "flock): no equilibrium was found; lower --dt")
     if equilibrium is not None and not equilibrium.converged:
         messages.append(f"the equilibrium search did not converge (residual "
                         f"{equilibrium.residual:.3g} m/s^2): the spectrum is of a near-equilibrium "

@@ -28,6 +28,7 @@ from jaxflock.sweep.dpmin import dpmin_search
 from jaxflock.sweep.registry import DEFAULT_KIND, KINDS
 from jaxflock.sweep.spec import scenario_table
 from jaxflock.sweep.store import ResultStore
+from jaxflock.validate import check_out_dir
 
 __all__ = ["KINDS", "DEFAULT_KIND", "evaluate", "run_sweep", "Task", "run_task", "TRACE_COUNT",
            "make_mesh", "compiled", "sweep_tasks", "round_chunk", "dispatch", "gather",
@@ -146,8 +147,6 @@ def run_sweep(spec, out: str, chunk_size: int | None = None, devices: int = 1,
       scheduler: Dask address (``local:W`` or ``tcp://host:port``); None runs in-process.
       progress: a tqdm bar on stderr (scenarios done, scenarios/s, ETA).
     """
-    from tqdm import tqdm
-
     chunk_size = int(chunk_size or spec.chunk_size)
     if chunk_size < 1:
         raise ParameterError(f"--chunk-size must be >= 1, got {chunk_size}")
@@ -155,6 +154,9 @@ def run_sweep(spec, out: str, chunk_size: int | None = None, devices: int = 1,
         raise ParameterError(f"--devices must be >= 1, got {devices}")
     if scheduler is None:
         make_mesh(devices)  # fail early with one line if there are too few devices
+    else:
+        cluster.check_scheduler(scheduler)  # before the manifest is touched
+    check_out_dir(out)
     rounded = round_chunk(chunk_size, spec.lanes, devices if scheduler is None else 1)
     if rounded != chunk_size and progress:
         print(f"jaxflock sweep: chunk size {chunk_size} rounded up to {rounded} "
@@ -164,7 +166,15 @@ def run_sweep(spec, out: str, chunk_size: int | None = None, devices: int = 1,
                     spec=spec.canonical(), scenarios=int(len(table)),
                     jaxflock_version=jaxflock.__version__, jax_version=jax.__version__,
                     x64=bool(jax.config.read("jax_enable_x64")))
-    store = ResultStore(out, manifest)
+    with ResultStore(out, manifest) as store:
+        return _run_in_store(store, spec, table, manifest, out, chunk_size, devices, scheduler,
+                             progress, consolidate_every_s)
+
+
+def _run_in_store(store, spec, table, manifest, out, chunk_size, devices, scheduler, progress,
+                  consolidate_every_s):
+    from tqdm import tqdm
+
     if store.manifest.get("x64", manifest["x64"]) != manifest["x64"]:
         raise ParameterError(
             f"{out} was written with jax_enable_x64={store.manifest.get('x64')}, this run has "

@@ -62,7 +62,7 @@ import pandas as pd
 from jaxflock.params import ParameterError
 from jaxflock.sweep.registry import DEFAULT_KIND, KINDS
 
-__all__ = ["SweepSpec", "SpecError", "load_spec", "parse_spec", "scenario_table",
+__all__ = ["SweepSpec", "SpecError", "load_spec", "parse_spec", "scenario_table", "count_scenarios",
            "DEFAULT_BUCKETS", "DpminSettings", "tomllib"]
 
 DEFAULT_BUCKETS = (8, 16, 32, 64)
@@ -150,14 +150,14 @@ def load_spec(path: str | os.PathLike, kinds: Mapping[str, Any] | None = None,
               edit: Callable[[dict], dict] | None = None) -> SweepSpec:
     """Read and validate a TOML spec; ``edit`` may change the raw table first (the CLI's
     ``--set`` overrides). Raises FileNotFoundError or SpecError."""
+    from jaxflock.validate import read_text
+
     path = os.fspath(path)
-    if not os.path.isfile(path):
-        raise FileNotFoundError(2, "No such file", path)
-    with open(path, "rb") as fh:
-        try:
-            data = tomllib.load(fh)
-        except tomllib.TOMLDecodeError as exc:
-            raise SpecError(f"{path}: not valid TOML: {exc}") from None
+    text = read_text(path, "sweep spec")
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise SpecError(f"{path}: not valid TOML: {exc}") from None
     if edit is not None:
         data = edit(data)
     return parse_spec(data, source=path, kinds=kinds)
@@ -187,6 +187,9 @@ def parse_spec(data: Mapping[str, Any], source: str = "<spec>",
         raise _err(src, "[sweep] mode", f"must be one of {', '.join(_MODES)}, got {mode!r}")
     if mode == "dpmin" and not getattr(kind, "supports_dpmin", False):
         raise _err(src, "[sweep] mode", f"kind {kind_name!r} has no start distance to search")
+    # count the scenarios from the raw axes first: a billion repeats must not even become a
+    # tuple of seeds before it is refused
+    _check_table_size(src, _raw_count(data), kind, sw, data)
     seed = sw.get("seed", 0)
     if not (isinstance(seed, int) and not isinstance(seed, bool) and 0 <= seed < 2**31):
         raise _err(src, "[sweep] seed", f"must be an integer in [0, 2^31), got {seed!r}")
@@ -338,6 +341,8 @@ def parse_spec(data: Mapping[str, Any], source: str = "<spec>",
                      kind=kind_name, mode=mode, seed=seed, seeds=seeds, buckets=buckets,
                      chunk_size=chunk_size, lanes=lanes, base=base, config=config, grid=grid, zip=zipped,
                      random=random, dpmin=dpmin, source=src)
+    # Counted again from the validated axes (never build a table to find out).
+    _check_table_size(src, count_scenarios(spec), kind, sw, data)
     # The largest flock must fit the largest bucket; every row must build valid parameters.
     table = scenario_table(spec, kind)
     n_big = int(table["n"].max())
@@ -354,7 +359,82 @@ def parse_spec(data: Mapping[str, Any], source: str = "<spec>",
             raise _err(src, "scenario" + (f" ({vals})" if vals else ""), msg) from None
     if hasattr(kind, "finalize_config"):
         spec = dataclasses.replace(spec, config=kind.finalize_config(dict(config), table, spec))
+    _check_run_size(spec, n_big)
     return spec
+
+
+def count_scenarios(spec: SweepSpec) -> int:
+    """Rows of the scenario table, counted from the axes (the table is not built)."""
+    n = 1
+    for values in spec.grid.values():
+        n *= len(values)
+    if spec.zip:
+        n *= len(next(iter(spec.zip.values())))
+    if spec.random:
+        n *= int(spec.random["samples"])
+    return n * len(spec.seeds)
+
+
+def _raw_count(data: Mapping[str, Any]) -> int:
+    """The scenario count of an unvalidated spec dict (axes that are not lists count 1)."""
+    def length(v):
+        return len(v) if isinstance(v, (list, tuple)) else 1
+
+    sw = data.get("sweep", {}) if isinstance(data.get("sweep"), dict) else {}
+    n = 1
+    for section in ("grid",):
+        axes = data.get(section, {})
+        if isinstance(axes, dict):
+            for v in axes.values():
+                n *= length(v)
+    zipped = data.get("zip", {})
+    if isinstance(zipped, dict) and zipped:
+        n *= max(length(v) for v in zipped.values())
+    rnd = data.get("random", {})
+    if isinstance(rnd, dict) and _is_number(rnd.get("samples")):
+        n *= max(int(rnd["samples"]), 1)
+    if "seeds" in sw:
+        n *= length(sw["seeds"])
+    elif _is_number(sw.get("repeats")):
+        n *= max(int(sw["repeats"]), 1)
+    return n
+
+
+def _check_table_size(src: str, rows: int, kind, sw: Mapping[str, Any],
+                      data: Mapping[str, Any]) -> None:
+    """Refuse a sweep whose scenario table (and one chunk's inputs) would not fit in memory."""
+    from jaxflock import validate
+
+    def num(v, default):
+        return int(v) if _is_number(v) and v >= 1 else default
+
+    buckets = sw.get("buckets", list(DEFAULT_BUCKETS))
+    big = max([int(b) for b in buckets if _is_number(b)] or [max(DEFAULT_BUCKETS)]) \
+        if isinstance(buckets, list) else max(DEFAULT_BUCKETS)
+    chunk = num(sw.get("chunk_size"), 16)
+    dp = data.get("dpmin", {}) if isinstance(data.get("dpmin"), dict) else {}
+    candidates = num(dp.get("candidates"), 8) if sw.get("mode") == "dpmin" else 1
+    try:
+        validate.check_run(f"{src}: sweep of {rows:.3g} scenarios",
+                           bytes_=validate.estimate_run_bytes(
+                               big, lanes=num(sw.get("lanes"), 4), scenarios=chunk * candidates,
+                               table_rows=rows, table_columns=len(kind.defaults()) + 4))
+    except ParameterError as exc:
+        raise SpecError(exc.args[0]) from None
+
+
+def _check_run_size(spec: SweepSpec, n_big: int) -> None:
+    """Steps per scenario (t_max / dt, or t / dt) against the limits in force."""
+    from jaxflock import validate
+
+    cfg = spec.config
+    t = cfg.get("t_max", cfg.get("t"))
+    dt = cfg.get("dt", 0.05)
+    if _is_number(t) and _is_number(dt) and dt > 0:
+        try:
+            validate.check_run(f"{spec.source}: [config]", steps=float(t) / float(dt))
+        except ParameterError as exc:
+            raise SpecError(exc.args[0]) from None
 
 
 def _lhs(samples: int, dims: int, seed: int) -> np.ndarray:
