@@ -156,3 +156,23 @@ def test_hold_and_drive_herd_fig17_from_500m(policy):
     print(policy, np.round(r["herding_distance_m"], 1))
     assert np.all(r["success"])
     assert np.all(r["min_pursuer_distance_m"] >= 5.0 - 0.01)
+
+
+def test_policy_keys_reach_a_sweep_row_and_dpmin_spec():
+    """--set policy / n_pursuers go to [config], policy.KEY to the row: the built scenario has
+    k pursuer starts and the policy's parameters (no run)."""
+    from jaxflock.commands.dpmin import dpmin_spec
+    from jaxflock.sweep.engine import scenario_table_for
+    from jaxflock.sweep.registry import KINDS
+    from jaxflock.sweep.spec import parse_spec
+
+    d = dpmin_spec("paper-fig17", 0, {"policy": "hold", "n_pursuers": 2,
+                                      "policy.angle_deg": [-100.0, -60.0]}, 25, 525, 8, 5.0)
+    assert d["config"] == {"policy": "hold", "n_pursuers": 2}
+    spec = parse_spec(d, source="test")
+    kind = KINDS["herding"]
+    cfg = kind.make_config(dict(spec.config), 16)
+    sc = kind.build(scenario_table_for(spec).iloc[0].to_dict(), cfg)
+    assert (cfg.policy, cfg.n_pursuers) == ("hold", 2)
+    assert np.asarray(sc.x_p0).shape == (2, 3)
+    np.testing.assert_array_equal(np.asarray(sc.policy_params["angle_deg"]), [-100.0, -60.0])
