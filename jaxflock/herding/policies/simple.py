@@ -7,8 +7,9 @@ relative to the moving CG). The world's safety filter keeps the approach bound e
 
 ``hold`` (station keeping): pursuer i holds x_cg + radius_i (cos a_i f + sin a_i l), f the
 horizontal unit vector of v_cg, l = side (k x f) (towards the chosen locus when f = v_d), a_i in
-degrees. The simplest parametric baseline: the default (a = -100 deg, 12 m) stands a little
-behind the flock on the side away from the locus, pushing it across towards the locus.
+degrees. The simplest parametric baseline: the default (a = -80 deg, 10 m, calibrated on the
+Fig. 17 flock, docs/results.md section 7) stands beside the flock, slightly ahead, on the side
+away from the locus, pushing it across towards the locus.
 
 ``drive`` (Strömbom-style driving, adapted to the diversion task): the push direction d is the
 unit horizontal vector from the CG towards x_div; with ``correct`` c in [0, 1] it is blended
@@ -73,8 +74,8 @@ def _init(key, obs, params, ctx):
 # ------------------------------------------------------------------------------------- hold
 def _hold_params(k, hp, overrides):
     o = parse_overrides(HOLD, overrides)
-    ang = _vec(k, o.get("angle_deg", -100.0), "angle_deg")
-    rad = _vec(k, o.get("radius", 12.0), "radius")
+    ang = _vec(k, o.get("angle_deg", -80.0), "angle_deg")
+    rad = _vec(k, o.get("radius", 10.0), "radius")
     if any(r <= 0 for r in rad):
         raise ParameterError(f"policy.radius must be > 0, got {o.get('radius')!r}")
     return dict(angle_deg=jnp.asarray(ang), radius=jnp.asarray(rad),
