@@ -3,9 +3,10 @@ docs/results.md section 7): one herd_batch per policy over (seed 0-1) x paramete
 
     python benchmarks/calibrate_policies.py
 """
-import itertools, jax, jax.numpy as jnp, numpy as np
+import jax
+import jax.numpy as jnp
 from jaxflock import presets
-from jaxflock.herding import herd_batch, stack_scenarios, policies
+from jaxflock.herding import herd_batch, stack_scenarios
 def run(policy, grid):
     scs=[]; labels=[]
     for seed in (0, 1):
