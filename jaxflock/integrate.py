@@ -65,7 +65,9 @@ def step_T(xT, vT, x_p, v_p, p, dt, mask=None, graph="undirected", integrator="e
     else:
         raise ValueError(f"unknown integrator {integrator!r}")
     if has_p:
-        x_p = x_p + dt * (v_p if wind is None else v_p + wind)
+        # one pursuer (3,) or k pursuers (k, 3): the same air velocity carries each
+        w = None if wind is None else (wind if jnp.ndim(x_p) == 1 else wind[None, :])
+        x_p = x_p + dt * (v_p if w is None else v_p + w)
     if mask is not None:
         vT = jnp.where(mask[None, :], vT, 0.0)
     return xT, vT, x_p

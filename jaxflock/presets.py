@@ -27,18 +27,20 @@ PAPER_HERDING_M = paper.HERDING_DISTANCE_M
 SCENARIO_DEFAULTS: dict[str, Any] = dict(
     n=16, shape="dense", start_distance=1000.0, lateral_offset=0.0, altitude=0.0,
     spacing=None, sigma=0.5, relax_t=None, linear_angle_deg=0.0, pursuer_along=30.0,
-    pursuer_lateral=0.0, pursuer_up=0.0, seed=0, t_max=None,
+    pursuer_lateral=0.0, pursuer_up=0.0, pursuer_spacing=10.0, seed=0, t_max=None,
 )
 SCENARIO_KEYS = tuple(SCENARIO_DEFAULTS)
 #: HerdConfig keys that a preset or --set may change
 CONFIG_KEYS = ("dt", "m", "n_samples", "n_eval", "n_pool", "block", "stride", "integrator", "graph",
-               "n_max", "response", "response.tau_max")
+               "n_max", "response", "response.tau_max", "policy", "n_pursuers")
 #: dotted CONTRACT names of HerdConfig fields
 CONFIG_ALIASES = {"response.tau_max": "response_tau_max"}
 #: the response models' traced parameters (jaxflock.response.ResponseParams), CONTRACT names
 RESPONSE_KEYS = tuple("response." + k for k in ResponseParams.field_names())
 #: the wind (jaxflock.wind.WindParams)
 WIND_KEYS = tuple("wind." + k for k in WindParams.field_names())
+#: ``policy.KEY`` keys set the pursuer policy's parameters (Scenario.policy_params)
+POLICY_PREFIX = "policy."
 
 _COMMON: dict[str, Any] = dict(dt=0.05, m=5, n_samples=200, n_eval=64, n_pool=400, block=40,
                                stride=40)
@@ -68,8 +70,20 @@ def names() -> tuple[str, ...]:
 
 
 def all_keys() -> set[str]:
+    """The plain keys (``policy.KEY`` keys are accepted too: ``is_key``)."""
     return (set(FlockParams.field_names()) | set(HerdParams.field_names()) | set(SCENARIO_KEYS)
             | set(CONFIG_KEYS) | set(RESPONSE_KEYS) | set(WIND_KEYS) | {"steps"})
+
+
+def is_key(k: str) -> bool:
+    return k in all_keys() or (isinstance(k, str) and k.startswith(POLICY_PREFIX)
+                               and len(k) > len(POLICY_PREFIX))
+
+
+def policy_overrides(values: dict[str, Any]) -> dict[str, Any]:
+    """The ``policy.KEY`` entries of ``values`` as {KEY: value}."""
+    return {k[len(POLICY_PREFIX):]: v for k, v in values.items()
+            if isinstance(k, str) and k.startswith(POLICY_PREFIX) and v is not None}
 
 
 def get(name: str) -> dict[str, Any]:
@@ -82,7 +96,7 @@ def build(name: str, overrides: dict[str, Any] | None = None, pursuer_on: bool =
     """Preset ``name`` with ``overrides`` -> (Scenario, HerdConfig, info dict of all settings)."""
     values = get(name)
     overrides = dict(overrides or {})
-    unknown = set(overrides) - all_keys()
+    unknown = {k for k in overrides if not is_key(k)}
     if unknown:
         raise ParameterError(f"unknown parameter(s): {', '.join(sorted(unknown))}")
     values.update(overrides)
@@ -140,6 +154,16 @@ def build(name: str, overrides: dict[str, Any] | None = None, pursuer_on: bool =
     stride = validate.check_int("stride", stride, 0) if stride else 0
     if stride and stride % block:
         stride = block * max(1, round(stride / block))
+    policy_name = values.get("policy", "mwaypoint")
+    if not isinstance(policy_name, str):
+        raise ParameterError(f"policy must be a name, got {policy_name!r}")
+    k_p = _int(values, "n_pursuers", 1) if "n_pursuers" in values else 1
+    from jaxflock.herding import policies
+
+    pol = policies.get(policy_name)
+    if not 1 <= k_p <= 4:
+        raise ParameterError(f"n_pursuers must be in 1..4, got {k_p}")
+    pol_params = pol.make_params(k_p, herd, policy_overrides(values))
     n_max = validate.check_int("n_max", values.get("n_max", n), 1)
     cfg = HerdConfig(n_max=n_max, steps=steps, dt=dt, m=_int(values, "m"),
                      n_samples=_int(values, "n_samples"),
@@ -148,7 +172,7 @@ def build(name: str, overrides: dict[str, Any] | None = None, pursuer_on: bool =
                      block=block, stride=stride or None,
                      integrator=str(values.get("integrator", "euler")),
                      graph=str(values.get("graph", "undirected")), response=kind,
-                     response_tau_max=float(tau_max))
+                     response_tau_max=float(tau_max), policy=policy_name, n_pursuers=k_p)
     shape = str(sc["shape"])
     seed = _int(sc, "seed", 0)
     if seed >= 2**31:
@@ -164,7 +188,8 @@ def build(name: str, overrides: dict[str, Any] | None = None, pursuer_on: bool =
         pursuer_offset=(_num(sc, "pursuer_along"), _num(sc, "pursuer_lateral"),
                         _num(sc, "pursuer_up")),
         linear_angle_deg=_num(sc, "linear_angle_deg"), pursuer_on=pursuer_on,
-        response=response, wind=wind)
+        n_pursuers=k_p, pursuer_spacing=_num(sc, "pursuer_spacing"), response=response,
+        wind=wind)
     from jaxflock.herding import SHAPES
 
     if shape not in SHAPES:
@@ -174,8 +199,10 @@ def build(name: str, overrides: dict[str, Any] | None = None, pursuer_on: bool =
     # refuse what cannot run before anything is allocated (steps, pair temporaries, records)
     validate.check_run(f"preset {name}", steps=steps, bytes_=validate.estimate_run_bytes(
         n_max, records=steps // stride if stride else 0))
-    scen = make_scenario(flock, herd, **scen_kw)
-    info = dict(preset=name, **{k: v for k, v in sc.items()}, steps=steps)
+    scen = make_scenario(flock, herd, **scen_kw).replace(policy_params=pol_params)
+    info = dict(preset=name, **{k: v for k, v in sc.items()}, steps=steps, policy=policy_name,
+                n_pursuers=k_p)
+    info.update({POLICY_PREFIX + k: v for k, v in policy_overrides(values).items()})
     info.update({f.name: float(getattr(herd, f.name)) for f in dataclasses.fields(herd)})
     info.update({k: switch_name(k, getattr(herd, k)) for k in SWITCHES})
     info.update(dict(dt=dt, m=cfg.m, n_samples=cfg.n_samples, block=cfg.block, v_d=list(v_d)))

@@ -263,3 +263,14 @@ def seed_int(text: str) -> int:
     if not 0 <= value < 2**31:
         raise argparse.ArgumentTypeError(f"a seed must be in [0, 2^31), got {text!r}")
     return value
+
+
+def flatten_dotted(table, prefix: str = "") -> dict[str, Any]:
+    """{"response": {"a_max": v}} -> {"response.a_max": v} (TOML dotted keys), other keys kept."""
+    out: dict[str, Any] = {}
+    for k, v in table.items():
+        if isinstance(v, dict):
+            out.update(flatten_dotted(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = v
+    return out

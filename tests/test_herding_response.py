@@ -30,8 +30,11 @@ def _summary(name, **over):
 
 
 def _assert_bitwise(got, rec, label):
-    assert set(got) == set(rec), label
-    for k, v in got.items():
+    # fields added after the recording (issue 12: min_pursuer_separation_m, NaN for one pursuer)
+    assert set(rec) <= set(got), label
+    assert math.isnan(got.get("min_pursuer_separation_m", math.nan)), label
+    for k in rec:
+        v = got[k]
         want = float.fromhex(rec[k])
         same = (v == want and math.copysign(1, v) == math.copysign(1, want)) or (
             math.isnan(v) and math.isnan(want))

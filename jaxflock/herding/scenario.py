@@ -23,6 +23,9 @@ __all__ = ["HerdParams", "HerdConfig", "Scenario", "make_scenario", "SHAPES", "S
 
 SHAPES = ("dense", "linear")
 
+#: the largest number of pursuers (HerdConfig.n_pursuers)
+MAX_PURSUERS = 4
+
 #: The readings of Algorithms 1-2 as switches (docs/interpretations.md): name -> (code 0, code 1).
 #: Each is a traced HerdParams field holding 0.0 or 1.0 (so a sweep may vary it per row); the
 #: names are accepted wherever a value enters (``--set selection=paper``, TOML, sweep axes).
@@ -193,6 +196,9 @@ class HerdConfig(StaticConfig):
       response: the evasion-response model (``jaxflock.response.KINDS``; key ``response``).
       response_tau_max: ``delayed``: the longest reaction delay the ring buffer holds, s (key
         ``response.tau_max``; static: the buffer has round(tau_max / dt) + 1 slots).
+      policy: the pursuer policy (``jaxflock.herding.policies`` registry: ``mwaypoint``,
+        ``hold``, ``drive``); its parameters are ``Scenario.policy_params``.
+      n_pursuers: number of pursuers k (1..4); eq. (5) is summed over them.
     """
 
     steps: int = 20000
@@ -210,6 +216,8 @@ class HerdConfig(StaticConfig):
     control_every: int = 4
     response: str = "paper"
     response_tau_max: float = 1.0
+    policy: str = "mwaypoint"
+    n_pursuers: int = 1
 
     min_steps: ClassVar[int] = 1
 
@@ -233,6 +241,18 @@ class HerdConfig(StaticConfig):
         tm = float(self.response_tau_max)
         if not (math.isfinite(tm) and 0 <= tm <= 60):
             raise ParameterError(f"response.tau_max must be in [0, 60] s, got {tm}")
+        if not 1 <= int(self.n_pursuers) <= MAX_PURSUERS:
+            raise ParameterError(
+                f"n_pursuers must be in 1..{MAX_PURSUERS}, got {self.n_pursuers}")
+        from jaxflock.herding.policies import names
+
+        if self.policy not in names():
+            raise ParameterError(
+                f"unknown policy {self.policy!r}; choose from {', '.join(names())}")
+        if int(self.n_pursuers) > 1 and self.response != "paper":
+            raise ParameterError(
+                f"response {self.response!r} is implemented for one pursuer; with n_pursuers = "
+                f"{self.n_pursuers} only response = 'paper' (eq. 5 summed over pursuers) runs")
 
     def check_stride(self) -> None:
         if int(self.block) % int(self.control_every):
@@ -264,11 +284,12 @@ class Scenario:
       flock: FlockParams. herd: HerdParams.
       x0, v0: (n_max, 3) initial bird positions (m) and velocities (m/s); padded rows zero.
       mask: (n_max,) bool, real birds.
-      x_p0: (3,) initial pursuer position, m.
+      x_p0: (3,) initial pursuer position (one pursuer) or (k, 3) positions, m.
       pursuer_on: float 1.0 (pursuer active) or 0.0 (--no-pursuer: k_p is switched off).
       response: ``jaxflock.response.ResponseParams`` of the model ``HerdConfig.response``
         (None: the defaults; eq. 5 reads none of them).
       wind: ``jaxflock.wind.WindParams`` (None: calm air).
+      policy_params: the pursuer policy's parameters (a pytree; ``()`` for m-waypoint).
     """
 
     flock: Any
@@ -280,6 +301,7 @@ class Scenario:
     pursuer_on: Any
     response: Any = None
     wind: Any = None
+    policy_params: Any = ()
 
 
 def make_scenario(flock_params: FlockParams, herd_params: HerdParams, *, n: int, shape: str,
@@ -287,7 +309,8 @@ def make_scenario(flock_params: FlockParams, herd_params: HerdParams, *, n: int,
                   lateral_offset: float = 0.0, altitude: float = 0.0, spacing: float | None = None,
                   sigma: float = 0.5, relax_t: float | None = None,
                   pursuer_offset=(30.0, 0.0, 0.0), linear_angle_deg: float = 0.0,
-                  pursuer_on: bool = True, response=None, wind=None) -> Scenario:
+                  pursuer_on: bool = True, n_pursuers: int = 1,
+                  pursuer_spacing: float = 10.0, response=None, wind=None) -> Scenario:
     """Build a scenario on the NumPy side (the geometry is not traced).
 
     The flock is a ``dense`` hexagonal patch (spacing R_safe) or a ``linear`` line abreast
@@ -296,7 +319,9 @@ def make_scenario(flock_params: FlockParams, herd_params: HerdParams, *, n: int,
     dense, 0 for linear: relaxing a line folds it up), then placed with its CG at
     ``-start_distance * v_hat + lateral_offset * v_perp + altitude * k``, every bird at v_d.
     The pursuer starts at x_cg + pursuer_offset given in (along v_hat, along v_perp, up) m:
-    by default 30 m ahead of the flock, between it and the PZ (Section VII's advice).
+    by default 30 m ahead of the flock, between it and the PZ (Section VII's advice). With
+    ``n_pursuers`` k > 1 the pursuers start on a line abreast through that point, along v_perp,
+    ``pursuer_spacing`` m apart (x_p0 then (k, 3)).
 
     Args:
       n: number of birds (<= cfg.n_max; padded to cfg.n_max).
@@ -342,5 +367,13 @@ def make_scenario(flock_params: FlockParams, herd_params: HerdParams, *, n: int,
     v = np.where(mask[:, None], v_d[None, :], 0.0)
     off = np.asarray(pursuer_offset, dtype=float)
     x_p0 = cg + off[0] * vh + off[1] * vp + np.array([0.0, 0.0, off[2]])
+    k = int(n_pursuers)
+    if not 1 <= k <= MAX_PURSUERS:
+        raise ParameterError(f"n_pursuers must be in 1..{MAX_PURSUERS}, got {n_pursuers}")
+    if k > 1:
+        if not float(pursuer_spacing) >= 2.0:
+            raise ParameterError(f"pursuer_spacing must be >= 2 m, got {pursuer_spacing}")
+        lat = (np.arange(k) - 0.5 * (k - 1)) * float(pursuer_spacing)
+        x_p0 = x_p0[None, :] + lat[:, None] * vp[None, :]
     return Scenario(flock=flock_params, herd=herd_params, x0=x, v0=v, mask=mask, x_p0=x_p0,
                     pursuer_on=1.0 if pursuer_on else 0.0, response=response, wind=wind)

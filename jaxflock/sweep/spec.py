@@ -60,6 +60,7 @@ import numpy as np
 import pandas as pd
 
 from jaxflock.params import ParameterError
+from jaxflock.validate import flatten_dotted as _dotted
 from jaxflock.sweep.registry import DEFAULT_KIND, KINDS
 
 __all__ = ["SweepSpec", "SpecError", "load_spec", "parse_spec", "scenario_table", "count_scenarios",
@@ -161,17 +162,6 @@ def load_spec(path: str | os.PathLike, kinds: Mapping[str, Any] | None = None,
     if edit is not None:
         data = edit(data)
     return parse_spec(data, source=path, kinds=kinds)
-
-
-def _dotted(table: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
-    """{"response": {"a_max": v}} -> {"response.a_max": v} (TOML dotted keys), other keys kept."""
-    out: dict[str, Any] = {}
-    for k, v in table.items():
-        if isinstance(v, Mapping):
-            out.update(_dotted(v, f"{prefix}{k}."))
-        else:
-            out[f"{prefix}{k}"] = v
-    return out
 
 
 def parse_spec(data: Mapping[str, Any], source: str = "<spec>",
