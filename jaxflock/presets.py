@@ -138,6 +138,11 @@ def build(name: str, overrides: dict[str, Any] | None = None, pursuer_on: bool =
     policy_name = values.get("policy", "mwaypoint")
     if not isinstance(policy_name, str):
         raise ParameterError(f"policy must be a name, got {policy_name!r}")
+    from jaxflock.optimise.store import resolve_policy
+
+    policy_name, folder_over = resolve_policy(policy_name)  # a trained policy's folder
+    if folder_over:
+        values = dict(values, **{POLICY_PREFIX + k: v for k, v in folder_over.items()})
     k_p = _int(values, "n_pursuers") if "n_pursuers" in values else 1
     from jaxflock.herding import policies
 

@@ -36,6 +36,9 @@ def register(sub, parents):
     p.add_argument("--seed", type=int, default=None, help="seed of the flock and of Alg. 2")
     p.add_argument("--no-pursuer", action="store_true", help="fly the flock without the pursuer")
     p.add_argument("--out", default=None, help="output folder")
+    p.add_argument("--policy", default=None,
+                   help="pursuer policy: a registered name or a trained policy's folder "
+                        "(same as --set policy=...)")
     p.add_argument("--animate", action="store_true", help="also write anim.gif (needs --out)")
     p.set_defaults(func=run)
 
@@ -74,6 +77,8 @@ def run(args):
     overrides.update(parse_sets(args.sets))
     if args.seed is not None:
         overrides["seed"] = args.seed
+    if args.policy is not None:
+        overrides["policy"] = args.policy
     record = bool(args.out)
     if not record:
         overrides["stride"] = 0

@@ -1,0 +1,113 @@
+"""``jaxflock policy eval DIR --preset NAME``: a trained policy against m-waypoint on the same
+scenarios (seeds S..S+K-1 of the preset at n birds), with the project's D_p,min search
+(``sweep.dpmin.dpmin_search``) for both; success rates at m-waypoint's median D_p,min with
+Wilson intervals; bootstrap (percentile, over seeds) intervals for the median D_p,min and
+their ratio; the constraint figures (least pursuer-bird distance, approach violation, pursuer
+PZ clearance) as least / largest over every run of the policy's searches and success runs."""
+from __future__ import annotations
+
+import math
+from types import SimpleNamespace
+
+import numpy as np
+
+__all__ = ["wilson", "bootstrap_median", "evaluate_policy"]
+
+
+def wilson(k: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:
+    """Wilson score interval of a binomial proportion k / n (95 % by default)."""
+    if n <= 0:
+        return float("nan"), float("nan")
+    p = k / n
+    den = 1 + z * z / n
+    c = (p + z * z / (2 * n)) / den
+    h = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
+    return max(0.0, c - h), min(1.0, c + h)
+
+
+def bootstrap_median(a, b=None, reps: int = 2000, seed: int = 0, level: float = 0.95):
+    """Percentile bootstrap (resampling seeds) of median(a), or of median(a) / median(b) with
+    a, b paired by seed. NaNs are ignored in the medians. Returns (lo, hi)."""
+    a = np.asarray(a, float)
+    rng = np.random.default_rng(seed)
+    idx = rng.integers(0, a.size, (reps, a.size))
+    with np.errstate(all="ignore"):
+        import warnings
+
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            stat = np.nanmedian(a[idx], axis=1)
+            if b is not None:
+                stat = stat / np.nanmedian(np.asarray(b, float)[idx], axis=1)
+    q = (1 - level) / 2
+    stat = stat[np.isfinite(stat)]
+    if stat.size == 0:
+        return float("nan"), float("nan")
+    return float(np.quantile(stat, q)), float(np.quantile(stat, 1 - q))
+
+
+def evaluate_policy(rec: dict, preset: str, n: int | None, seeds: int, seed0: int,
+                    lo: float = 25.0, hi: float = 600.0, candidates: int = 8, tol: float = 5.0,
+                    lanes: int = 4, sets: dict | None = None) -> dict:
+    """The eval result (see the module docstring). ``rec``: a policy folder's record."""
+    from jaxflock.sweep.batch import evaluate
+    from jaxflock.sweep.dpmin import dpmin_search
+    from jaxflock.sweep.registry import KINDS
+
+    kind = KINDS["herding"]
+    name = rec["policy"]
+    base = {"preset": preset, **(sets or {})}
+    if n is not None:
+        base["n"] = int(n)
+    settings = SimpleNamespace(lo=lo, hi=hi, candidates=candidates, tol=tol)
+    seeds_ = list(range(seed0, seed0 + seeds))
+    out, rows_of = {}, {}
+    for who, extra in (("policy", {"policy.theta": [float(t) for t in rec["theta"]]}),
+                       ("mwaypoint", {})):
+        pol = name if who == "policy" else "mwaypoint"
+        rows = [kind.resolve_row(dict(base, seed=s, **extra)) for s in seeds_]
+        n_birds = int(rows[0]["n"])
+        speed = math.hypot(*[float(x) for x in rows[0]["v_d"][:2]])
+        R_div = kind.R_div(rows[0])
+        t_max = math.ceil((hi + 2 * R_div) / speed * 1.5)
+        cfg = kind.make_config({"policy": pol, "t_max": float(t_max)}, n_birds)
+        res = dpmin_search(kind, cfg, rows, seeds_, 0, settings, max(candidates, lanes),
+                           lanes=lanes)
+        out[who] = res
+        rows_of[who] = (rows, cfg)
+    d_pol, d_mw = out["policy"]["dpmin_m"], out["mwaypoint"]["dpmin_m"]
+    med_pol, med_mw = float(np.nanmedian(d_pol)), float(np.nanmedian(d_mw))
+    # success at m-waypoint's median D_p,min, both policies, same scenarios and keys
+    succ, runs = {}, {}
+    for who in ("policy", "mwaypoint"):
+        rows, cfg = rows_of[who]
+        inputs = [kind.build(dict(r, start_distance=med_mw), cfg) for r in rows]
+        r = evaluate(kind, cfg, inputs, seeds_, 0, max(candidates, lanes), None, lanes)
+        succ[who] = np.asarray(r["success"], bool)
+        runs[who] = r
+    pol_runs = [out["policy"], runs["policy"]]
+    min_pd = float(np.nanmin(np.concatenate([np.asarray(x["min_pursuer_distance_m"], float)
+                                             for x in pol_runs])))
+    viol = float(np.nanmax(np.concatenate([np.asarray(x["approach_violation_m"], float)
+                                           for x in pol_runs])))
+    pz = float(np.nanmin(np.concatenate([np.asarray(x["min_pursuer_pz_clearance_m"], float)
+                                         for x in pol_runs])))
+    ks, km = int(succ["policy"].sum()), int(succ["mwaypoint"].sum())
+    frag_succ = int(np.sum(np.asarray(runs["policy"]["fragmented"], bool) & succ["policy"]))
+    return dict(
+        policy=name, preset=preset, n=int(rows_of["policy"][0][0]["n"]), seeds=seeds,
+        seed0=seed0, dpmin_m=med_pol, dpmin_mwaypoint_m=med_mw,
+        dpmin_ratio=med_pol / med_mw if med_mw > 0 else float("nan"),
+        dpmin_m_ci=bootstrap_median(d_pol), dpmin_mwaypoint_m_ci=bootstrap_median(d_mw),
+        dpmin_ratio_ci=bootstrap_median(d_pol, d_mw),
+        dpmin_per_seed_m=[float(x) for x in d_pol],
+        dpmin_mwaypoint_per_seed_m=[float(x) for x in d_mw],
+        dpmin_status=[str(x) for x in out["policy"]["dpmin_status"]],
+        dpmin_mwaypoint_status=[str(x) for x in out["mwaypoint"]["dpmin_status"]],
+        success_rate=ks / seeds, success_rate_ci=wilson(ks, seeds),
+        success_rate_mwaypoint=km / seeds, success_rate_mwaypoint_ci=wilson(km, seeds),
+        success_start_distance_m=med_mw,
+        min_pursuer_distance_m=min_pd, approach_violation_m=viol,
+        min_pursuer_pz_clearance_m=pz, fragmented_successes=frag_succ,
+        search=dict(lo=lo, hi=hi, candidates=candidates, tol=tol),
+    )
