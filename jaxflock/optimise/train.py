@@ -115,12 +115,29 @@ def spec_hash(spec: dict) -> str:
     return hashlib.sha256(json.dumps(spec, sort_keys=True).encode()).hexdigest()[:16]
 
 
+_COMPILED: dict = {}
+
+
+def _compiled(cfg):
+    """One jit program per HerdConfig: vmap over the population of vmap over scenarios."""
+    if cfg not in _COMPILED:
+        import jax
+
+        from jaxflock.herding import world
+
+        def one(key, scenario, theta):
+            summ, _ = world.herd(key, scenario, cfg, {"theta": theta})
+            return summ
+
+        inner = jax.vmap(one, in_axes=(0, 0, None))
+        _COMPILED[cfg] = jax.jit(jax.vmap(inner, in_axes=(None, None, 0)))
+    return _COMPILED[cfg]
+
+
 class _Problem:
     """The compiled fitness of a population on a generation's scenarios."""
 
     def __init__(self, spec: dict):
-        import jax
-
         from jaxflock.sweep.registry import KINDS
 
         kind = KINDS["herding"]
@@ -137,16 +154,7 @@ class _Problem:
         self.bases = bases
         self.R_div = kind.R_div(row)
         self.weight = float(spec["fitness"]["progress_weight"])
-        cfg = self.cfg
-
-        def one(key, scenario, theta):
-            from jaxflock.herding import world
-
-            summ, _ = world.herd(key, scenario, cfg, {"theta": theta})
-            return summ
-
-        inner = jax.vmap(one, in_axes=(0, 0, None))
-        self._run = jax.jit(jax.vmap(inner, in_axes=(None, None, 0)))
+        self._run = _compiled(cfg)
 
     def scenarios(self, seed: int, gen: int, count: int, s: dict):
         """The generation's scenarios (stacked), keys and their initial lateral distances."""

@@ -12,8 +12,9 @@ CG towards x_div, l = side (k x e).
 
 PZ rule (``pz_guard``): the station is pushed radially out of the disc of radius
 R_PZ + ``PZ_MARGIN`` about the PZ axis, and inside the band R_PZ + PZ_MARGIN + v_p_max * T
-(T the control period) the inward radial component of the proposed velocity is removed, so a
-pursuer that starts outside the band never enters the PZ by its own command.
+(T the control period) the inward radial component of the proposed velocity is turned
+tangential (same speed), so a pursuer that starts outside the band slides round the PZ instead
+of entering it by its own command.
 
 ``param``: theta = (a, b, c, g) -> push direction d = unit((1 - c') e + c' err), err the
 velocity error unit(|v_d| e - v_cg), c' = sigmoid(c); station = x_cg + g' v_cg-lead +
@@ -74,14 +75,17 @@ def pz_target(target, R_PZ):
 
 
 def pz_velocity(x_p, u, R_PZ, v_max, period_s):
-    """u without its inward radial (horizontal) component where x_p is within the band
-    R_PZ + PZ_MARGIN + v_max * period_s of the PZ axis."""
+    """u with its inward radial (horizontal) component turned tangential where x_p is within
+    the band R_PZ + PZ_MARGIN + v_max * period_s of the PZ axis (speed kept)."""
     h = x_p.at[2].set(0.0)
     r = jnp.sqrt(jnp.sum(h * h))
     r_hat = h / jnp.maximum(r, 1e-9)
     band = r < R_PZ + PZ_MARGIN + v_max * period_s
     u_r = jnp.dot(u, r_hat)
-    return jnp.where(band & (u_r < 0), u - u_r * r_hat, u)
+    t_hat = jnp.stack([-r_hat[1], r_hat[0], jnp.zeros_like(r_hat[0])])
+    sgn = jnp.where(jnp.dot(u, t_hat) < 0, -1.0, 1.0)
+    # the inward part turned tangential (same speed): the pursuer slides round the PZ
+    return jnp.where(band & (u_r < 0), u - u_r * r_hat - u_r * sgn * t_hat, u)
 
 
 def pz_guard(x_p, u, target, R_PZ, v_max, period_s):
