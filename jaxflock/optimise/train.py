@@ -154,7 +154,7 @@ class _Problem:
         self.bases = bases
         self.R_div = kind.R_div(row)
         self.weight = float(spec["fitness"]["progress_weight"])
-        self._run = _compiled(cfg)
+        self._run = _compiled(self.cfg)
 
     def scenarios(self, seed: int, gen: int, count: int, s: dict):
         """The generation's scenarios (stacked), keys and their initial lateral distances."""

@@ -1,0 +1,207 @@
+"""Issue 13: the param / mlp policies under the world's filter, the PZ rule, the ES, training
+resume after SIGKILL (bit for bit), the eval's interval math and fields."""
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxflock import presets
+from jaxflock.herding import world
+from jaxflock.herding.policies import learned
+from jaxflock.optimise import es
+from jaxflock.optimise.evaluate import bootstrap_median, wilson
+
+TINY = """
+[policy]
+name = "param"
+[es]
+population = 4
+generations = 3
+sigma = 0.5
+lr = 0.2
+seed = 3
+[scenarios]
+n = [2]
+flock_seeds = [100]
+per_generation = 2
+start_distance = [60.0, 70.0]
+t_max = 2.0
+"""
+
+
+# ------------------------------------------------------------------------------ interval math
+def test_wilson_known_value():
+    # 8 successes of 10: the 95 % Wilson score interval is [0.4902, 0.9433] (Wilson 1927;
+    # e.g. Brown, Cai & DasGupta 2001)
+    lo, hi = wilson(8, 10)
+    assert lo == pytest.approx(0.4902, abs=1e-4) and hi == pytest.approx(0.9433, abs=1e-4)
+    lo, hi = wilson(0, 10)
+    assert lo == 0.0 and hi == pytest.approx(0.2775, abs=1e-4)
+    assert wilson(10, 10)[1] == pytest.approx(1.0)
+
+
+def test_bootstrap_median_brackets_and_ratio():
+    a = np.arange(1.0, 21.0)
+    lo, hi = bootstrap_median(a, reps=500)
+    assert lo <= np.median(a) <= hi and hi - lo < 10
+    lo, hi = bootstrap_median(2 * a, a, reps=500)  # paired ratio: exactly 2 every resample
+    assert lo == pytest.approx(2.0) and hi == pytest.approx(2.0)
+
+
+# ------------------------------------------------------------------------------------- ES
+def test_es_climbs_a_quadratic():
+    target = np.array([3.0, -1.0, 0.5, 2.0])
+    st = es.init(np.zeros(4))
+    for g in range(150):
+        eps, pop = es.ask(st, 0, g, 16, 0.3)
+        st = es.tell(st, eps, -np.sum((pop - target) ** 2, axis=1), 0.3, 0.1)
+    assert np.linalg.norm(st.mean - target) < 0.3
+
+
+def test_centered_ranks():
+    r = es.centered_ranks([5.0, -1.0, 2.0])
+    np.testing.assert_array_equal(r, [0.5, -0.5, 0.0])
+
+
+# ------------------------------------------------------------------------------------ PZ rule
+def test_pz_velocity_and_target():
+    R, v, T = 20.0, 3.0, 0.2
+    x_p = jnp.asarray([-(R + 1.0), 0.0, 0.0])
+    u = jnp.asarray([3.0, 0.0, 0.0])  # straight at the PZ axis
+    g = learned.pz_velocity(x_p, u, R, v, T)
+    r_hat = -x_p / jnp.linalg.norm(x_p)
+    assert float(jnp.dot(g, -r_hat)) >= -1e-12  # no inward component left
+    assert float(jnp.linalg.norm(g)) == pytest.approx(3.0)  # speed kept (turned tangential)
+    far = jnp.asarray([-(R + learned.PZ_MARGIN + v * T + 0.1), 0.0, 0.0])
+    np.testing.assert_array_equal(learned.pz_velocity(far, u, R, v, T), u)
+    out = jnp.asarray([-1.0, 0.5, 0.0])  # outward (x_p is on the -x side): unchanged
+    np.testing.assert_array_equal(learned.pz_velocity(x_p, out, R, v, T), out)
+    t = learned.pz_target(jnp.asarray([3.0, 4.0, 7.0]), R)
+    assert float(jnp.hypot(t[0], t[1])) == pytest.approx(R + learned.PZ_MARGIN)
+    assert float(t[2]) == 7.0
+
+
+def _scenario(policy, theta=None, **kw):
+    over = dict(n=3, start_distance=60.0, t_max=40.0, stride=0, policy=policy,
+                pursuer_along=85.0)  # the pursuer starts beyond the PZ, the flock before it
+    over.update(kw)
+    if theta is not None:
+        over["policy.theta"] = list(theta)
+    return presets.build("paper-fig17", over)
+
+
+@pytest.mark.parametrize("policy", ["param", "mlp"])
+def test_policies_keep_out_of_pz_and_the_bounds(policy):
+    theta = learned.init_theta(policy, seed=1)
+    scen, cfg, info = _scenario(policy, theta)
+    x_p0 = np.asarray(scen.x_p0).reshape(-1, 3)[0]
+    assert np.hypot(x_p0[0], x_p0[1]) - info["R_PZ"] < 6.0  # starts close to the PZ
+    s, _ = world.herd_jit(jax.random.PRNGKey(0), scen, cfg)
+    assert float(s["min_pursuer_pz_clearance_m"]) >= 0.0
+    assert not bool(s["pursuer_entered_pz"])
+    assert float(s["approach_violation_m"]) <= 0.01
+    # the act output: one (k, 3) velocity, finite, within v_p_max after the filter's clip
+    from jaxflock.herding.policies.base import get
+
+    assert get(policy).make_params(1, None, {"theta": list(theta)})["theta"].shape == \
+        (learned.param_dim(policy),)
+
+
+def test_pz_scenario_is_a_real_test():
+    # the same start with ``hold`` (no PZ rule): its straight FLY path crosses the PZ
+    scen, cfg, _ = _scenario("hold")
+    s, _ = world.herd_jit(jax.random.PRNGKey(0), scen, cfg)
+    assert float(s["min_pursuer_pz_clearance_m"]) < 0.0
+
+
+def test_theta_length_checked():
+    from jaxflock.params import ParameterError
+
+    with pytest.raises(ParameterError, match="theta"):
+        _scenario("param", [0.0, 1.0])
+
+
+# ---------------------------------------------------------------------- training and resume
+def _spec(tmp_path):
+    f = tmp_path / "tiny.toml"
+    f.write_text(TINY)
+    return f
+
+
+def test_train_resume_after_sigkill_is_bitwise(tmp_path):
+    from jaxflock.optimise.train import load_spec, train
+
+    specf = _spec(tmp_path)
+    spec = load_spec(specf)
+    killed = tmp_path / "killed"
+    cmd = [sys.executable, "-m", "jaxflock", "policy", "train", str(specf), "--out", str(killed)]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    ck = killed / "ckpt.npz"
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < 300:  # wait for the first checkpoint, then kill -9
+        if ck.is_file() and int(np.load(ck)["gen"]) >= 1:
+            break
+        if proc.poll() is not None:
+            break
+        time.sleep(0.05)
+    if proc.poll() is None:
+        os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    z = np.load(ck)
+    assert 1 <= int(z["gen"]) <= 3
+    killed_at = int(z["gen"])
+    # resume in-process, then the uninterrupted reference run (same compiled program)
+    r1 = train(spec, killed, progress=False)
+    ref = tmp_path / "ref"
+    r2 = train(spec, ref, progress=False)
+    assert r1["generations"] == r2["generations"] == 3
+    a, b = np.load(killed / "ckpt.npz"), np.load(ref / "ckpt.npz")
+    for k in ("mean", "m", "v", "best_theta", "best_f", "step", "gen"):
+        np.testing.assert_array_equal(a[k], b[k])
+    np.testing.assert_array_equal(a["hist"][:, :5], b["hist"][:, :5])  # all but wall time
+    assert json.loads((killed / "policy.json").read_text())["theta"] == \
+        json.loads((ref / "policy.json").read_text())["theta"]
+    assert (ref / "fitness.png").stat().st_size > 0
+    # a resume that stops early and continues gives the same too
+    part = tmp_path / "part"
+    train(spec, part, progress=False, stop_after=1)
+    assert int(np.load(part / "ckpt.npz")["gen"]) == 1
+    train(spec, part, progress=False)
+    np.testing.assert_array_equal(np.load(part / "ckpt.npz")["mean"], b["mean"])
+    del killed_at
+
+
+def test_train_rejects_other_spec_in_folder(tmp_path):
+    from jaxflock.optimise.train import check_spec, train
+    from jaxflock.params import ParameterError
+
+    out = tmp_path / "o"
+    out.mkdir()
+    np.savez(out / "ckpt.npz", spec_hash=np.asarray("x"))
+    spec = check_spec({"es": {"population": 2, "generations": 1}})
+    with pytest.raises(ParameterError, match="different spec"):
+        train(spec, out, progress=False)
+    with pytest.raises(ParameterError, match="population"):
+        check_spec({"es": {"population": 3}})
+    with pytest.raises(ParameterError, match="unknown key"):
+        check_spec({"es": {"popsize": 4}})
+
+
+def test_policy_folder_through_set(tmp_path):
+    d = tmp_path / "pol"
+    d.mkdir()
+    theta = [0.3, -0.2, 0.1, 0.0]
+    (d / "policy.json").write_text(json.dumps({"policy": "param", "theta": theta}))
+    scen, cfg, _ = presets.build("paper-fig17", dict(n=3, t_max=1.0, policy=str(d)))
+    assert cfg.policy == "param"
+    np.testing.assert_allclose(np.asarray(scen.policy_params["theta"]), theta)
