@@ -145,7 +145,8 @@ def test_train_resume_after_sigkill_is_bitwise(tmp_path):
     spec = load_spec(specf)
     killed = tmp_path / "killed"
     cmd = [sys.executable, "-m", "jaxflock", "policy", "train", str(specf), "--out", str(killed)]
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    env = dict(os.environ, JAX_ENABLE_X64="1")  # as this process (conftest)
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
     ck = killed / "ckpt.npz"
     t0 = time.monotonic()
     while time.monotonic() - t0 < 300:  # wait for the first checkpoint, then kill -9

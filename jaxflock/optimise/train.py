@@ -8,8 +8,8 @@ distance and a lateral offset) are rolled out for every member and for the curre
 one compiled program (vmap over population x scenarios; the same herding key per scenario for
 every member: common random numbers); fitness = mean over scenarios of
 success + ``progress_weight`` * lateral progress (1 - final lateral distance to the x_div line /
-initial, clipped to [0, 1], 0 if a bird entered the PZ or the flock fragmented) -- the shaping
-where success is rare. The ES takes one step (``es.tell``); the checkpoint ``DIR/ckpt.npz`` (ES
+initial, clipped to [0, 1], at the end of the run, which stops when a bird enters the PZ; 0 if the
+flock fragmented) -- the shaping where success is rare. The ES takes one step (``es.tell``); the checkpoint ``DIR/ckpt.npz`` (ES
 state, best mean so far, the history) is written atomically; ``DIR/policy.json`` holds the best
 mean theta so far (by its own fitness on that generation's scenarios).
 
@@ -190,9 +190,8 @@ class _Problem:
         summ = self._run(keys, batch, jnp.asarray(thetas))
         succ = np.asarray(summ["success"], bool)
         final = np.asarray(summ["final_lateral_m"], np.float64)
-        bad = np.asarray(summ["entered_pz"], bool) | np.asarray(summ["fragmented"], bool)
         prog = np.clip(1.0 - final / np.maximum(lat0[None, :], 1e-6), 0.0, 1.0)
-        prog = np.where(bad, 0.0, prog)
+        prog = np.where(np.asarray(summ["fragmented"], bool), 0.0, prog)
         f = succ.mean(axis=1) + self.weight * np.where(succ, 1.0, prog).mean(axis=1)
         return f, succ.mean(axis=1)
 

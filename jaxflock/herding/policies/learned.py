@@ -16,16 +16,19 @@ R_PZ + ``PZ_MARGIN`` about the PZ axis, and inside the band R_PZ + PZ_MARGIN + v
 tangential (same speed), so a pursuer that starts outside the band slides round the PZ instead
 of entering it by its own command.
 
-``param``: theta = (a, b, c, g) -> push direction d = unit((1 - c') e + c' err), err the
-velocity error unit(|v_d| e - v_cg), c' = sigmoid(c); station = x_cg + g' v_cg-lead +
-(ext + R_min + b') (-rot(d, a')), a' = 60 tanh(a) deg, b' = 10 sigmoid(b) m, g' = 2 sigmoid(g) s
-(lead: the station is placed where the CG will be g' s ahead). theta = 0: a' = 0, b' = 5 m,
-c' = 0.5, g' = 1 s.
+``param``: theta = (a, b, c, g) -> push direction d = unit((1 - c') rot(L, a') + c' e), L the
+horizontal unit vector across the flight line towards the chosen locus (side v_perp), a' =
+90 tanh(a) deg turned towards v_hat (a' > 0: the push leans forward, along the flight), c' =
+sigmoid(c - 3) the blend towards x_div; station = x_cg + g' v_cg + (ext + R_min + b') (-d), ext the
+flock's extent along -d, b' = 12 tanh(b) - 3 m (b' < 0: the station lies inside the approach
+bound, so the pursuer keeps closing -- eq. (5) repels only a closing pursuer -- and the safety
+filter holds it at R_min), g' = 2 sigmoid(g) s (a lead). theta = 0: a lateral push from the far
+side (a' = 0), b' = -3 m, c' = 0.047, g' = 1 s.
 
 ``mlp``: 9 features in the flock's frame (pursuer offset / 30 m, v_cg / |v_d|, distance
 CG-x_div / 100 m, remaining lateral distance / 50 m, flock radius / 20 m, v_hat in the frame)
 -> tanh hidden layer (``HIDDEN``) -> 2 outputs (o0, o1): station angle 90 tanh(o0) deg from
--e and standoff ext + R_min + 10 sigmoid(o1) m. theta packs W1 (9, H), b1 (H,), W2 (H, 2),
+-L (as ``param``'s a') and standoff ext + R_min + 12 tanh(o1) - 3 m. theta packs W1 (9, H), b1 (H,), W2 (H, 2),
 b2 (2,).
 """
 from __future__ import annotations
@@ -135,18 +138,17 @@ def _go(obs, ctx, targets):
 # ------------------------------------------------------------------------------------ param
 def _param_act(key, state, obs, params, ctx):
     th = params["theta"]
-    a = jnp.deg2rad(60.0 * jnp.tanh(th[0]))
-    b = 10.0 * jax.nn.sigmoid(th[1])
-    c = jax.nn.sigmoid(th[2])
+    a = jnp.deg2rad(90.0 * jnp.tanh(th[0]))
+    b = 12.0 * jnp.tanh(th[1]) - 3.0
+    c = jax.nn.sigmoid(th[2] - 3.0)
     g = 2.0 * jax.nn.sigmoid(th[3])
     e, _ = _frame(obs, ctx)
-    speed = jnp.sqrt(jnp.sum(ctx.v_hat * ctx.v_d))
-    err = _hunit(speed * e - obs.v_cg, e)
-    d = _hunit((1.0 - c) * e + c * err, e)
+    lat = obs.side * ctx.v_perp
+    d = _hunit((1.0 - c) * _rot(lat, -obs.side * a) + c * e, lat)
     targets = []
     for i in range(ctx.k):
         spread = jnp.deg2rad((i - 0.5 * (ctx.k - 1)) * 40.0)
-        back = -_rot(d, a + spread)
+        back = -_rot(d, spread)
         ext = _extent(obs, back)
         targets.append(obs.x_cg + g * obs.v_cg + (ext + ctx.hp.R_min + b) * back)
     return _go(obs, ctx, targets), state
@@ -191,9 +193,10 @@ def _mlp_act(key, state, obs, params, ctx):
     targets = []
     for i in range(ctx.k):
         o = mlp_forward(th, features(obs, ctx, i).astype(th.dtype))
-        back = -_rot(e, jnp.deg2rad(90.0 * jnp.tanh(o[0])))
+        lat = obs.side * ctx.v_perp
+        back = -_rot(lat, -obs.side * jnp.deg2rad(90.0 * jnp.tanh(o[0])))
         ext = _extent(obs, back)
-        targets.append(obs.x_cg + (ext + ctx.hp.R_min + 10.0 * jax.nn.sigmoid(o[1])) * back)
+        targets.append(obs.x_cg + (ext + ctx.hp.R_min + 12.0 * jnp.tanh(o[1]) - 3.0) * back)
     return _go(obs, ctx, targets), state
 
 
