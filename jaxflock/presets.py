@@ -112,13 +112,13 @@ def build(name: str, overrides: dict[str, Any] | None = None, pursuer_on: bool =
             raise ParameterError(f"{k} must be a number, got {v!r}")
     flock = FlockParams.paper(v_d=v_d, **fp)
     herd = HerdParams.calibrated(**hp)
-    n = _int(sc, "n")
+    n = _int(sc, "n", 1)
     start = _num(sc, "start_distance")
     if not start > 0:
         raise ParameterError(f"start_distance must be > 0, got {start}")
-    speed = math.hypot(v_d[0], v_d[1])
-    if speed <= 0:
-        raise ParameterError("v_d must have a horizontal component")
+    from jaxflock import validate
+
+    speed = validate.check_heading(v_d)
     dt = _num(values, "dt")
     if not dt > 0:
         raise ParameterError(f"dt must be > 0, got {dt}")
@@ -126,13 +126,12 @@ def build(name: str, overrides: dict[str, Any] | None = None, pursuer_on: bool =
     if t_max is None:
         # enough time for the CG to fly past the PZ at 1.5 |v_d| slower than nominal
         t_max = (start + float(herd.R_PZ) + float(herd.R_div)) / speed * 1.5
-    t_max = float(t_max)
-    if not t_max > 0:
-        raise ParameterError(f"t_max must be > 0, got {t_max}")
-    steps = int(values["steps"]) if "steps" in values else int(math.ceil(t_max / dt))
-    block = _int(values, "block")
+    t_max = validate.check_number("t_max", t_max, lo=0, lo_open=True)
+    steps = (validate.check_int("steps", values["steps"], 1) if "steps" in values
+             else math.ceil(t_max / dt))
+    block = _int(values, "block", 1)
     stride = values.get("stride")
-    stride = int(stride) if stride else 0
+    stride = validate.check_int("stride", stride, 0) if stride else 0
     if stride and stride % block:
         stride = block * max(1, round(stride / block))
     policy_name = values.get("policy", "mwaypoint")
@@ -143,14 +142,15 @@ def build(name: str, overrides: dict[str, Any] | None = None, pursuer_on: bool =
     policy_name, folder_over = resolve_policy(policy_name)  # a trained policy's folder
     if folder_over:
         values = dict(values, **{POLICY_PREFIX + k: v for k, v in folder_over.items()})
-    k_p = _int(values, "n_pursuers") if "n_pursuers" in values else 1
+    k_p = _int(values, "n_pursuers", 1) if "n_pursuers" in values else 1
     from jaxflock.herding import policies
 
     pol = policies.get(policy_name)
     if not 1 <= k_p <= 4:
         raise ParameterError(f"n_pursuers must be in 1..4, got {k_p}")
     pol_params = pol.make_params(k_p, herd, policy_overrides(values))
-    cfg = HerdConfig(n_max=int(values.get("n_max", n)), steps=steps, dt=dt, m=_int(values, "m"),
+    n_max = validate.check_int("n_max", values.get("n_max", n), 1)
+    cfg = HerdConfig(n_max=n_max, steps=steps, dt=dt, m=_int(values, "m"),
                      n_samples=_int(values, "n_samples"),
                      n_eval=_int(values, "n_eval") if values.get("n_eval") else None,
                      n_pool=_int(values, "n_pool") if values.get("n_pool") else None,
@@ -159,16 +159,31 @@ def build(name: str, overrides: dict[str, Any] | None = None, pursuer_on: bool =
                      graph=str(values.get("graph", "undirected")), policy=policy_name,
                      n_pursuers=k_p)
     shape = str(sc["shape"])
-    scen = make_scenario(
-        flock, herd, n=n, shape=shape, start_distance=start, seed=_int(sc, "seed"), cfg=cfg,
+    seed = _int(sc, "seed", 0)
+    if seed >= 2**31:
+        raise ParameterError(f"seed must be an integer in [0, 2^31), got {seed}")
+    scen_kw = dict(
+        n=n, shape=shape, start_distance=start, seed=seed, cfg=cfg,
         lateral_offset=_num(sc, "lateral_offset"), altitude=_num(sc, "altitude"),
-        spacing=None if sc["spacing"] is None else _num(sc, "spacing"),
-        sigma=_num(sc, "sigma"), relax_t=None if sc["relax_t"] is None else _num(sc, "relax_t"),
+        spacing=None if sc["spacing"] is None else validate.check_number(
+            "spacing", sc["spacing"], lo=0, lo_open=True),
+        sigma=validate.check_number("sigma", sc["sigma"], lo=0),
+        relax_t=None if sc["relax_t"] is None else validate.check_number(
+            "relax_t", sc["relax_t"], lo=0),
         pursuer_offset=(_num(sc, "pursuer_along"), _num(sc, "pursuer_lateral"),
                         _num(sc, "pursuer_up")),
         linear_angle_deg=_num(sc, "linear_angle_deg"), pursuer_on=pursuer_on,
         n_pursuers=k_p, pursuer_spacing=_num(sc, "pursuer_spacing"))
-    scen = scen.replace(policy_params=pol_params)
+    from jaxflock.herding import SHAPES
+
+    if shape not in SHAPES:
+        raise ParameterError(f"shape must be one of {', '.join(SHAPES)}, got {sc['shape']!r}")
+    if n > n_max:
+        raise ParameterError(f"n={n} exceeds n_max={n_max}")
+    # refuse what cannot run before anything is allocated (steps, pair temporaries, records)
+    validate.check_run(f"preset {name}", steps=steps, bytes_=validate.estimate_run_bytes(
+        n_max, records=steps // stride if stride else 0))
+    scen = make_scenario(flock, herd, **scen_kw).replace(policy_params=pol_params)
     info = dict(preset=name, **{k: v for k, v in sc.items()}, steps=steps, policy=policy_name,
                 n_pursuers=k_p)
     info.update({POLICY_PREFIX + k: v for k, v in policy_overrides(values).items()})
@@ -185,8 +200,7 @@ def _num(d, k) -> float:
     return float(v)
 
 
-def _int(d, k) -> int:
-    v = d[k]
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or float(v) != int(v):
-        raise ParameterError(f"{k} must be an integer, got {v!r}")
-    return int(v)
+def _int(d, k, lo: int | None = None) -> int:
+    from jaxflock.validate import check_int
+
+    return check_int(k, d[k], lo)

@@ -13,6 +13,7 @@ from jaxflock.integrate import rollout
 from jaxflock.params import FlockParams, SimConfig
 from jaxflock.plot import flock_figure
 from jaxflock import flocks, metrics
+from jaxflock.validate import finite_float, seed_int
 
 
 SHAPES = {"dense16": ("dense", 16), "dense5": ("dense", 5), "linear5": ("linear", 5)}
@@ -24,9 +25,9 @@ def register(sub, parents):
                                    "without a pursuer; writes flock.png and summary.json.")
     p.add_argument("--preset", default="dense16", help=f"flock shape: {', '.join(SHAPES)}")
     p.add_argument("--n", type=int, default=None, help="number of birds (overrides the preset)")
-    p.add_argument("--t", type=float, default=120.0, help="simulated time, s")
-    p.add_argument("--dt", type=float, default=0.05, help="time step, s")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--t", type=finite_float, default=120.0, help="simulated time, s")
+    p.add_argument("--dt", type=finite_float, default=0.05, help="time step, s")
+    p.add_argument("--seed", type=seed_int, default=0)
     p.add_argument("--out", default=None, help="output folder (figure, summary.json)")
     p.set_defaults(func=run)
 
@@ -36,15 +37,22 @@ def run(args):
         raise UsageError(f"unknown preset {args.preset!r}; choose from {', '.join(SHAPES)}")
     if not (args.t > 0 and np.isfinite(args.t)):
         raise UsageError(f"--t must be a positive number of seconds, got {args.t}")
+    from jaxflock.validate import check_out_dir, check_run, estimate_run_bytes
+
+    if not (args.dt > 0 and np.isfinite(args.dt)):
+        raise UsageError(f"--dt must be a positive number of seconds, got {args.dt}")
     shape, n = SHAPES[args.preset]
     n = args.n if args.n is not None else n
     if n < 1:
         raise UsageError(f"--n must be >= 1, got {n}")
+    if args.out is not None:
+        check_out_dir(args.out)
     p = FlockParams.paper(**parse_sets(args.sets))
+    check_run("flock", steps=args.t / args.dt, bytes_=estimate_run_bytes(n, records=201))
     x0, mask = flocks.dense(n, p.R_safe) if shape == "dense" else flocks.linear(n, 8.0)
     x0 = flocks.perturb(jax.random.PRNGKey(args.seed), x0, mask, sigma=0.5)
     v0 = np.where(mask[:, None], np.asarray(p.v_d)[None, :], 0.0)
-    steps = int(round(args.t / args.dt))
+    steps = max(1, int(round(args.t / args.dt)))
     cfg = SimConfig(n_max=len(mask), steps=steps, dt=args.dt, stride=max(1, steps // 200))
     print(f"jaxflock flock: n={n}, {steps} steps of {args.dt} s", file=sys.stderr)
     _, _, traj = rollout(x0, v0, p, cfg, mask=mask)
@@ -57,7 +65,7 @@ def run(args):
         fragmented=bool(comps.max() > 1),
         final_v_cg=v_cg.tolist(), v_d=np.asarray(p.v_d).tolist(),
     )
-    if args.out:
+    if args.out is not None:
         os.makedirs(args.out, exist_ok=True)
         result["figures"] = [flock_figure(traj.t, traj.x, mask, os.path.join(args.out, "flock.png"),
                                           R_F=R_F, title=f"{n} birds, no pursuer")]

@@ -1,10 +1,12 @@
 """Scale-out: local JAX devices (see ``batch.make_mesh``, ``ensure_cpu_devices``) and Dask.
 
 ``--scheduler local:W`` starts a ``dask.distributed.LocalCluster`` of W single-threaded worker
-processes; ``--scheduler tcp://host:port`` joins a running scheduler (e.g. one started by
-dask-jobqueue on Slurm, docs/sweeps.md). Each task is one chunk of one bucket (``engine.Task``,
-plain data); a worker compiles the bucket's program once and keeps it for later tasks. The
-client writes each returned chunk as one part, so a cluster run is as resumable as a local one.
+processes; ``--scheduler slurm:JOBS[,key=value...]`` submits JOBS Slurm jobs of one worker each
+(dask-jobqueue, ``jaxflock/sweep/slurm.py``, docs/cluster.md); ``--scheduler tcp://host:port``
+joins a running scheduler (e.g. one started by dask-jobqueue by hand, docs/sweeps.md). Each task
+is one chunk of one bucket (``engine.Task``, plain data); a worker compiles the bucket's program
+once and keeps it for later tasks. The client writes each returned chunk as one part, so a
+cluster run is as resumable as a local one.
 Dask is an optional extra (``pip install jaxflock[cluster]``); it is imported only here.
 """
 from __future__ import annotations
@@ -17,6 +19,7 @@ from typing import Callable, Iterator
 import jax
 
 from jaxflock.params import ParameterError
+from jaxflock.sweep.slurm import parse_slurm, slurm_cluster
 
 __all__ = ["ensure_cpu_devices", "make_client", "run_tasks_dask"]
 
@@ -50,12 +53,15 @@ def ensure_cpu_devices(count: int) -> None:
             pass
 
 
-def make_client(address: str):
-    """A ``(client, cluster_or_None)`` for ``local:W`` or ``tcp://host:port``."""
-    try:
-        from dask.distributed import Client, LocalCluster
-    except ImportError:
-        raise ParameterError("--scheduler needs Dask: pip install 'jaxflock[cluster]'") from None
+def check_scheduler(address: str) -> int | None:
+    """Check a ``--scheduler`` address without connecting: ``local:W`` (returns W),
+    ``slurm:JOBS[,key=value...]`` (returns JOBS) or ``tcp://host:port`` (returns None);
+    ParameterError otherwise."""
+    if not isinstance(address, str):
+        raise ParameterError(f"--scheduler must be local:W, slurm:JOBS[,key=value...] or "
+                             f"tcp://host:port, got {address!r}")
+    if address.startswith("slurm:"):
+        return parse_slurm(address)[0]
     if address.startswith("local:"):
         try:
             workers = int(address[len("local:"):])
@@ -63,6 +69,21 @@ def make_client(address: str):
             workers = 0
         if workers < 1:
             raise ParameterError(f"--scheduler local:W needs W >= 1 workers, got {address!r}")
+        return workers
+    if re.match(r"^(tcp|tls|ucx|inproc)://", address):
+        return None
+    raise ParameterError(f"--scheduler must be local:W, slurm:JOBS[,key=value...] or "
+                         f"tcp://host:port, got {address!r}")
+
+
+def make_client(address: str):
+    """A ``(client, cluster_or_None)`` for ``local:W`` or ``tcp://host:port``."""
+    workers = check_scheduler(address)
+    try:
+        from dask.distributed import Client, LocalCluster
+    except ImportError:
+        raise ParameterError("--scheduler needs Dask: pip install 'jaxflock[cluster]'") from None
+    if address.startswith("local:"):
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                                dashboard_address=None, silence_logs=40)
         return Client(cluster), cluster
@@ -71,7 +92,11 @@ def make_client(address: str):
             return Client(address, timeout="30s"), None
         except OSError as exc:
             raise ParameterError(f"cannot reach the Dask scheduler at {address}: {exc}") from None
-    raise ParameterError(f"--scheduler must be local:W or tcp://host:port, got {address!r}")
+    if address.startswith("slurm:"):  # worker jobs on Slurm (jaxflock/sweep/slurm.py)
+        cluster = slurm_cluster(address)
+        return Client(cluster), cluster
+    raise ParameterError(f"--scheduler must be local:W, slurm:JOBS[,key=value...] or "
+                         f"tcp://host:port, got {address!r}")
 
 
 def run_tasks_dask(tasks, address: str, run_task: Callable) -> Iterator:

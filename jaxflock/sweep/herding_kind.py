@@ -40,6 +40,8 @@ import numpy as np
 from jaxflock import herding as h
 from jaxflock import presets
 from jaxflock.params import ParameterError, DEFAULT_V_D, PAPER_TABLE_I
+from jaxflock.validate import check_heading, check_number
+from jaxflock.herding.scenario import SWITCHES, switch_code
 from jaxflock.sweep.kinds import FLOCK_FIELDS, check_flock_value, flock_params_from_row, _number
 
 __all__ = ["HerdingKind", "resolve"]
@@ -161,8 +163,6 @@ class HerdingKind:
             for v in vals:
                 _number(key, v)
             return
-        from jaxflock.herding.scenario import SWITCHES, switch_code
-
         if key in SWITCHES:  # Alg. 1-2 readings: a name (greedy | paper, ...) or 0/1
             switch_code(key, value)
             return
@@ -208,19 +208,20 @@ class HerdingKind:
 
     def check_row(self, r: dict):
         p = flock_params_from_row(r)
-        if math.hypot(float(p.v_d[0]), float(p.v_d[1])) <= 0:
-            raise ParameterError("v_d must have a horizontal component (the flock's heading)")
-        from jaxflock.herding.scenario import SWITCHES
-
+        check_heading(p.v_d)
         h.HerdParams.calibrated(**{k: (r[k] if k in SWITCHES else float(r[k]))
                                    for k in h.HerdParams.field_names() if k in r})
 
     def make_config(self, config: dict, n_max: int):
         common = {k: v for k, v in presets.PRESETS[DEFAULT_PRESET].items()
                   if k in presets.CONFIG_KEYS and k not in _CONFIG_SKIP}
+
         kw = dict(common)
         kw.update({k: v for k, v in config.items() if k != "t_max"})
-        dt = float(kw.get("dt", h.HerdConfig().dt))
+        dt = check_number("dt", kw.get("dt", h.HerdConfig().dt), lo=0, lo_open=True)
+        check_number("t_max", config["t_max"], lo=0, lo_open=True)
+        if kw.get("n_eval") == 0:
+            kw["n_eval"] = None  # as the presets: 0 evaluates rho at every sample
         return h.HerdConfig(n_max=int(n_max), steps=max(1, int(math.ceil(config["t_max"] / dt))),
                             stride=0, **kw)
 
