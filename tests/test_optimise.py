@@ -206,3 +206,41 @@ def test_policy_folder_through_set(tmp_path):
     scen, cfg, _ = presets.build("paper-fig17", dict(n=3, t_max=1.0, policy=str(d)))
     assert cfg.policy == "param"
     np.testing.assert_allclose(np.asarray(scen.policy_params["theta"]), theta)
+
+
+@pytest.mark.slow
+def test_policy_eval_cli_fields(tmp_path):
+    """The eval's CONTRACT fields on a tiny problem (n = 3, two seeds, a coarse search)."""
+    from jaxflock.cli import main
+
+    d = tmp_path / "pol"
+    d.mkdir()
+    (d / "policy.json").write_text(json.dumps({"policy": "param", "theta": [0.0] * 4}))
+    import contextlib
+    import io
+
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        rc = main(["policy", "eval", str(d), "--preset", "paper-fig17", "--n", "3", "--seeds",
+                   "2", "--seed0", "1000", "--lo", "40", "--hi", "200", "--candidates", "3",
+                   "--tol", "40", "--json"])
+    assert rc == 0
+    r = json.loads(buf.getvalue())
+    for k in ("dpmin_m", "dpmin_mwaypoint_m", "dpmin_ratio", "success_rate",
+              "success_rate_mwaypoint", "min_pursuer_distance_m", "approach_violation_m",
+              "min_pursuer_pz_clearance_m"):
+        assert k in r
+    assert r["dpmin_ratio"] == pytest.approx(r["dpmin_m"] / r["dpmin_mwaypoint_m"])
+    assert 0.0 <= r["success_rate"] <= 1.0
+    lo, hi = r["success_rate_ci"]
+    assert lo <= r["success_rate"] <= hi
+    assert r["approach_violation_m"] <= 0.01 and r["min_pursuer_pz_clearance_m"] >= 0.0
+    assert math.isfinite(r["min_pursuer_distance_m"])
+
+
+def test_policy_eval_bad_folder_exit_2(tmp_path, capsys):
+    from jaxflock.cli import main
+
+    rc = main(["policy", "eval", str(tmp_path), "--preset", "paper-fig17"])
+    assert rc == 2
+    assert "not a trained policy folder" in capsys.readouterr().err
