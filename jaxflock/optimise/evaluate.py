@@ -52,6 +52,7 @@ def evaluate_policy(rec: dict, preset: str, n: int | None, seeds: int, seed0: in
     """The eval result (see the module docstring). ``rec``: a policy folder's record."""
     from jaxflock.sweep.batch import evaluate
     from jaxflock.sweep.dpmin import dpmin_search
+    from jaxflock.sweep.herding_kind import DEFAULT_V_D
     from jaxflock.sweep.registry import KINDS
 
     kind = KINDS["herding"]
@@ -67,7 +68,8 @@ def evaluate_policy(rec: dict, preset: str, n: int | None, seeds: int, seed0: in
         pol = name if who == "policy" else "mwaypoint"
         rows = [kind.resolve_row(dict(base, seed=s, **extra)) for s in seeds_]
         n_birds = int(rows[0]["n"])
-        speed = math.hypot(*[float(x) for x in rows[0]["v_d"][:2]])
+        v_d = rows[0].get("v_d", DEFAULT_V_D)
+        speed = math.hypot(float(v_d[0]), float(v_d[1]))
         R_div = kind.R_div(rows[0])
         t_max = math.ceil((hi + 2 * R_div) / speed * 1.5)
         cfg = kind.make_config({"policy": pol, "t_max": float(t_max)}, n_birds)
