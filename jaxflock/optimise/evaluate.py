@@ -3,7 +3,9 @@ scenarios (seeds S..S+K-1 of the preset at n birds), with the project's D_p,min 
 (``sweep.dpmin.dpmin_search``) for both; success rates at m-waypoint's median D_p,min with
 Wilson intervals; bootstrap (percentile, over seeds) intervals for the median D_p,min and
 their ratio; the constraint figures (least pursuer-bird distance, approach violation, pursuer
-PZ clearance) as least / largest over every run of the policy's searches and success runs."""
+PZ clearance) as least / largest over every run of the policy's searches and success runs.
+``dpmin_eq18_m`` / ``dpmin_eq18_mwaypoint_m``: median over seeds of R_div cot(theta), theta the
+mean engaged heading of the run at D_p,min (eq. 18: that push held continuously, tau_f = 0)."""
 from __future__ import annotations
 
 import math
@@ -96,7 +98,16 @@ def evaluate_policy(rec: dict, preset: str, n: int | None, seeds: int, seed0: in
                                          for x in pol_runs])))
     ks, km = int(succ["policy"].sum()), int(succ["mwaypoint"].sum())
     frag_succ = int(np.sum(np.asarray(runs["policy"]["fragmented"], bool) & succ["policy"]))
+    # eq. (18)-style limit: R_div cot(theta) with the run's mean engaged heading theta (tau_f = 0)
+    R_div = kind.R_div(rows_of["policy"][0][0])
+    eq18 = {}
+    for who in ("policy", "mwaypoint"):
+        th = np.asarray(out[who].get("theta_rad", np.full(seeds, np.nan)), float)
+        with np.errstate(all="ignore"):
+            lim = np.where((th > 0) & (th <= math.pi / 2), R_div / np.tan(th), np.nan)
+        eq18[who] = float(np.nanmedian(lim)) if np.isfinite(lim).any() else float("nan")
     return dict(
+        dpmin_eq18_m=eq18["policy"], dpmin_eq18_mwaypoint_m=eq18["mwaypoint"],
         policy=name, preset=preset, n=int(rows_of["policy"][0][0]["n"]), seeds=seeds,
         seed0=seed0, dpmin_m=med_pol, dpmin_mwaypoint_m=med_mw,
         dpmin_ratio=med_pol / med_mw if med_mw > 0 else float("nan"),
