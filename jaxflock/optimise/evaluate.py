@@ -1,5 +1,6 @@
 """``jaxflock policy eval DIR --preset NAME``: a trained policy against m-waypoint on the same
-scenarios (seeds S..S+K-1 of the preset at n birds), with the project's D_p,min search
+scenarios (the policy's success is strict: also the pursuer never inside the PZ, ``StrictHerding``;
+m-waypoint's is the paper's) (seeds S..S+K-1 of the preset at n birds), with the project's D_p,min search
 (``sweep.dpmin.dpmin_search``) for both; success rates at m-waypoint's median D_p,min with
 Wilson intervals; bootstrap (percentile, over seeds) intervals for the median D_p,min and
 their ratio; the constraint figures (least pursuer-bird distance, approach violation, pursuer
@@ -48,6 +49,25 @@ def bootstrap_median(a, b=None, reps: int = 2000, seed: int = 0, level: float = 
     return float(np.quantile(stat, q)), float(np.quantile(stat, 1 - q))
 
 
+class StrictHerding:
+    """The herding kind with ``success`` also requiring the pursuer never inside the PZ (the
+    issue's constraint on optimised policies; the paper's m-waypoint success does not ask it)."""
+
+    name = "herding-strict"
+    supports_dpmin = True
+
+    def __init__(self, base):
+        self._base = base
+
+    def __getattr__(self, k):
+        return getattr(self._base, k)
+
+    def run(self, key, inputs, cfg):
+        out = self._base.run(key, inputs, cfg)
+        out["success"] = out["success"] & ~out["pursuer_entered_pz"]
+        return out
+
+
 def evaluate_policy(rec: dict, preset: str, n: int | None, seeds: int, seed0: int,
                     lo: float = 25.0, hi: float = 600.0, candidates: int = 8, tol: float = 5.0,
                     lanes: int = 4, sets: dict | None = None) -> dict:
@@ -75,7 +95,8 @@ def evaluate_policy(rec: dict, preset: str, n: int | None, seeds: int, seed0: in
         R_div = kind.R_div(rows[0])
         t_max = math.ceil((hi + 2 * R_div) / speed * 1.5)
         cfg = kind.make_config({"policy": pol, "t_max": float(t_max)}, n_birds)
-        res = dpmin_search(kind, cfg, rows, seeds_, 0, settings, max(candidates, lanes),
+        k_ = StrictHerding(kind) if who == "policy" else kind
+        res = dpmin_search(k_, cfg, rows, seeds_, 0, settings, max(candidates, lanes),
                            lanes=lanes)
         out[who] = res
         rows_of[who] = (rows, cfg)
@@ -86,7 +107,8 @@ def evaluate_policy(rec: dict, preset: str, n: int | None, seeds: int, seed0: in
     for who in ("policy", "mwaypoint"):
         rows, cfg = rows_of[who]
         inputs = [kind.build(dict(r, start_distance=med_mw), cfg) for r in rows]
-        r = evaluate(kind, cfg, inputs, seeds_, 0, max(candidates, lanes), None, lanes)
+        k_ = StrictHerding(kind) if who == "policy" else kind
+        r = evaluate(k_, cfg, inputs, seeds_, 0, max(candidates, lanes), None, lanes)
         succ[who] = np.asarray(r["success"], bool)
         runs[who] = r
     pol_runs = [out["policy"], runs["policy"]]

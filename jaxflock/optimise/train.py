@@ -7,9 +7,10 @@ generation (``per_generation`` of them, drawn from the training distribution wit
 distance and a lateral offset) are rolled out for every member and for the current mean, all in
 one compiled program (vmap over population x scenarios; the same herding key per scenario for
 every member: common random numbers); fitness = mean over scenarios of
-success + ``progress_weight`` * lateral progress (1 - final lateral distance to the x_div line /
+strict success (the world's ``success`` and the pursuer never inside the PZ) +
+``progress_weight`` * lateral progress (1 - final lateral distance to the x_div line /
 initial, clipped to [0, 1], at the end of the run, which stops when a bird enters the PZ; 0 if the
-flock fragmented) -- the shaping where success is rare. The ES takes one step (``es.tell``); the checkpoint ``DIR/ckpt.npz`` (ES
+flock fragmented or the pursuer entered the PZ) -- the shaping where success is rare. The ES takes one step (``es.tell``); the checkpoint ``DIR/ckpt.npz`` (ES
 state, best mean so far, the history) is written atomically; ``DIR/policy.json`` holds the best
 mean theta so far (by its own fitness on that generation's scenarios).
 
@@ -188,10 +189,12 @@ class _Problem:
         import jax.numpy as jnp
 
         summ = self._run(keys, batch, jnp.asarray(thetas))
-        succ = np.asarray(summ["success"], bool)
+        # strict success: the world's (Section II-C) and the pursuer never inside the PZ
+        succ = np.asarray(summ["success"], bool) & ~np.asarray(summ["pursuer_entered_pz"], bool)
         final = np.asarray(summ["final_lateral_m"], np.float64)
         prog = np.clip(1.0 - final / np.maximum(lat0[None, :], 1e-6), 0.0, 1.0)
-        prog = np.where(np.asarray(summ["fragmented"], bool), 0.0, prog)
+        prog = np.where(np.asarray(summ["fragmented"], bool)
+                        | np.asarray(summ["pursuer_entered_pz"], bool), 0.0, prog)
         f = succ.mean(axis=1) + self.weight * np.where(succ, 1.0, prog).mean(axis=1)
         return f, succ.mean(axis=1)
 
