@@ -52,8 +52,8 @@ def main():
     if kinds and kinds[0] != "paper":
         kinds = ["paper"] + [k for k in kinds if k != "paper"]
 
-    from jaxflock import FlockParams
-    from jaxflock.herding import HerdConfig, HerdParams, herd_batch, make_scenario
+    from herding_batch import herding_batch
+    from jaxflock.herding import HerdConfig, herd_batch
     from jaxflock.integrate import flock_rollout
 
     n, B, S = args.n, args.batch, args.steps
@@ -61,24 +61,7 @@ def main():
     print(f"device: {dev.platform} {getattr(dev, 'device_kind', '')}  jax {jax.__version__}")
     print(f"n={n} B={B} steps={S} block={args.block} float32")
     cfg = HerdConfig(n_max=n, steps=S, dt=0.05, block=args.block, stride=None, early_exit=False)
-    fp = FlockParams.paper()
-    hp = HerdParams.calibrated(R_min=5.0)
-    sc = make_scenario(fp, hp, n=n, shape="dense", start_distance=500.0, seed=0, cfg=cfg)
-    def f32(a):
-        a = jnp.asarray(a)
-        return a.astype(jnp.float32) if jnp.issubdtype(a.dtype, jnp.floating) else a
-
-    sc = jax.tree_util.tree_map(f32, sc)
-    rng = np.random.default_rng(0)
-    # B different scenarios: lateral offsets and start distances vary
-    shift = np.zeros((B, 3), np.float32)
-    shift[:, 0] = rng.uniform(-100, 100, B)
-    shift[:, 1] = rng.uniform(-10, 10, B)
-    batch = jax.tree_util.tree_map(lambda a: jnp.broadcast_to(a, (B,) + jnp.shape(a)), sc)
-    m = jnp.asarray(sc.mask)[None, :, None]
-    batch = batch.replace(x0=jnp.where(m, batch.x0 + shift[:, None, :], 0.0),
-                          x_p0=batch.x_p0 + shift)
-    keys = jax.vmap(jax.random.PRNGKey)(jnp.arange(B))
+    fp, batch, keys = herding_batch(cfg, B)
 
     x_p = batch.x_p0
     v_p = jnp.zeros_like(x_p).at[:, 1].set(0.5)

@@ -53,30 +53,13 @@ def _program_bytes(jitted, *args) -> float:
 
 
 def measure(n: int, B: int, S: int, repeats: int, graph: str, block: int = 40) -> dict:
-    from jaxflock import FlockParams
-    from jaxflock.herding import HerdConfig, HerdParams, herd_batch, make_scenario
+    from herding_batch import herding_batch
+    from jaxflock.herding import HerdConfig, herd_batch
     from jaxflock.integrate import flock_rollout
 
     cfg = HerdConfig(n_max=n, steps=S, dt=0.05, block=block, stride=None, early_exit=False,
                      graph=graph)
-    fp = FlockParams.paper()
-    hp = HerdParams.calibrated(R_min=5.0)
-    sc = make_scenario(fp, hp, n=n, shape="dense", start_distance=500.0, seed=0, cfg=cfg)
-
-    def f32(a):
-        a = jnp.asarray(a)
-        return a.astype(jnp.float32) if jnp.issubdtype(a.dtype, jnp.floating) else a
-
-    sc = jax.tree_util.tree_map(f32, sc)
-    rng = np.random.default_rng(0)
-    shift = np.zeros((B, 3), np.float32)
-    shift[:, 0] = rng.uniform(-100, 100, B)
-    shift[:, 1] = rng.uniform(-10, 10, B)
-    batch = jax.tree_util.tree_map(lambda a: jnp.broadcast_to(a, (B,) + jnp.shape(a)), sc)
-    m = jnp.asarray(sc.mask)[None, :, None]
-    batch = batch.replace(x0=jnp.where(m, batch.x0 + shift[:, None, :], 0.0),
-                          x_p0=batch.x_p0 + shift)
-    keys = jax.vmap(jax.random.PRNGKey)(jnp.arange(B))
+    fp, batch, keys = herding_batch(cfg, B)
     x_p = batch.x_p0
     v_p = jnp.zeros_like(x_p).at[:, 1].set(0.5)
     bare = jax.jit(jax.vmap(lambda x, v, xp, vp, mk: flock_rollout(
