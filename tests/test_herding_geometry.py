@@ -84,3 +84,11 @@ def test_lateral_to_line():
     assert float(geometry.lateral_to_line(jnp.array([-100.0, 31.0, 0.0]), 1.0, R_DIV, P.v_d)) == -1
     assert float(geometry.lateral_to_line(jnp.array([-100.0, -10.0, 0.0]), -1.0, R_DIV,
                                           P.v_d)) == 20
+
+
+def test_horizontal_speed_is_the_ground_speed_of_v_d():
+    """drive and mlp steer with |v_d| (horizontal); they used sqrt(|v_d|), equal only at 1 m/s."""
+    rng = np.random.default_rng(3)
+    for v_d in [(0.0, 2.0, 0.0), (3.0, -4.0, 0.7), *rng.normal(0, 3, (8, 3))]:
+        got = float(geometry.horizontal_speed(jnp.asarray(v_d)))
+        assert got == pytest.approx(np.hypot(v_d[0], v_d[1]), rel=1e-6)

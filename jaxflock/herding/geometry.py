@@ -22,6 +22,7 @@ import numpy as np
 
 __all__ = [
     "unit_axes",
+    "horizontal_speed",
     "choose_side",
     "x_div",
     "r_dc",
@@ -38,6 +39,12 @@ _K = (0.0, 0.0, 1.0)
 
 def _k(dtype):
     return jnp.asarray(_K, dtype=dtype)
+
+
+def horizontal_speed(v_d):
+    """|v_d| in the horizontal plane, m/s (the flock's preferred ground speed without wind)."""
+    v_d = jnp.asarray(v_d)
+    return jnp.sqrt(v_d[0] * v_d[0] + v_d[1] * v_d[1])
 
 
 def unit_axes(v_d):

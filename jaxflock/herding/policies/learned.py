@@ -165,7 +165,7 @@ def features(obs, ctx, i):
     """The (N_FEATURES,) observation features of pursuer i in the flock's frame."""
     e, l = _frame(obs, ctx)
     rel = obs.x_p[i] - obs.x_cg
-    speed = jnp.sqrt(jnp.sum(ctx.v_hat * ctx.v_d))
+    speed = geometry.horizontal_speed(ctx.v_d)
     dx = obs.x_div - obs.x_cg
     lat = geometry.lateral_to_line(obs.x_cg, obs.side, ctx.R_div, ctx.v_d)
     rad = jnp.sqrt(jnp.max(jnp.where(obs.mask, jnp.sum((obs.xT - obs.x_cg[:, None]) ** 2, 0),

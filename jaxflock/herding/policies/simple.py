@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
-from jaxflock.herding import pursuer
+from jaxflock.herding import geometry, pursuer
 from jaxflock.herding.policies.base import Policy, parse_overrides, register
 from jaxflock.params import ParameterError
 
@@ -113,7 +113,7 @@ def _drive_params(k, hp, overrides):
 
 def _drive_act(key, state, obs, params, ctx):
     e = _hunit(obs.x_div - obs.x_cg, ctx.v_perp * obs.side)
-    speed = jnp.sqrt(jnp.sum(ctx.v_hat * ctx.v_d))  # |v_d| horizontal
+    speed = geometry.horizontal_speed(ctx.v_d)
     err = _hunit(speed * e - obs.v_cg, e)
     c = params["correct"]
     d = _hunit((1.0 - c) * e + c * err, e)
