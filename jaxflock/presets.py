@@ -11,8 +11,10 @@ import dataclasses
 import math
 from typing import Any
 
-from jaxflock import paper
-from jaxflock.herding import HerdConfig, HerdParams, make_scenario
+from jaxflock import paper, validate
+from jaxflock.herding import SHAPES, HerdConfig, HerdParams, make_scenario, policies
+from jaxflock.herding.scenario import MAX_PURSUERS, SWITCHES, switch_name
+from jaxflock.optimise.store import resolve_policy
 from jaxflock.params import FlockParams, ParameterError
 from jaxflock.response import ResponseParams
 from jaxflock.wind import WindParams
@@ -111,8 +113,6 @@ def build(name: str, overrides: dict[str, Any] | None = None, pursuer_on: bool =
         v_d = tuple(float(a) for a in v_d)
     except (TypeError, ValueError) as exc:
         raise ParameterError(f"v_d must be a list of 3 numbers, got {v_d!r}") from exc
-    from jaxflock.herding.scenario import SWITCHES, switch_name
-
     for k, v in list(fp.items()) + list(hp.items()):
         if k in SWITCHES:
             continue  # a name or 0/1, checked by HerdParams.calibrated
@@ -136,8 +136,6 @@ def build(name: str, overrides: dict[str, Any] | None = None, pursuer_on: bool =
     start = _num(sc, "start_distance")
     if not start > 0:
         raise ParameterError(f"start_distance must be > 0, got {start}")
-    from jaxflock import validate
-
     speed = validate.check_heading(v_d)
     dt = _num(values, "dt")
     if not dt > 0:
@@ -157,17 +155,13 @@ def build(name: str, overrides: dict[str, Any] | None = None, pursuer_on: bool =
     policy_name = values.get("policy", "mwaypoint")
     if not isinstance(policy_name, str):
         raise ParameterError(f"policy must be a name, got {policy_name!r}")
-    from jaxflock.optimise.store import resolve_policy
-
     policy_name, folder_over = resolve_policy(policy_name)  # a trained policy's folder
     if folder_over:
         values = dict(values, **{POLICY_PREFIX + k: v for k, v in folder_over.items()})
     k_p = _int(values, "n_pursuers", 1) if "n_pursuers" in values else 1
-    from jaxflock.herding import policies
-
     pol = policies.get(policy_name)
-    if not 1 <= k_p <= 4:
-        raise ParameterError(f"n_pursuers must be in 1..4, got {k_p}")
+    if not 1 <= k_p <= MAX_PURSUERS:
+        raise ParameterError(f"n_pursuers must be in 1..{MAX_PURSUERS}, got {k_p}")
     pol_params = pol.make_params(k_p, herd, policy_overrides(values))
     n_max = validate.check_int("n_max", values.get("n_max", n), 1)
     cfg = HerdConfig(n_max=n_max, steps=steps, dt=dt, m=_int(values, "m"),
@@ -195,8 +189,6 @@ def build(name: str, overrides: dict[str, Any] | None = None, pursuer_on: bool =
         linear_angle_deg=_num(sc, "linear_angle_deg"), pursuer_on=pursuer_on,
         n_pursuers=k_p, pursuer_spacing=_num(sc, "pursuer_spacing"), response=response,
         wind=wind)
-    from jaxflock.herding import SHAPES
-
     if shape not in SHAPES:
         raise ParameterError(f"shape must be one of {', '.join(SHAPES)}, got {sc['shape']!r}")
     if n > n_max:
@@ -226,6 +218,4 @@ def _num(d, k) -> float:
 
 
 def _int(d, k, lo: int | None = None) -> int:
-    from jaxflock.validate import check_int
-
-    return check_int(k, d[k], lo)
+    return validate.check_int(k, d[k], lo)
