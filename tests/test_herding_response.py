@@ -69,6 +69,9 @@ def test_every_response_model_herds(kind, over):
     for k in ("sim_time_s", "min_pursuer_distance_m", "max_radius_m", "start_distance_m"):
         assert math.isfinite(s[k]), k
     assert s["n_engagements"] >= 1
+    # the world's approach bound holds whatever the birds' response (safety filter, issue 10)
+    assert s["approach_violation_m"] <= 0.01, s["approach_violation_m"]
+    print(kind, "success", s["success"], "entered_pz", s["entered_pz"], s["herding_distance_m"])
     # a different flock response moves the run off eq. (5)'s
     assert any(s[k] != paper[k] for k in ("min_pursuer_distance_m", "sim_time_s",
                                            "final_radius_m"))
