@@ -71,7 +71,8 @@ def test_every_response_model_herds(kind, over):
     assert s["n_engagements"] >= 1
     # the world's approach bound holds whatever the birds' response (safety filter, issue 10)
     assert s["approach_violation_m"] <= 0.01, s["approach_violation_m"]
-    print(kind, "success", s["success"], "entered_pz", s["entered_pz"], s["herding_distance_m"])
+    # and each model is herded from the preset's start (measured: 106-153 m)
+    assert s["success"] and not s["entered_pz"], (s["success"], s["entered_pz"])
     # a different flock response moves the run off eq. (5)'s
     assert any(s[k] != paper[k] for k in ("min_pursuer_distance_m", "sim_time_s",
                                            "final_radius_m"))
