@@ -48,12 +48,15 @@ def step_T(xT, vT, x_p, v_p, p, dt, mask=None, graph="undirected", integrator="e
     acc = functools.partial(acceleration_T, p=p, mask=mask, graph=graph, response=response)
     has_p = x_p is not None
     xs, vs = (x_p, v_p) if seen is None else seen
+    # one pursuer (3,) or k pursuers (k, 3): the same air velocity carries each
+    w_p = None if wind is None or not has_p else (wind if jnp.ndim(x_p) == 1 else wind[None, :])
     if integrator == "euler":
         vT = vT + dt * acc(xT, vT, xs, vs)
         xT = xT + dt * (vT if wind is None else vT + wind[:, None])
     elif integrator == "rk4":
         def f(x_, v_, s):
-            xp = xs + s * vs if has_p else None
+            # the seen pursuer drifts with the air inside the step too (as in x_p's update)
+            xp = (xs + s * (vs if w_p is None else vs + w_p)) if has_p else None
             return (v_ if wind is None else v_ + wind[:, None]), acc(x_, v_, xp, vs)
 
         k1x, k1v = f(xT, vT, 0.0)
@@ -65,9 +68,7 @@ def step_T(xT, vT, x_p, v_p, p, dt, mask=None, graph="undirected", integrator="e
     else:
         raise ValueError(f"unknown integrator {integrator!r}")
     if has_p:
-        # one pursuer (3,) or k pursuers (k, 3): the same air velocity carries each
-        w = None if wind is None else (wind if jnp.ndim(x_p) == 1 else wind[None, :])
-        x_p = x_p + dt * (v_p if w is None else v_p + w)
+        x_p = x_p + dt * (v_p if w_p is None else v_p + w_p)
     if mask is not None:
         vT = jnp.where(mask[None, :], vT, 0.0)
     return xT, vT, x_p

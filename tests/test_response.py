@@ -247,6 +247,19 @@ def test_wind_rollout_matches_reference(dtype, tol):
         np.testing.assert_allclose(np.asarray(got_v), np.asarray(calm_v), atol=1e-9)
 
 
+@pytest.mark.parametrize("integrator", ["euler", "rk4"])
+def test_wind_is_a_galilean_shift_for_both_integrators(integrator):
+    """In a uniform wind the air-relative motion (birds and pursuer) is the calm one: positions
+    drift by w t, velocities are unchanged, inside RK4's sub-steps as well."""
+    x, v, x_p, v_p = _approach_state()
+    w = ref.wind_velocity(5.0, 90.0)
+    kw = dict(x_p=x_p, v_p=v_p, integrator=integrator)
+    got_x, got_v = flock_rollout(x, v, P, 200, 0.05, wind=w, **kw)
+    calm_x, calm_v = flock_rollout(x, v, P, 200, 0.05, **kw)
+    np.testing.assert_allclose(np.asarray(got_x), np.asarray(calm_x) + 200 * 0.05 * w, atol=1e-8)
+    np.testing.assert_allclose(np.asarray(got_v), np.asarray(calm_v), atol=1e-8)
+
+
 def test_unknown_kind_and_bad_params_are_parameter_errors():
     with pytest.raises(ParameterError):
         rsp.check_kind("panic")
