@@ -239,11 +239,15 @@ def _fuzz(world, cases: int, seed: int, monkeypatch):
     rng = random.Random(seed)
     fz = Fuzz(rng, world)
     bad = []
+    # outcomes: refused by a check, passed every check and stopped by the step budget of 0, or
+    # ran (exit 0); a generator that only produced bad input would test no valid path
+    seen = {"refused": 0, "budget": 0, "ok": 0}
     with validate.limits(max_steps=0):
         for _ in range(cases):
             argv = fz.argv()
             rc, err = _run(argv)
             last = err.strip().splitlines()[-1] if err.strip() else ""
+            seen["ok" if rc == 0 else "budget" if "exceed the limit" in last else "refused"] += 1
             if rc not in (0, 2) or "Traceback" in err or (rc == 2 and "error" not in last
                                                           and "usage" not in err):
                 bad.append((argv, rc, last))
@@ -255,6 +259,8 @@ def _fuzz(world, cases: int, seed: int, monkeypatch):
     stray = sorted(set(os.listdir(cwd)) - {"relative-out"})
     assert not stray, f"files written into the working folder: {stray}"
     assert not bad, "\n".join(f"{a!r} -> {rc}: {m}" for a, rc, m in bad[:10])
+    # measured at seed 15, 1200 cases: 1095 refused, 82 stopped by the budget, 23 ran
+    assert seen["budget"] >= cases // 40 and seen["ok"] >= cases // 120, seen
 
 
 def test_fuzz_cli_exits_0_or_2_and_keeps_results(world, monkeypatch):
