@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import json
 import math
 import pkgutil
 import sys
@@ -17,7 +16,7 @@ from typing import Any, Callable, Sequence
 import jaxflock
 import jaxflock.commands
 from jaxflock import validate
-from jaxflock.encode import jsonable
+from jaxflock.encode import dumps, jsonable
 from jaxflock.params import ParameterError
 
 __all__ = ["main", "UsageError", "emit", "jsonable", "parse_sets", "common_parent"]
@@ -96,7 +95,7 @@ def emit(result: dict[str, Any], args: argparse.Namespace) -> None:
     """Print a command's result: one JSON object with --json, else ``key: value`` lines."""
     result = jsonable(result)
     if getattr(args, "json", False):
-        sys.stdout.write(json.dumps(result, sort_keys=False) + "\n")
+        sys.stdout.write(dumps(result, sort_keys=False) + "\n")
     else:
         width = max((len(k) for k in result), default=0)
         for k, v in result.items():

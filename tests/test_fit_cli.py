@@ -144,3 +144,24 @@ def test_bad_inputs_exit_2(capsys, tmp_path, files):
     for argv in cases:
         rc, out, err = _run(capsys, argv)
         assert rc == 2 and out == "" and err.count("\n") == 1, (argv, err)
+
+
+def test_gradient_fit_json_stays_valid_json_with_a_nan_loss(capsys, files, tmp_path,
+                                                            monkeypatch):
+    # a diverged fit (NaN loss) must still write strict JSON (null), as --json prints it
+    import dataclasses
+
+    import jax.numpy as jnp
+
+    from jaxflock.identify import gradient as G
+
+    real = G.fit_jit
+    monkeypatch.setattr(G, "fit_jit", lambda *a: dataclasses.replace(real(*a), loss=jnp.nan))
+    rc, out, _e = _run(capsys, ["fit", "gradient", str(files / "tracks.csv"), "--steps", "2",
+                               "--polish", "0", "--segment", "10", "--json", "--out",
+                               str(tmp_path / "g")])
+    assert rc == 0, _e
+    assert json.loads(out)["loss"] is None
+    text = (tmp_path / "g" / "fit.json").read_text()
+    fit = json.loads(text, parse_constant=lambda c: pytest.fail(f"fit.json holds {c}"))
+    assert fit["loss"] is None and fit["rms_position_error_m"] is None

@@ -45,7 +45,6 @@ writes DIR/theorem2.png (the scatter), DIR/theorem2.json, DIR/theorem2_groups.cs
 """
 from __future__ import annotations
 
-import json
 import math
 import os
 from typing import Any
@@ -54,7 +53,7 @@ import numpy as np
 
 from jaxflock import paper
 from jaxflock.analysis import common
-from jaxflock.encode import jsonable
+from jaxflock.fsio import atomic_write_text, write_json
 
 
 
@@ -407,19 +406,14 @@ def write_outputs(out: dict[str, Any], out_dir: str, title: str | None = None,
         files["figure"] = plot_check(out, os.path.join(out_dir, "theorem2.png"), title)
     body = {k: v for k, v in out.items() if k != "table"}
     files["json"] = os.path.join(out_dir, "theorem2.json")
-    _atomic_text(files["json"], json.dumps(jsonable(body), indent=2))
+    write_json(files["json"], body, indent=2)
     files["groups_csv"] = os.path.join(out_dir, "theorem2_groups.csv")
     pd.DataFrame(out["groups"]).to_csv(files["groups_csv"], index=False)
     files["groups_md"] = os.path.join(out_dir, "theorem2_groups.md")
-    _atomic_text(files["groups_md"], groups_markdown(out))
+    atomic_write_text(files["groups_md"], groups_markdown(out))
     files["rows_csv"] = os.path.join(out_dir, "theorem2_rows.csv")
     out["table"].to_csv(files["rows_csv"], index=False)
     return files
 
 
-def _atomic_text(path: str, text: str) -> None:
-    tmp = path + ".tmp"
-    with open(tmp, "w") as fh:
-        fh.write(text)
-    os.replace(tmp, path)
 

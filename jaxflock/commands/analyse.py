@@ -14,7 +14,7 @@ import jax
 
 from jaxflock.analysis import common, law, ratios, region, remark1, theorem2
 from jaxflock.cli import UsageError, emit
-from jaxflock.encode import jsonable
+from jaxflock.fsio import write_json
 
 _BOOT = dict(type=int, help="bootstrap resamples of the intervals (0: none)")
 
@@ -99,14 +99,6 @@ def _note(name: str, notes) -> None:
         print(f"analyse {name}: {note}", file=sys.stderr)
 
 
-def _write_json(path: str, body: dict) -> str:
-    tmp = path + ".tmp"
-    with open(tmp, "w") as fh:
-        json.dump(jsonable(body), fh, indent=1)
-    os.replace(tmp, path)
-    return path
-
-
 def run_law(args):
     _check(args)
     out = law.law_from_table(args.results, args.model, args.bootstrap, args.seed, args.drop_nan,
@@ -124,7 +116,7 @@ def run_law(args):
         files = law.write_by_n(table, args.out, out["fits"].get("hinge"))
         out["files"] = dict(figure=fig, by_n_csv=files[0], by_n_md=files[1],
                             json=os.path.join(args.out, "law.json"))
-        _write_json(out["files"]["json"], out)
+        write_json(out["files"]["json"], out)
     if args.json:
         emit(out, args)
         return 0
@@ -192,7 +184,7 @@ def run_ratios(args):
         out = ratios.study(args.graphs, args.seeds, fig18_angle_deg=args.fig18_angle,
                            progress=lambda s: print(s, file=sys.stderr, flush=True))
     if args.out:
-        _write_json(args.out, out)
+        write_json(args.out, out)
     if args.plot:
         ratios.plot_study(out, args.plot)
     if args.json:

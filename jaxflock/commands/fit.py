@@ -8,7 +8,6 @@ Sub-commands:
 """
 from __future__ import annotations
 
-import json
 import math
 import os
 import sys
@@ -18,6 +17,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxflock.cli import UsageError, emit, parse_sets
+from jaxflock.fsio import write_json
 from jaxflock.identify.lstsq import engaged_samples, fit_lstsq_arrays
 from jaxflock.identify.step_response import fit_step_response, is_egret_case, paper_egret
 from jaxflock.identify.tracks import (Smoothing, TrackError, birds_to_frame, derivatives,
@@ -311,10 +311,7 @@ def run_gradient(args):
                                            np.asarray(res.loss_curve)]),
                    delimiter=",", header="step,loss_m2", comments="")
         out["loss_curve"] = curve
-        tmp = os.path.join(args.out, "fit.json.tmp")
-        with open(tmp, "w") as fh:
-            json.dump(out, fh, indent=2)
-        os.replace(tmp, os.path.join(args.out, "fit.json"))
+        write_json(os.path.join(args.out, "fit.json"), out, indent=2)
     emit(out, args)
     return 0
 

@@ -1,7 +1,6 @@
 """``jaxflock flock``: a flock-only simulation (no pursuer) with its figure and summary."""
 from __future__ import annotations
 
-import json
 import os
 import sys
 
@@ -9,6 +8,7 @@ import jax
 import numpy as np
 
 from jaxflock.cli import UsageError, emit, parse_sets
+from jaxflock.fsio import write_json
 from jaxflock.integrate import rollout
 from jaxflock.params import FlockParams, SimConfig
 from jaxflock.plot import flock_figure
@@ -77,7 +77,6 @@ def run(args):
         os.makedirs(args.out, exist_ok=True)
         result["figures"] = [flock_figure(traj.t, traj.x, mask, os.path.join(args.out, "flock.png"),
                                           R_F=R_F, title=f"{n} birds, no pursuer")]
-        with open(os.path.join(args.out, "summary.json"), "w") as fh:
-            json.dump(result, fh, indent=2)
+        write_json(os.path.join(args.out, "summary.json"), result, indent=2)
     emit(result, args)
     return 0

@@ -6,7 +6,6 @@ and, with ``--animate``, anim.gif.
 """
 from __future__ import annotations
 
-import json
 import os
 import sys
 
@@ -15,6 +14,7 @@ import numpy as np
 
 from jaxflock.cli import UsageError, emit, parse_sets
 from jaxflock.encode import jsonable
+from jaxflock.fsio import write_json
 from jaxflock.herding import herd_jit, rollout as hr
 from jaxflock import plot, presets
 from jaxflock.validate import read_text, seed_int
@@ -183,8 +183,5 @@ def _write_outputs(args, scen, cfg, info, summary, traj, result):
     summary_path = path("summary.json")
 
     body = dict(result, settings=jsonable(info))
-    tmp = summary_path + ".tmp"
-    with open(tmp, "w") as fh:
-        json.dump(jsonable(body), fh, indent=2)
-    os.replace(tmp, summary_path)
+    write_json(summary_path, body, indent=2)
     return files

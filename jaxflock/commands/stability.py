@@ -1,7 +1,6 @@
 """``jaxflock stability``: the Section III certificate for n relaxed birds (CONTRACT.md)."""
 from __future__ import annotations
 
-import json
 import math
 import os
 import sys
@@ -10,7 +9,7 @@ import jax
 
 from jaxflock.cli import UsageError, emit
 from jaxflock.commands.theory import load_flock_params, preset_flock
-from jaxflock.encode import jsonable
+from jaxflock.fsio import write_json
 from jaxflock.params import parse_graph
 from jaxflock.stability import SHAPES
 from jaxflock import plot, stability
@@ -79,8 +78,7 @@ def _run(args):
         fig = plot.plot_spectrum(report, os.path.join(args.out, "spectrum.png"))
         full = dict(out)
         full.update(report.as_dict(spectrum=True))
-        with open(os.path.join(args.out, "stability.json"), "w") as fh:
-            json.dump(jsonable(full), fh, indent=1)
+        write_json(os.path.join(args.out, "stability.json"), full, indent=1)
         out["figures"] = [fig]
     emit(out, args)
     return 0

@@ -9,30 +9,9 @@ from pathlib import Path
 
 from jaxflock.params import ParameterError
 
-__all__ = ["POLICY_FILE", "load", "resolve_policy", "atomic_write_bytes", "atomic_write_text"]
+__all__ = ["POLICY_FILE", "load", "resolve_policy"]
 
 POLICY_FILE = "policy.json"
-
-
-def atomic_write_bytes(path, data: bytes) -> None:
-    """Write ``data`` to ``path`` atomically: a temporary file in the same folder, fsync,
-    rename over the target, fsync the folder (a kill leaves the old file or the new one)."""
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp.{os.getpid()}")
-    with open(tmp, "wb") as fh:
-        fh.write(data)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
-    fd = os.open(path.parent, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-
-
-def atomic_write_text(path, text: str) -> None:
-    atomic_write_bytes(path, text.encode())
 
 
 def load(folder) -> dict:

@@ -39,9 +39,10 @@ from pathlib import Path
 
 import numpy as np
 
+from jaxflock.fsio import atomic_write_bytes, atomic_write_text
 from jaxflock.params import ParameterError
 from jaxflock.optimise import es
-from jaxflock.optimise.store import POLICY_FILE, atomic_write_bytes, atomic_write_text
+from jaxflock.optimise.store import POLICY_FILE
 
 __all__ = ["load_spec", "train", "DEFAULTS"]
 

@@ -2,7 +2,6 @@
 silently), render index.md, write report.json."""
 from __future__ import annotations
 
-import json
 import os
 import time
 import traceback
@@ -10,7 +9,7 @@ from typing import Any, Callable
 
 import jax
 
-from jaxflock.encode import jsonable
+from jaxflock.fsio import atomic_write_text, write_json
 from jaxflock.params import ParameterError
 from jaxflock.report.dpmin import section_dpmin, section_theorem2
 from jaxflock.report.herding import section_herding, section_ratios
@@ -122,10 +121,7 @@ def build_report(out: str, quick: bool = False, dpmin_results: str | None = None
                 else f"{dev.platform} {getattr(dev, 'device_kind', '')}",
                 x64=bool(jax.config.read("jax_enable_x64")), seconds=time.monotonic() - t_all)
     index = os.path.join(out, "index.md")
-    tmp = index + ".tmp"
-    with open(tmp, "w") as fh:
-        fh.write(_render(sections, out, meta))
-    os.replace(tmp, index)
+    atomic_write_text(index, _render(sections, out, meta))
     figures = [f["path"] for s in sections for f in s.figures]
     tables = [t for s in sections for t in s.tables]
     result = dict(index=os.path.abspath(index),
@@ -137,8 +133,6 @@ def build_report(out: str, quick: bool = False, dpmin_results: str | None = None
     body = dict(result, meta=meta, data={s.key: s.data for s in sections},
                 commands={s.key: [f["command"] for f in s.figures] for s in sections})
     rj = os.path.join(out, "report.json")
-    with open(rj + ".tmp", "w") as fh:
-        json.dump(jsonable(body), fh, indent=1, default=str)
-    os.replace(rj + ".tmp", rj)
+    write_json(rj, body, indent=1, default=str)
     result["json"] = os.path.abspath(rj)
     return result

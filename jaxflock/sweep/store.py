@@ -27,6 +27,7 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from jaxflock.fsio import atomic_write, atomic_write_text
 from jaxflock.params import ParameterError
 
 __all__ = ["ResultStore", "ManifestMismatch", "FolderLocked", "lock_folder"]
@@ -39,19 +40,6 @@ LOCK = ".lock"
 
 class FolderLocked(ParameterError):
     """Another run holds the output folder (the CLI exits 2)."""
-
-
-def _fsync_dir(path: str) -> None:
-    try:
-        fd = os.open(path, os.O_RDONLY)
-    except OSError:  # pragma: no cover - platforms without directory fds
-        return
-    try:
-        os.fsync(fd)
-    except OSError:  # pragma: no cover
-        pass
-    finally:
-        os.close(fd)
 
 
 def lock_folder(out: str):
@@ -81,27 +69,11 @@ class ManifestMismatch(ParameterError):
     """DIR holds results of another spec (the CLI exits 2)."""
 
 
-def _atomic_write_bytes(path: str, data: bytes) -> None:
-    tmp = os.path.join(os.path.dirname(path), f".tmp-{os.path.basename(path)}-{os.getpid()}")
-    with open(tmp, "wb") as fh:
-        fh.write(data)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
-    _fsync_dir(os.path.dirname(path) or ".")
-
-
 def _atomic_write_table(path: str, df: pd.DataFrame, fsync: bool = True) -> None:
     """Write under a temporary name, then ``os.replace``: a killed process leaves the old file
     or the new one, never part of one. ``fsync`` also guards against power loss."""
-    tmp = os.path.join(os.path.dirname(path), f".tmp-{os.path.basename(path)}-{os.getpid()}")
-    pq.write_table(pa.Table.from_pandas(df, preserve_index=False), tmp)
-    if fsync:
-        with open(tmp, "rb") as fh:
-            os.fsync(fh.fileno())
-    os.replace(tmp, path)
-    if fsync:
-        _fsync_dir(os.path.dirname(path) or ".")
+    atomic_write(path, lambda tmp: pq.write_table(pa.Table.from_pandas(df, preserve_index=False),
+                                                  tmp), fsync=fsync)
 
 
 class ResultStore:
@@ -172,8 +144,8 @@ class ResultStore:
 
     def write_manifest(self, **update) -> None:
         self.manifest.update(update)
-        _atomic_write_bytes(self.manifest_path,
-                            (json.dumps(self.manifest, indent=2, sort_keys=True) + "\n").encode())
+        atomic_write_text(self.manifest_path,
+                          json.dumps(self.manifest, indent=2, sort_keys=True) + "\n")
 
     def start_run(self, info: dict) -> None:
         self.manifest["runs"] = list(self.manifest.get("runs", [])) + [
