@@ -1,4 +1,5 @@
-"""Shared helpers of the analyses: the one error type, table loading, bootstrap intervals."""
+"""Shared helpers of the analyses: the one error type, table loading, bootstrap intervals,
+number formatting and the figure-save tail."""
 from __future__ import annotations
 
 import os
@@ -9,7 +10,7 @@ import numpy as np
 from jaxflock.params import ParameterError
 
 __all__ = ["AnalysisError", "read_table", "require_columns", "bootstrap_ci", "quantiles",
-           "fmt_ci"]
+           "fmt_ci", "save_figure"]
 
 
 class AnalysisError(ParameterError):
@@ -88,6 +89,20 @@ def quantiles(x: np.ndarray) -> dict[str, float]:
     q25, med, q75 = np.percentile(x, [25, 50, 75])
     return dict(median=float(med), q25=float(q25), q75=float(q75), iqr=float(q75 - q25),
                 min=float(x.min()), max=float(x.max()))
+
+
+def save_figure(fig, path: str, title: str | None = None) -> str:
+    """The end of every study figure: ``title`` as the suptitle (if given), tight layout, the
+    folder made, saved at 120 dpi, the figure closed. Returns ``path``."""
+    import matplotlib.pyplot as plt
+
+    if title:
+        fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
 
 
 def fmt_ci(value: float, ci: Any, digits: int = 2) -> str:

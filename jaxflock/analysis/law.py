@@ -44,7 +44,7 @@ from typing import Any
 import numpy as np
 
 from jaxflock import paper
-from jaxflock.analysis.common import AnalysisError, read_table, require_columns
+from jaxflock.analysis.common import AnalysisError, read_table, require_columns, save_figure
 
 
 
@@ -271,10 +271,7 @@ def plot_law(n, d, fits: dict[str, dict], path: str, title: str | None = None) -
     ax.set_ylabel("D_p,min (m)")
     ax.set_title(title or "Least herding start distance against flock size")
     ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
 
 
 def edge_notes(out: dict[str, Any]) -> list[str]:

@@ -42,7 +42,7 @@ import jax
 import numpy as np
 
 from jaxflock import metrics, paper, presets
-from jaxflock.analysis.common import AnalysisError
+from jaxflock.analysis.common import AnalysisError, save_figure
 from jaxflock.herding import herd_batch, stack_scenarios
 from jaxflock.herding.geometry import push_bound
 from jaxflock.params import parse_graph
@@ -168,10 +168,7 @@ def plot_study(out: dict, path: str) -> str:
     b.set_ylabel("measured Fig. 16 : Fig. 17")
     b.set_title("best-push ratio predicts the distance ratio")
     b.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
 
 
 def markdown_table(out: dict) -> str:

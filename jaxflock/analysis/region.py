@@ -30,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from jaxflock.analysis.common import AnalysisError
+from jaxflock.analysis.common import AnalysisError, save_figure
 
 
 
@@ -118,10 +118,7 @@ def plot_success_region(out: dict, path: str) -> str:
                     ax.text(j, i, fmt.format(M[i, j]), ha="center", va="center", fontsize=7)
     a.set_title("herding success over seeds")
     b.set_title("herding distance of the successful runs")
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
 
 
 def text_table(out: dict, x: str = "k_p", y: str = "R_agg") -> list[str]:

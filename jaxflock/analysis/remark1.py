@@ -35,7 +35,6 @@ Command line (bad input: one line on stderr, exit 2)::
 from __future__ import annotations
 
 import math
-import os
 from typing import Any
 
 import numpy as np
@@ -363,13 +362,7 @@ def plot_remark1(out: dict[str, Any], path: str, title: str | None = None) -> st
     ax2.yaxis.set_major_locator(FixedLocator(
         [t for t in (1, 2, 3, 5, 10, 17, 20, 30, 50, 100, 200)
          if dn.min() / 1.2 <= t <= dn.max() * 1.2]))
-    if title:
-        fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
-    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return common.save_figure(fig, path, title)
 
 
 

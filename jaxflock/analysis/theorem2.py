@@ -370,13 +370,7 @@ def plot_check(out: dict[str, Any], path: str, title: str | None = None) -> str:
     fig.colorbar(sc2, ax=ax2, label="measured theta (rad)")
     ax2.legend(fontsize=7, loc="upper left")
     ax2.grid(alpha=0.3)
-    if title:
-        fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
-    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return common.save_figure(fig, path, title)
 
 
 def groups_markdown(out: dict[str, Any]) -> str:

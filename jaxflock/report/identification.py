@@ -8,6 +8,7 @@ import os
 import numpy as np
 
 from jaxflock import paper
+from jaxflock.analysis.common import save_figure
 from jaxflock.identify import synthetic
 from jaxflock.identify.step_response import fit_step_response, paper_egret, position_model
 from jaxflock.identify.tracks import load_point, point_to_frame
@@ -90,9 +91,6 @@ def _plot_step(tracks, fits, path):
         ax.set_ylim(-12, 10)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=6, loc="lower right")
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
 
 
