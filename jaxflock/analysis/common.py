@@ -1,7 +1,8 @@
 """Shared helpers of the analyses: the one error type, table loading, bootstrap intervals,
-number formatting and the figure-save tail."""
+number formatting (also the report's) and the figure-save tail."""
 from __future__ import annotations
 
+import math
 import os
 from typing import Any, Callable, Sequence
 
@@ -10,7 +11,7 @@ import numpy as np
 from jaxflock.params import ParameterError
 
 __all__ = ["AnalysisError", "read_table", "require_columns", "bootstrap_ci", "quantiles",
-           "fmt_ci", "save_figure"]
+           "fmt", "fmt_ci", "save_figure"]
 
 
 class AnalysisError(ParameterError):
@@ -105,12 +106,19 @@ def save_figure(fig, path: str, title: str | None = None) -> str:
     return path
 
 
-def fmt_ci(value: float, ci: Any, digits: int = 2) -> str:
-    """``1.96 [1.90, 2.01]`` (or just the value without an interval)."""
-    if value is None or not np.isfinite(value):
+def fmt(value: Any, digits: int = 2) -> str:
+    """``value`` with ``digits`` decimals; ``n/a`` for None, NaN and +-inf."""
+    if value is None:
         return "n/a"
-    s = f"{value:.{digits}f}"
+    value = float(value)
+    return f"{value:.{digits}f}" if math.isfinite(value) else "n/a"
+
+
+def fmt_ci(value: Any, ci: Any, digits: int = 2) -> str:
+    """``1.96 [1.90, 2.01]`` (or just the value without an interval); a missing or non-finite
+    number, the value or a bound, reads ``n/a``."""
+    s = fmt(value, digits)
     if ci:
-        s += f" [{ci[0]:.{digits}f}, {ci[1]:.{digits}f}]"
+        s += f" [{fmt(ci[0], digits)}, {fmt(ci[1], digits)}]"
     return s
 

@@ -6,8 +6,9 @@ import os
 
 from jaxflock import paper
 from jaxflock.analysis import law, remark1, theorem2
-from jaxflock.report.page import (TITLES, Missing, Section, fmt, fmt_ci, log, md_table, shown,
-                                  then, write_table, write_toml)
+from jaxflock.analysis.common import fmt, fmt_ci
+from jaxflock.report.page import (TITLES, Missing, Section, log, md_table, shown, then,
+                                  write_table, write_toml)
 from jaxflock.sweep.engine import run_sweep
 from jaxflock.sweep.spec import load_spec, tomllib
 

@@ -1,5 +1,5 @@
 """Page helpers of the report: the Section record, section titles (one table), Markdown and CSV
-tables, number formatting, the TOML writer of the report's sweep specs."""
+tables, the TOML writer of the report's sweep specs."""
 from __future__ import annotations
 
 import dataclasses
@@ -12,7 +12,7 @@ from typing import Any
 import pandas as pd
 
 __all__ = ["SECTIONS", "TITLES", "Section", "Missing", "log", "md_table", "write_table", "shown",
-           "then", "fmt", "fmt_ci", "write_toml"]
+           "then", "write_toml"]
 
 #: the sections of the page, in order, and their titles
 TITLES = dict(table1="Table I: the flocking parameters",
@@ -85,20 +85,6 @@ def shown(path: str, out: str) -> str:
 
 def then(cmd: str, more: str) -> str:
     return f"{cmd}; {more}" if cmd else more
-
-
-def fmt(v, digits=1):
-    if v is None:
-        return "n/a"
-    v = float(v)
-    return "n/a" if not math.isfinite(v) else f"{v:.{digits}f}"
-
-
-def fmt_ci(v, ci, digits=1):
-    s = fmt(v, digits)
-    if ci:
-        s += f" [{fmt(ci[0], digits)}, {fmt(ci[1], digits)}]"
-    return s
 
 
 def toml_value(v) -> str:
