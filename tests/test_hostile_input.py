@@ -506,3 +506,33 @@ def test_known_os_errors_are_exit_2(monkeypatch):
 
     monkeypatch.setattr(T, "_run", denied)
     refused(["theory"], "Permission denied: /x/y")
+
+
+@pytest.mark.parametrize("where", ["under_a_file", "a_folder", "empty"])
+@pytest.mark.parametrize("flag", ["--out", "--plot"])
+def test_analyse_ratios_bad_out_exits_2_before_the_study(tmp_path, monkeypatch, where, flag):
+    from jaxflock.analysis import ratios
+
+    def study(*a, **k):
+        raise AssertionError("the study ran before its output path was checked")
+
+    monkeypatch.setattr(ratios, "study", study)
+    (tmp_path / "f").write_text("keep")
+    bad = {"under_a_file": tmp_path / "f" / "r.json", "a_folder": tmp_path, "empty": ""}[where]
+    rc, out, err = run(["analyse", "ratios", "--graphs", "undirected", "--seeds", "0", flag, bad])
+    assert rc == 2, err
+    assert err.count("\n") == 1 and flag in err, err
+    assert (tmp_path / "f").read_text() == "keep"
+
+
+def test_analyse_ratios_writes_its_json_into_a_new_folder(tmp_path, monkeypatch):
+    from jaxflock.analysis import ratios
+
+    body = {"graphs": ["undirected"], "rows": [], "paper": {"x": float("nan")}}
+    monkeypatch.setattr(ratios, "study", lambda *a, **k: body)
+    monkeypatch.setattr(ratios, "markdown_table", lambda out: "table")
+    target = tmp_path / "new" / "r.json"
+    rc, out, err = run(["analyse", "ratios", "--out", target])
+    assert rc == 0, err
+    assert json.loads(target.read_text()) == {"graphs": ["undirected"], "rows": [],
+                                              "paper": {"x": None}}

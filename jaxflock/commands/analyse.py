@@ -15,6 +15,7 @@ import jax
 from jaxflock.analysis import common, law, ratios, region, remark1, theorem2
 from jaxflock.cli import UsageError, emit
 from jaxflock.fsio import write_json
+from jaxflock.validate import check_out_dir
 
 _BOOT = dict(type=int, help="bootstrap resamples of the intervals (0: none)")
 
@@ -166,8 +167,20 @@ def run_remark1(args):
     return 0
 
 
+def _check_out_file(path: str | None, flag: str) -> None:
+    """A file to be written after a long run: not a folder, and its folder exists or can be
+    created and is writable (``validate.check_out_dir``), checked before the run."""
+    if path is None:
+        return
+    if not path or os.path.isdir(path):
+        raise UsageError(f"{flag} must be a file name, got {path!r}")
+    check_out_dir(os.path.dirname(os.path.abspath(path)), flag)
+
+
 def run_ratios(args):
     _check(args)
+    _check_out_file(args.out, "--out")  # before the minutes-long study, not after it
+    _check_out_file(args.plot, "--plot")
     if args.results is not None:
         if not os.path.isfile(args.results):
             raise FileNotFoundError(2, "no such file", args.results)
@@ -184,6 +197,7 @@ def run_ratios(args):
         out = ratios.study(args.graphs, args.seeds, fig18_angle_deg=args.fig18_angle,
                            progress=lambda s: print(s, file=sys.stderr, flush=True))
     if args.out:
+        os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
         write_json(args.out, out)
     if args.plot:
         ratios.plot_study(out, args.plot)
