@@ -1,6 +1,8 @@
-"""Shared helpers of the analyses: the one error type, table loading, bootstrap intervals."""
+"""Shared helpers of the analyses: the one error type, table loading, bootstrap intervals,
+number formatting (also the report's) and the figure-save tail."""
 from __future__ import annotations
 
+import math
 import os
 from typing import Any, Callable, Sequence
 
@@ -9,7 +11,7 @@ import numpy as np
 from jaxflock.params import ParameterError
 
 __all__ = ["AnalysisError", "read_table", "require_columns", "bootstrap_ci", "quantiles",
-           "fmt_ci"]
+           "fmt", "fmt_ci", "save_figure"]
 
 
 class AnalysisError(ParameterError):
@@ -90,12 +92,33 @@ def quantiles(x: np.ndarray) -> dict[str, float]:
                 min=float(x.min()), max=float(x.max()))
 
 
-def fmt_ci(value: float, ci: Any, digits: int = 2) -> str:
-    """``1.96 [1.90, 2.01]`` (or just the value without an interval)."""
-    if value is None or not np.isfinite(value):
+def save_figure(fig, path: str, title: str | None = None) -> str:
+    """The end of every study figure: ``title`` as the suptitle (if given), tight layout, the
+    folder made, saved at 120 dpi, the figure closed. Returns ``path``."""
+    import matplotlib.pyplot as plt
+
+    if title:
+        fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def fmt(value: Any, digits: int = 2) -> str:
+    """``value`` with ``digits`` decimals; ``n/a`` for None, NaN and +-inf."""
+    if value is None:
         return "n/a"
-    s = f"{value:.{digits}f}"
+    value = float(value)
+    return f"{value:.{digits}f}" if math.isfinite(value) else "n/a"
+
+
+def fmt_ci(value: Any, ci: Any, digits: int = 2) -> str:
+    """``1.96 [1.90, 2.01]`` (or just the value without an interval); a missing or non-finite
+    number, the value or a bound, reads ``n/a``."""
+    s = fmt(value, digits)
     if ci:
-        s += f" [{ci[0]:.{digits}f}, {ci[1]:.{digits}f}]"
+        s += f" [{fmt(ci[0], digits)}, {fmt(ci[1], digits)}]"
     return s
 
