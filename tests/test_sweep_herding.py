@@ -166,3 +166,24 @@ def test_herding_results_do_not_depend_on_chunk_size_or_devices(cfg):
         got = evaluate(KIND, cfg, inputs, ids, 0, chunk, mesh, lanes=4)
         for k in ref:
             np.testing.assert_array_equal(got[k], ref[k], err_msg=f"{k} chunk={chunk}")
+
+
+def test_set_puts_dotted_parameters_in_base_and_only_a_leading_section_elsewhere(tmp_path,
+                                                                               capsys):
+    """`--set response.a_max=2` is [base]'s response.a_max (its first dot names no section),
+    `--set config.response.tau_max=3` is [config]'s response.tau_max, `--set policy.radius=30`
+    [base]'s policy.radius; the scenario table carries them."""
+    from jaxflock.commands.sweep import load_with_sets
+
+    spec = load_with_sets("sweeps/smoke.toml", [
+        "response.a_max=2.5", "wind.speed=0.5", "policy.radius=30",
+        "config.response.tau_max=3", "config.policy=hold", "config.t_max=525"])
+    assert spec.base["response.a_max"] == 2.5 and spec.base["wind.speed"] == 0.5
+    assert spec.base["policy.radius"] == 30
+    assert spec.config["response.tau_max"] == 3 and spec.config["policy"] == "hold"
+    rows = scenario_table(spec)
+    assert set(rows["response.a_max"]) == {2.5} and set(rows["policy.radius"]) == {30}
+    # a parameter the kind does not know is still refused, one line, exit 2
+    rc = main(["sweep", "sweeps/smoke.toml", "--out", str(tmp_path / "out"), "--set", "response.nope=1"])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and "response.nope" in err and "\n" not in err

@@ -14,7 +14,8 @@ def register(sub, parents):
         description="Expand SPEC.toml to a scenario table, run it in fixed-size chunks through one "
                     "compiled, vmapped rollout per flock-size bucket, and write DIR/results.parquet "
                     "chunk by chunk. Rerunning the same command resumes. --set KEY=VALUE fixes a "
-                    "parameter in [base] (config.KEY=VALUE: in [config]). See docs/sweeps.md.")
+                    "parameter in [base] (config.KEY=VALUE: in [config]; response.KEY, wind.KEY, "
+                    "policy.KEY: in [base]). See docs/sweeps.md.")
     p.add_argument("spec", help="sweep spec (TOML), e.g. sweeps/smoke.toml")
     p.add_argument("--out", required=True, help="output folder (manifest, parts, results.parquet)")
     p.add_argument("--chunk-size", type=int, default=None,
@@ -28,15 +29,24 @@ def register(sub, parents):
     p.set_defaults(func=run)
 
 
+#: sections a ``--set SECTION.KEY=VALUE`` may name; any other dotted key (response.a_max,
+#: wind.speed, policy.radius) is a parameter of [base]
+SET_SECTIONS = ("base", "config", "sweep", "dpmin")
+
+
 def apply_sets(data: dict, sets: dict) -> dict:
-    """--set KEY=VALUE into [base]; config.KEY / sweep.KEY / dpmin.KEY into those sections."""
+    """--set KEY=VALUE into [base]; config.KEY / sweep.KEY / dpmin.KEY into those sections.
+
+    Only the first dot can name a section: ``config.response.tau_max`` is [config]'s
+    ``response.tau_max``, ``response.a_max`` is [base]'s ``response.a_max``."""
     data = {k: dict(v) if isinstance(v, dict) else v for k, v in data.items()}
     for key, value in sets.items():
-        section, _, name = key.rpartition(".")
-        section = section or "base"
-        if section not in ("base", "config", "sweep", "dpmin"):
-            raise UsageError(f"--set {key}: section must be base, config, sweep or dpmin")
-        data.setdefault(section, {})[name] = value
+        head, _, rest = key.partition(".")
+        section, name = (head, rest) if head in SET_SECTIONS and rest else ("base", key)
+        table = data.setdefault(section, {})
+        if not isinstance(table, dict):
+            raise UsageError(f"--set {key}: [{section}] must be a table")
+        table[name] = value
     return data
 
 
