@@ -187,3 +187,22 @@ def test_set_puts_dotted_parameters_in_base_and_only_a_leading_section_elsewhere
     rc = main(["sweep", "sweeps/smoke.toml", "--out", str(tmp_path / "out"), "--set", "response.nope=1"])
     err = capsys.readouterr().err.strip()
     assert rc == 2 and "response.nope" in err and "\n" not in err
+
+
+@pytest.mark.parametrize("field", ["lo", "hi", "tol"])
+def test_dpmin_settings_refuse_a_bool(field):
+    """`[dpmin] lo = true` is no start distance (it read as 1 m before)."""
+    from jaxflock.sweep.spec import SpecError
+
+    dp = {"lo": 50.0, "hi": 300.0, "candidates": 4, "tol": 5.0, field: True}
+    data = {"sweep": {"kind": "herding", "mode": "dpmin", "buckets": [8]},
+            "base": {"preset": "paper-fig17", "n": 3}, "config": CONFIG, "dpmin": dp}
+    with pytest.raises(SpecError) as exc:
+        parse_spec(data, source="x.toml")
+    msg = str(exc.value)
+    assert msg == f"x.toml: [dpmin] {field} must be a number, got True"
+    with pytest.raises(SpecError):
+        DpminSettings(**dp)
+    # and a number is still taken
+    assert parse_spec(dict(data, dpmin=dict(dp, **{field: 1.0 if field != "hi" else 300.0}))
+                      ).dpmin.tol > 0

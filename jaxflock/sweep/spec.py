@@ -60,7 +60,7 @@ import numpy as np
 import pandas as pd
 
 from jaxflock.params import ParameterError
-from jaxflock.validate import flatten_dotted as _dotted
+from jaxflock.validate import check_number, flatten_dotted as _dotted
 from jaxflock.sweep.registry import DEFAULT_KIND, KINDS
 
 __all__ = ["SweepSpec", "SpecError", "load_spec", "parse_spec", "scenario_table", "count_scenarios",
@@ -88,13 +88,15 @@ class DpminSettings:
     tol: float = 5.0
 
     def __post_init__(self):
-        for name in ("lo", "hi", "tol"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v)):
-                raise SpecError(f"[dpmin] {name} must be a finite number, got {v!r}")
+        for name in ("lo", "hi", "tol"):  # a bool is no number (true would read as 1 m)
+            try:
+                check_number(name, getattr(self, name))
+            except ParameterError as exc:
+                raise SpecError(f"[dpmin] {exc.args[0]}") from None
         if not 0 < self.lo < self.hi:
             raise SpecError(f"[dpmin] need 0 < lo < hi, got lo={self.lo}, hi={self.hi}")
-        if not (isinstance(self.candidates, int) and self.candidates >= 2):
+        if not (isinstance(self.candidates, int) and not isinstance(self.candidates, bool)
+                and self.candidates >= 2):
             raise SpecError(f"[dpmin] candidates must be an integer >= 2, got {self.candidates!r}")
         if not self.tol > 0:
             raise SpecError(f"[dpmin] tol must be > 0, got {self.tol}")
