@@ -47,7 +47,7 @@ from jaxflock import presets
 from jaxflock.params import ParameterError, DEFAULT_V_D, PAPER_TABLE_I
 from jaxflock.validate import check_heading, check_number
 from jaxflock.herding.scenario import SWITCHES, switch_code
-from jaxflock.sweep.kinds import FLOCK_FIELDS, check_flock_value, flock_params_from_row, _number
+from jaxflock.sweep.kinds import FLOCK_FIELDS, check_flock_value, flock_params_from_row
 
 __all__ = ["HerdingKind", "resolve"]
 
@@ -169,7 +169,7 @@ class HerdingKind:
         if key.startswith(presets.POLICY_PREFIX):  # checked by the policy's make_params
             vals = value if isinstance(value, list) else [value]
             for v in vals:
-                _number(key, v)
+                check_number(key, v)
             return
         if key in SWITCHES:  # Alg. 1-2 readings: a name (greedy | paper, ...) or 0/1
             switch_code(key, value)
@@ -181,10 +181,10 @@ class HerdingKind:
             if value not in h.SHAPES:
                 raise ParameterError(f"shape must be one of {', '.join(h.SHAPES)}")
         elif key == "start_distance":
-            if _number(key, value) <= 0:
+            if check_number(key, value) <= 0:
                 raise ParameterError("start_distance must be > 0 (m)")
         else:
-            _number(key, value)
+            check_number(key, value)
 
     def check_config(self, config: dict) -> dict:
         allowed = {f.name for f in dataclasses.fields(h.HerdConfig)} - _CONFIG_SKIP
@@ -192,7 +192,7 @@ class HerdingKind:
         for k in config:
             if k not in allowed:
                 raise ParameterError(f"unknown key {k!r} (known: {', '.join(sorted(allowed))})")
-        if "t_max" in config and _number("t_max", config["t_max"]) <= 0:
+        if "t_max" in config and check_number("t_max", config["t_max"]) <= 0:
             raise ParameterError("t_max must be > 0 (s)")
         self.make_config(dict(config, t_max=config.get("t_max", 1.0)), 8)  # HerdConfig checks
         return dict(config)

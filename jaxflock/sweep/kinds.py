@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import math
 from typing import Any
 
 import jax
@@ -30,6 +29,7 @@ import numpy as np
 from jaxflock.integrate import step_T
 from jaxflock.params import DEFAULT_V_D, FlockParams, PAPER_TABLE_I, ParameterError, parse_graph
 from jaxflock import flocks, metrics
+from jaxflock.validate import check_number
 
 __all__ = ["FlockKind", "FlockKindConfig", "FLOCK_FIELDS", "flock_params_from_row",
            "check_flock_value"]
@@ -39,18 +39,10 @@ FLOCK_FIELDS = ("k_s", "k_a", "k_g", "k_p", "R_safe", "R_com", "R_fear", "R_agg"
 SHAPES = ("dense", "linear")
 
 
-def _number(key, value) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ParameterError(f"{key} must be a number")
-    if not math.isfinite(float(value)):
-        raise ParameterError(f"{key} must be finite")
-    return float(value)
-
-
 def check_flock_value(key: str, value: Any) -> bool:
     """Validate a FlockParams key (True if the key is a flock key)."""
     if key in FLOCK_FIELDS:
-        v = _number(key, value)
+        v = check_number(key, value)
         if key in ("k_g", "R_safe", "R_com", "R_fear", "R_agg") and v <= 0:
             raise ParameterError(f"{key} must be > 0")
         if v < 0:
@@ -60,7 +52,7 @@ def check_flock_value(key: str, value: Any) -> bool:
         if not (isinstance(value, list) and len(value) == 3):
             raise ParameterError("v_d must be a list of 3 numbers (m/s)")
         for c in value:
-            _number("v_d", c)
+            check_number("v_d", c)
         return True
     return False
 
@@ -137,7 +129,7 @@ class FlockKind:
             if value not in SHAPES:
                 raise ParameterError(f"shape must be one of {', '.join(SHAPES)}")
         elif key in ("spacing", "sigma", "sigma_v"):
-            v = _number(key, value)
+            v = check_number(key, value)
             if v < 0 or (key == "spacing" and v == 0):
                 raise ParameterError(f"{key} must be > 0" if key == "spacing"
                                      else f"{key} must be >= 0")
@@ -149,7 +141,7 @@ class FlockKind:
                 raise ParameterError(f"unknown key {k!r} (known: {', '.join(out)})")
             out[k] = v
         for k in ("t", "dt"):
-            if _number(k, out[k]) <= 0:
+            if check_number(k, out[k]) <= 0:
                 raise ParameterError(f"{k} must be > 0")
         if out["integrator"] not in ("euler", "rk4"):
             raise ParameterError("integrator must be 'euler' or 'rk4'")
