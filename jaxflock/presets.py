@@ -19,8 +19,8 @@ from jaxflock.params import FlockParams, ParameterError
 from jaxflock.response import ResponseParams
 from jaxflock.wind import WindParams
 
-__all__ = ["PRESETS", "names", "get", "build", "SCENARIO_KEYS", "CONFIG_KEYS", "all_keys",
-           "PAPER_HERDING_M", "RESPONSE_KEYS", "WIND_KEYS", "CONFIG_ALIASES"]
+__all__ = ["PRESETS", "names", "get", "build", "default_t_max", "SCENARIO_KEYS", "CONFIG_KEYS",
+           "all_keys", "PAPER_HERDING_M", "RESPONSE_KEYS", "WIND_KEYS", "CONFIG_ALIASES"]
 
 #: Section VIII's herding distances (m) of Figs. 16, 17, 18, the presets' calibration targets
 PAPER_HERDING_M = paper.HERDING_DISTANCE_M
@@ -88,6 +88,13 @@ def policy_overrides(values: dict[str, Any]) -> dict[str, Any]:
             if isinstance(k, str) and k.startswith(POLICY_PREFIX) and v is not None}
 
 
+def default_t_max(start: float, herd: HerdParams, speed: float) -> float:
+    """The t_max (s) of a run that gives none: time for the CG to fly from ``start`` (m) past
+    the PZ, ``start + R_PZ + R_div``, at 1.5x slower than the flock's horizontal ``speed``
+    (m/s, ``validate.check_heading(v_d)``). The presets and the sweeps' default use it."""
+    return (float(start) + float(herd.R_PZ) + float(herd.R_div)) / float(speed) * 1.5
+
+
 def get(name: str) -> dict[str, Any]:
     if name not in PRESETS:
         raise ParameterError(f"unknown preset {name!r}; choose from {', '.join(PRESETS)}")
@@ -142,8 +149,7 @@ def build(name: str, overrides: dict[str, Any] | None = None, pursuer_on: bool =
         raise ParameterError(f"dt must be > 0, got {dt}")
     t_max = sc["t_max"]
     if t_max is None:
-        # enough time for the CG to fly past the PZ at 1.5 |v_d| slower than nominal
-        t_max = (start + float(herd.R_PZ) + float(herd.R_div)) / speed * 1.5
+        t_max = default_t_max(start, herd, speed)
     t_max = validate.check_number("t_max", t_max, lo=0, lo_open=True)
     steps = (validate.check_int("steps", values["steps"], 1) if "steps" in values
              else math.ceil(t_max / dt))

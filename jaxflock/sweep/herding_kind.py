@@ -204,14 +204,12 @@ class HerdingKind:
         if "t_max" in config:
             return config
         worst = 0.0
-        hp = h.HerdParams.calibrated()
         for r in _distinct(table):
             d = spec.dpmin.hi if spec.mode == "dpmin" else float(r["start_distance"])
-            v_d = r.get("v_d", DEFAULT_V_D)
-            speed = math.hypot(float(v_d[0]), float(v_d[1]))
-            R_PZ = float(r.get("R_PZ", hp.R_PZ))
-            s = float(r.get("s", hp.s))
-            worst = max(worst, (d + R_PZ + R_PZ + s) / speed * 1.5)
+            hp = h.HerdParams.calibrated(**{k: float(r[k]) for k in ("R_PZ", "s")
+                                            if r.get(k) is not None})
+            speed = check_heading(r.get("v_d", DEFAULT_V_D))
+            worst = max(worst, presets.default_t_max(d, hp, speed))
         return dict(config, t_max=float(math.ceil(worst)))
 
     def check_row(self, r: dict):
