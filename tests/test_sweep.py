@@ -205,3 +205,19 @@ def test_cli_bad_spec_is_one_line_exit_2(tmp_path, capsys):
     assert not os.path.exists(tmp_path / "o")
     rc = main(["sweep", str(tmp_path / "missing.toml"), "--out", str(tmp_path / "o")])
     assert rc == 2 and "file not found" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("over", [
+    {},
+    {"zip": {"k_p": [1.0, 2.0, 3.0], "k_g": [0.1, 0.2, 0.3]}},
+    {"random": {"samples": 5, "k_p": [1.0, 2.0]}, "grid": {"n": [3]}},
+    {"sweep": {"kind": "flock", "seeds": [4, 9, 1], "buckets": [8]}},
+])
+def test_the_raw_count_is_the_validated_count(over):
+    """parse_spec checks the table size once, from the raw axes: on a spec that validates that
+    count is the table's row count."""
+    from jaxflock.sweep.spec import _raw_count, count_scenarios
+
+    data = flock_spec(**over)
+    spec = parse_spec(data)
+    assert _raw_count(data) == count_scenarios(spec) == len(scenario_table(spec)) > 1

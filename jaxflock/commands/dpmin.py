@@ -72,11 +72,8 @@ def run(args):
         raise UsageError(f"--lanes must be >= 1, got {args.lanes}")
     if not 0 <= args.seed < 2**31:
         raise UsageError(f"--seed must be in [0, 2^31), got {args.seed}")
-    from jaxflock.validate import check_run, estimate_run_bytes
-
-    # the candidates of a round are built and held at once: refuse before building any
-    check_run(f"dpmin --candidates {args.candidates}", bytes_=estimate_run_bytes(
-        64, lanes=args.lanes, scenarios=max(args.candidates, 1)))
+    # parse_spec refuses a round of candidates (chunk x candidates inputs, the real bucket)
+    # too large for memory before any is built
     ensure_cpu_devices(args.devices)
     data = dpmin_spec(args.preset, args.seed, parse_sets(args.sets), args.lo, args.hi,
                       args.candidates, args.tol, args.lanes)

@@ -194,7 +194,8 @@ def parse_spec(data: Mapping[str, Any], source: str = "<spec>",
     if mode == "dpmin" and not getattr(kind, "supports_dpmin", False):
         raise _err(src, "[sweep] mode", f"kind {kind_name!r} has no start distance to search")
     # count the scenarios from the raw axes first: a billion repeats must not even become a
-    # tuple of seeds before it is refused
+    # tuple of seeds before it is refused (on a spec that validates, the raw count is
+    # count_scenarios(spec), so this one check covers the validated table too)
     _check_table_size(src, _raw_count(data), kind, sw, data)
     seed = sw.get("seed", 0)
     if not (isinstance(seed, int) and not isinstance(seed, bool) and 0 <= seed < 2**31):
@@ -347,8 +348,6 @@ def parse_spec(data: Mapping[str, Any], source: str = "<spec>",
                      kind=kind_name, mode=mode, seed=seed, seeds=seeds, buckets=buckets,
                      chunk_size=chunk_size, lanes=lanes, base=base, config=config, grid=grid, zip=zipped,
                      random=random, dpmin=dpmin, source=src)
-    # Counted again from the validated axes (never build a table to find out).
-    _check_table_size(src, count_scenarios(spec), kind, sw, data)
     # The largest flock must fit the largest bucket; every row must build valid parameters.
     table = scenario_table(spec, kind)
     n_big = int(table["n"].max())
@@ -365,7 +364,7 @@ def parse_spec(data: Mapping[str, Any], source: str = "<spec>",
             raise _err(src, "scenario" + (f" ({vals})" if vals else ""), msg) from None
     if hasattr(kind, "finalize_config"):
         spec = dataclasses.replace(spec, config=kind.finalize_config(dict(config), table, spec))
-    _check_run_size(spec, n_big)
+    _check_run_size(spec, kind, n_big)
     return spec
 
 
@@ -429,18 +428,18 @@ def _check_table_size(src: str, rows: int, kind, sw: Mapping[str, Any],
         raise SpecError(exc.args[0]) from None
 
 
-def _check_run_size(spec: SweepSpec, n_big: int) -> None:
-    """Steps per scenario (t_max / dt, or t / dt) against the limits in force."""
+def _check_run_size(spec: SweepSpec, kind, n_big: int) -> None:
+    """Steps per scenario, as the kind's config for the largest flock has them, against the
+    limits in force."""
     from jaxflock import validate
 
-    cfg = spec.config
-    t = cfg.get("t_max", cfg.get("t"))
-    dt = cfg.get("dt", 0.05)
-    if _is_number(t) and _is_number(dt) and dt > 0:
-        try:
-            validate.check_run(f"{spec.source}: [config]", steps=float(t) / float(dt))
-        except ParameterError as exc:
-            raise SpecError(exc.args[0]) from None
+    try:
+        steps = kind.make_config(dict(spec.config), n_big).steps
+        validate.check_run(f"{spec.source}: [config]", steps=steps)
+    except (ParameterError, ValueError, TypeError) as exc:
+        msg = exc.args[0] if exc.args else str(exc)
+        raise SpecError(msg if msg.startswith(spec.source) else f"{spec.source}: [config]: {msg}") \
+            from None
 
 
 def _lhs(samples: int, dims: int, seed: int) -> np.ndarray:
