@@ -206,3 +206,23 @@ def test_dpmin_settings_refuse_a_bool(field):
     # and a number is still taken
     assert parse_spec(dict(data, dpmin=dict(dp, **{field: 1.0 if field != "hi" else 300.0}))
                       ).dpmin.tol > 0
+
+
+@pytest.mark.parametrize("t_max", [0, -1.0, float("nan"), "x", True])
+def test_a_bad_config_t_max_is_refused_naming_it(t_max):
+    from jaxflock.sweep.spec import SpecError
+
+    data = {"sweep": {"kind": "herding", "buckets": [8]}, "base": {"n": 3},
+            "config": {"t_max": t_max}}
+    with pytest.raises(SpecError) as exc:
+        parse_spec(data, source="x.toml")
+    msg = str(exc.value)
+    assert msg.startswith("x.toml: [config]: t_max must be") and "\n" not in msg
+
+
+@pytest.mark.parametrize("seed", ["-1", str(2**31), "1.5"])
+def test_dpmin_seed_out_of_range_is_refused_by_its_type(seed, capsys):
+    """--seed is range-checked by its argparse type (run() has no second check)."""
+    assert main(["dpmin", "--seed", seed]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "--seed" in err and "\n" not in err

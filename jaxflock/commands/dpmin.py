@@ -70,8 +70,6 @@ def run(args):
         raise UsageError(f"--devices must be >= 1, got {args.devices}")
     if args.lanes < 1:
         raise UsageError(f"--lanes must be >= 1, got {args.lanes}")
-    if not 0 <= args.seed < 2**31:
-        raise UsageError(f"--seed must be in [0, 2^31), got {args.seed}")
     # parse_spec refuses a round of candidates (chunk x candidates inputs, the real bucket)
     # too large for memory before any is built
     ensure_cpu_devices(args.devices)

@@ -192,9 +192,8 @@ class HerdingKind:
         for k in config:
             if k not in allowed:
                 raise ParameterError(f"unknown key {k!r} (known: {', '.join(sorted(allowed))})")
-        if "t_max" in config and check_number("t_max", config["t_max"]) <= 0:
-            raise ParameterError("t_max must be > 0 (s)")
-        self.make_config(dict(config, t_max=config.get("t_max", 1.0)), 8)  # HerdConfig checks
+        # HerdConfig's checks, dt and t_max (> 0 s) among them
+        self.make_config(dict(config, t_max=config.get("t_max", 1.0)), 8)
         return dict(config)
 
     def finalize_config(self, config: dict, table, spec) -> dict:
