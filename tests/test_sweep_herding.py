@@ -166,3 +166,63 @@ def test_herding_results_do_not_depend_on_chunk_size_or_devices(cfg):
         got = evaluate(KIND, cfg, inputs, ids, 0, chunk, mesh, lanes=4)
         for k in ref:
             np.testing.assert_array_equal(got[k], ref[k], err_msg=f"{k} chunk={chunk}")
+
+
+def test_set_puts_dotted_parameters_in_base_and_only_a_leading_section_elsewhere(tmp_path,
+                                                                               capsys):
+    """`--set response.a_max=2` is [base]'s response.a_max (its first dot names no section),
+    `--set config.response.tau_max=3` is [config]'s response.tau_max, `--set policy.radius=30`
+    [base]'s policy.radius; the scenario table carries them."""
+    from jaxflock.commands.sweep import load_with_sets
+
+    spec = load_with_sets("sweeps/smoke.toml", [
+        "response.a_max=2.5", "wind.speed=0.5", "policy.radius=30",
+        "config.response.tau_max=3", "config.policy=hold", "config.t_max=525"])
+    assert spec.base["response.a_max"] == 2.5 and spec.base["wind.speed"] == 0.5
+    assert spec.base["policy.radius"] == 30
+    assert spec.config["response.tau_max"] == 3 and spec.config["policy"] == "hold"
+    rows = scenario_table(spec)
+    assert set(rows["response.a_max"]) == {2.5} and set(rows["policy.radius"]) == {30}
+    # a parameter the kind does not know is still refused, one line, exit 2
+    rc = main(["sweep", "sweeps/smoke.toml", "--out", str(tmp_path / "out"), "--set", "response.nope=1"])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and "response.nope" in err and "\n" not in err
+
+
+@pytest.mark.parametrize("field", ["lo", "hi", "tol"])
+def test_dpmin_settings_refuse_a_bool(field):
+    """`[dpmin] lo = true` is no start distance (it read as 1 m before)."""
+    from jaxflock.sweep.spec import SpecError
+
+    dp = {"lo": 50.0, "hi": 300.0, "candidates": 4, "tol": 5.0, field: True}
+    data = {"sweep": {"kind": "herding", "mode": "dpmin", "buckets": [8]},
+            "base": {"preset": "paper-fig17", "n": 3}, "config": CONFIG, "dpmin": dp}
+    with pytest.raises(SpecError) as exc:
+        parse_spec(data, source="x.toml")
+    msg = str(exc.value)
+    assert msg == f"x.toml: [dpmin] {field} must be a number, got True"
+    with pytest.raises(SpecError):
+        DpminSettings(**dp)
+    # and a number is still taken
+    assert parse_spec(dict(data, dpmin=dict(dp, **{field: 1.0 if field != "hi" else 300.0}))
+                      ).dpmin.tol > 0
+
+
+@pytest.mark.parametrize("t_max", [0, -1.0, float("nan"), "x", True])
+def test_a_bad_config_t_max_is_refused_naming_it(t_max):
+    from jaxflock.sweep.spec import SpecError
+
+    data = {"sweep": {"kind": "herding", "buckets": [8]}, "base": {"n": 3},
+            "config": {"t_max": t_max}}
+    with pytest.raises(SpecError) as exc:
+        parse_spec(data, source="x.toml")
+    msg = str(exc.value)
+    assert msg.startswith("x.toml: [config]: t_max must be") and "\n" not in msg
+
+
+@pytest.mark.parametrize("seed", ["-1", str(2**31), "1.5"])
+def test_dpmin_seed_out_of_range_is_refused_by_its_type(seed, capsys):
+    """--seed is range-checked by its argparse type (run() has no second check)."""
+    assert main(["dpmin", "--seed", seed]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "--seed" in err and "\n" not in err
