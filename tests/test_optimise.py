@@ -244,3 +244,47 @@ def test_policy_eval_bad_folder_exit_2(tmp_path, capsys):
     rc = main(["policy", "eval", str(tmp_path), "--preset", "paper-fig17"])
     assert rc == 2
     assert "not a trained policy folder" in capsys.readouterr().err
+
+
+class _Stop(Exception):
+    pass
+
+
+def test_policy_eval_sets_reach_the_config(tmp_path, monkeypatch, capsys):
+    """``--set`` HerdConfig keys (response, dt, n_pursuers, graph, m) reach the eval's config
+    for both policies, scenario keys its rows; keys the eval fixes itself exit 2 naming them."""
+    import jaxflock.sweep.dpmin as dpmin_mod
+    from jaxflock.cli import main
+
+    seen = []
+
+    def fake_search(kind, cfg, rows, *a, **kw):
+        seen.append((cfg, rows))
+        if len(seen) == 2:
+            raise _Stop
+        return {"dpmin_m": np.full(len(rows), 50.0)}
+
+    monkeypatch.setattr(dpmin_mod, "dpmin_search", fake_search)
+    d = tmp_path / "pol"
+    d.mkdir()
+    (d / "policy.json").write_text(json.dumps({"policy": "param", "theta": [0.0] * 4}))
+    from jaxflock.cli import parse_sets
+    from jaxflock.optimise.evaluate import evaluate_policy
+
+    rec = {"policy": "param", "theta": [0.0] * 4}
+    with pytest.raises(_Stop):
+        evaluate_policy(rec, "paper-fig17", 3, 2, 1000, sets=parse_sets(
+            ["response=delayed", "dt=0.1", "m=3", "graph=knn:4", "v_d=[0.0, 4.0]"]))
+    assert [c.policy for c, _ in seen] == ["param", "mwaypoint"]
+    for cfg, rows in seen:
+        assert (cfg.response, cfg.dt, cfg.m, cfg.graph) == ("delayed", 0.1, 3, "knn:4")
+        assert all(list(r["v_d"]) == [0.0, 4.0] for r in rows)  # a scenario key: the rows
+    seen.clear()
+    with pytest.raises(_Stop):
+        evaluate_policy(rec, "paper-fig17", 3, 2, 1000, sets={"n_pursuers": 2})
+    assert [c.n_pursuers for c, _ in seen] == [2, 2]
+    capsys.readouterr()
+    for bad in ("seed=3", "t_max=30", "policy=hold", "start_distance=50", "policy.theta=1"):
+        rc = main(["policy", "eval", str(d), "--set", bad])
+        assert rc == 2
+        assert f"--set {bad.split('=')[0]} is not allowed" in capsys.readouterr().err

@@ -14,7 +14,13 @@ from types import SimpleNamespace
 
 import numpy as np
 
-__all__ = ["wilson", "bootstrap_median", "evaluate_policy"]
+__all__ = ["wilson", "bootstrap_median", "evaluate_policy", "split_sets"]
+
+#: --set keys the eval fixes itself (refused with one line, never silently dropped)
+_FIXED = {"seed": "the seeds are --seed0/--seeds", "start_distance": "it is what the search varies",
+          "policy": "the policy is the folder's (against mwaypoint)",
+          "t_max": "the eval derives it from --hi", "n_max": "fixed by the engine (n)",
+          "stride": "fixed by the engine (no trajectories)"}
 
 
 def wilson(k: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:
@@ -49,6 +55,23 @@ def bootstrap_median(a, b=None, reps: int = 2000, seed: int = 0, level: float = 
     return float(np.quantile(stat, q)), float(np.quantile(stat, 1 - q))
 
 
+def split_sets(sets: dict | None) -> tuple[dict, dict]:
+    """``--set`` overrides split as ``jaxflock dpmin`` does: HerdConfig keys
+    (``presets.CONFIG_KEYS``) to the config, the rest to the scenario rows. Keys the eval fixes
+    itself (seed, start_distance, policy, policy.*, t_max, n_max, stride) raise ParameterError."""
+    from jaxflock import presets
+    from jaxflock.params import ParameterError
+
+    rows, config = {}, {}
+    for k, v in (sets or {}).items():
+        why = _FIXED.get(k) or ("the policy's parameters are the folder's theta"
+                                if k.startswith(presets.POLICY_PREFIX) else None)
+        if why:
+            raise ParameterError(f"policy eval: --set {k} is not allowed ({why})")
+        (config if k in presets.CONFIG_KEYS else rows)[k] = v
+    return rows, config
+
+
 class StrictHerding:
     """The herding kind with ``success`` also requiring the pursuer never inside the PZ (the
     issue's constraint on optimised policies; the paper's m-waypoint success does not ask it)."""
@@ -79,7 +102,9 @@ def evaluate_policy(rec: dict, preset: str, n: int | None, seeds: int, seed0: in
 
     kind = KINDS["herding"]
     name = rec["policy"]
-    base = {"preset": preset, **(sets or {})}
+    row_sets, config_sets = split_sets(sets)
+    kind.check_config(config_sets)
+    base = {"preset": preset, **row_sets}
     if n is not None:
         base["n"] = int(n)
     settings = SimpleNamespace(lo=lo, hi=hi, candidates=candidates, tol=tol)
@@ -94,7 +119,7 @@ def evaluate_policy(rec: dict, preset: str, n: int | None, seeds: int, seed0: in
         speed = math.hypot(float(v_d[0]), float(v_d[1]))
         R_div = kind.R_div(rows[0])
         t_max = math.ceil((hi + 2 * R_div) / speed * 1.5)
-        cfg = kind.make_config({"policy": pol, "t_max": float(t_max)}, n_birds)
+        cfg = kind.make_config({**config_sets, "policy": pol, "t_max": float(t_max)}, n_birds)
         k_ = StrictHerding(kind) if who == "policy" else kind
         res = dpmin_search(k_, cfg, rows, seeds_, 0, settings, max(candidates, lanes),
                            lanes=lanes)
