@@ -58,6 +58,26 @@ def test_bootstrap_median_brackets_and_ratio():
     assert lo == pytest.approx(2.0) and hi == pytest.approx(2.0)
 
 
+def test_bootstrap_median_matches_a_direct_resampling():
+    """bootstrap_median (through analysis.common.bootstrap_ci) against the percentile bootstrap
+    written out: default_rng(seed).integers(0, N, (B, N)) resamples, nan-medians, quantiles."""
+    import warnings
+
+    rng = np.random.default_rng(7)
+    for n, reps, seed, level in ((13, 500, 3, 0.95), (5, 2000, 0, 0.9), (30, 300, 11, 0.99)):
+        a, b = rng.normal(100, 30, n), rng.normal(120, 20, n)
+        a[rng.random(n) < 0.3] = np.nan
+        idx = np.random.default_rng(seed).integers(0, n, (reps, n))
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            m_a, m_b = np.nanmedian(a[idx], axis=1), np.nanmedian(b[idx], axis=1)
+        q = [(1 - level) / 2, (1 + level) / 2]
+        for got, st in ((bootstrap_median(a, reps=reps, seed=seed, level=level), m_a),
+                        (bootstrap_median(a, b, reps=reps, seed=seed, level=level), m_a / m_b)):
+            np.testing.assert_allclose(got, np.quantile(st[np.isfinite(st)], q), rtol=1e-12)
+    assert all(math.isnan(v) for v in bootstrap_median([np.nan, np.nan]))
+
+
 # ------------------------------------------------------------------------------------- ES
 def test_es_climbs_a_quadratic():
     target = np.array([3.0, -1.0, 0.5, 2.0])

@@ -35,24 +35,25 @@ def wilson(k: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:
 
 
 def bootstrap_median(a, b=None, reps: int = 2000, seed: int = 0, level: float = 0.95):
-    """Percentile bootstrap (resampling seeds) of median(a), or of median(a) / median(b) with
-    a, b paired by seed. NaNs are ignored in the medians. Returns (lo, hi)."""
-    a = np.asarray(a, float)
-    rng = np.random.default_rng(seed)
-    idx = rng.integers(0, a.size, (reps, a.size))
-    with np.errstate(all="ignore"):
-        import warnings
+    """Percentile bootstrap (resampling seeds; ``analysis.common.bootstrap_ci``) of median(a),
+    or of median(a) / median(b) with a, b paired by seed. NaNs are ignored in the medians.
+    Returns (lo, hi), (nan, nan) when no resample gives a finite statistic."""
+    import warnings
 
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            stat = np.nanmedian(a[idx], axis=1)
-            if b is not None:
-                stat = stat / np.nanmedian(np.asarray(b, float)[idx], axis=1)
-    q = (1 - level) / 2
-    stat = stat[np.isfinite(stat)]
-    if stat.size == 0:
-        return float("nan"), float("nan")
-    return float(np.quantile(stat, q)), float(np.quantile(stat, 1 - q))
+    from jaxflock.analysis.common import bootstrap_ci
+
+    a = np.asarray(a, float)
+    x = a if b is None else np.stack([a, np.asarray(b, float)], axis=1)
+
+    def stat(r):  # r: (reps, N) or (reps, N, 2) resamples
+        with np.errstate(all="ignore"), warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # an all-NaN resample: nan, dropped
+            if b is None:
+                return np.nanmedian(r, axis=1)
+            return np.nanmedian(r[..., 0], axis=1) / np.nanmedian(r[..., 1], axis=1)
+
+    ci = bootstrap_ci(stat, x, B=reps, seed=seed, level=level)
+    return (float("nan"), float("nan")) if ci is None else (ci[0], ci[1])
 
 
 def split_sets(sets: dict | None) -> tuple[dict, dict]:
