@@ -158,8 +158,12 @@ def _spec(tmp_path):
     return f
 
 
-def test_train_resume_after_sigkill_is_bitwise(tmp_path):
+def test_train_resume_after_sigkill_is_bitwise(tmp_path, monkeypatch):
+    from jaxflock.optimise import train as train_mod
     from jaxflock.optimise.train import load_spec, train
+
+    monkeypatch.setattr(train_mod, "_COMPILED", {})  # a fresh cache: the trace counts below
+    tr0, h0 = train_mod.TRACE_COUNT["train"], world.TRACE_COUNT["herd"]
 
     specf = _spec(tmp_path)
     spec = load_spec(specf)
@@ -200,6 +204,10 @@ def test_train_resume_after_sigkill_is_bitwise(tmp_path):
     train(spec, part, progress=False)
     np.testing.assert_array_equal(np.load(part / "ckpt.npz")["mean"], b["mean"])
     del killed_at
+    # every generation of the four in-process calls above (3 of them in the reference run) ran
+    # the one program, traced once: no retrace per generation or per call
+    assert train_mod.TRACE_COUNT["train"] - tr0 == 1
+    assert world.TRACE_COUNT["herd"] - h0 == 1
 
 
 def test_train_rejects_other_spec_in_folder(tmp_path):

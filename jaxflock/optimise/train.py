@@ -43,7 +43,10 @@ from jaxflock.params import ParameterError
 from jaxflock.optimise import es
 from jaxflock.optimise.store import POLICY_FILE, atomic_write_bytes, atomic_write_text
 
-__all__ = ["load_spec", "train", "DEFAULTS"]
+__all__ = ["load_spec", "train", "DEFAULTS", "TRACE_COUNT"]
+
+#: times the training program was traced (tests: a run compiles once, not per generation)
+TRACE_COUNT = {"train": 0}
 
 DEFAULTS = {
     "policy": {"name": "param", "init_seed": 0},
@@ -131,7 +134,13 @@ def _compiled(cfg):
             return summ
 
         inner = jax.vmap(one, in_axes=(0, 0, None))
-        _COMPILED[cfg] = jax.jit(jax.vmap(inner, in_axes=(None, None, 0)))
+        outer = jax.vmap(inner, in_axes=(None, None, 0))
+
+        def program(keys, scenarios, thetas):
+            TRACE_COUNT["train"] += 1
+            return outer(keys, scenarios, thetas)
+
+        _COMPILED[cfg] = jax.jit(program)
     return _COMPILED[cfg]
 
 
