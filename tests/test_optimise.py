@@ -210,6 +210,26 @@ def test_train_resume_after_sigkill_is_bitwise(tmp_path, monkeypatch):
     assert world.TRACE_COUNT["herd"] - h0 == 1
 
 
+def test_train_folder_locked_exit_2(tmp_path, capsys):
+    """A second ``policy train`` on a folder another run holds exits 2 naming the holder,
+    before writing anything; once the holder lets go, the folder is free again."""
+    from jaxflock.cli import main
+    from jaxflock.sweep.store import lock_folder
+
+    out = tmp_path / "o"
+    out.mkdir()
+    held = lock_folder(str(out))  # as a running train holds it (a separate open: flock conflicts)
+    try:
+        rc = main(["policy", "train", str(_spec(tmp_path)), "--out", str(out)])
+    finally:
+        held.close()
+    err = capsys.readouterr().err
+    assert rc == 2
+    assert "in use by another run" in err and f"pid {os.getpid()}" in err
+    assert not (out / "ckpt.npz").exists() and not (out / "spec.json").exists()
+    lock_folder(str(out)).close()  # released: a later run may take it
+
+
 def test_train_rejects_other_spec_in_folder(tmp_path):
     from jaxflock.optimise.train import check_spec, train
     from jaxflock.params import ParameterError

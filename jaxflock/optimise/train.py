@@ -16,7 +16,9 @@ mean theta so far (by its own fitness on that generation's scenarios).
 
 Resume: a rerun with the same spec loads the checkpoint and continues at the next generation.
 Every generation is a pure function of (ES state, g), so the result equals the uninterrupted
-run's bit for bit (tests/test_optimise.py kills a run with SIGKILL and compares).
+run's bit for bit (tests/test_optimise.py kills a run with SIGKILL and compares). A run holds
+DIR's lock (``DIR/.lock``, as the sweep's ``--out``): a second train on DIR exits 2 naming the
+holder; the OS lets go of it when the holder ends, killed or not.
 
 Spec (TOML)::
 
@@ -259,12 +261,24 @@ def _figure(out: Path, hist):
 
 
 def train(spec: dict, out, progress: bool = True, stop_after: int | None = None) -> dict:
-    """Run (or resume) the training of ``spec`` into folder ``out``. ``stop_after``: return
-    after that many generations of this call (tests). Returns the --json result."""
-    from jaxflock.herding.policies.learned import init_theta
+    """Run (or resume) the training of ``spec`` into folder ``out``, holding its lock
+    (``sweep.store.lock_folder``: a second train on ``out`` raises FolderLocked naming the
+    holder, before anything is read or written). ``stop_after``: return after that many
+    generations of this call (tests). Returns the --json result."""
+    from jaxflock.sweep.store import lock_folder
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
+    lock = lock_folder(str(out))
+    try:
+        return _train(spec, out, progress, stop_after)
+    finally:
+        lock.close()
+
+
+def _train(spec: dict, out: Path, progress: bool, stop_after: int | None) -> dict:
+    from jaxflock.herding.policies.learned import init_theta
+
     h = spec_hash(spec)
     e, s = spec["es"], spec["scenarios"]
     loaded = _load_ckpt(out, h)
