@@ -284,6 +284,35 @@ def test_policy_eval_cli_fields(tmp_path):
     assert lo <= r["success_rate"] <= hi
     assert r["approach_violation_m"] <= 0.01 and r["min_pursuer_pz_clearance_m"] >= 0.0
     assert math.isfinite(r["min_pursuer_distance_m"])
+    # reference checks that can fail: m-waypoint's per-seed D_p,min is what the project's search
+    # (sweep.dpmin.dpmin_search) gives on rows and a config built here from the documented
+    # inputs -- preset, n = 3, the seed; t_max = ceil((hi + 2 R_div) / |v_d| * 1.5) =
+    # ceil((200 + 60) / 1 * 1.5) = 390 s; herding key fold_in(PRNGKey(0), seed) -- and the world
+    # itself (world.herd_jit, no batch engine) succeeds from it and fails from D - tol (these
+    # settings leave the search's last bracket [D - 40, D]). Not ``jaxflock dpmin --seed S``:
+    # its herding key is fold_in(PRNGKey(S), 0), and m-waypoint's run depends on the key (seed
+    # 1001 at 120 m fails under the eval's key, succeeds under dpmin's).
+    from types import SimpleNamespace
+
+    from jaxflock.sweep.dpmin import dpmin_search
+    from jaxflock.sweep.herding_kind import DEFAULT_V_D
+    from jaxflock.sweep.registry import KINDS
+
+    kind = KINDS["herding"]
+    seeds = [1000, 1001]
+    rows = [kind.resolve_row({"preset": "paper-fig17", "n": 3, "seed": s}) for s in seeds]
+    v_d = rows[0].get("v_d", DEFAULT_V_D)
+    assert kind.R_div(rows[0]) == 30.0 and math.hypot(float(v_d[0]), float(v_d[1])) == 1.0
+    cfg = kind.make_config({"policy": "mwaypoint", "t_max": 390.0}, 3)
+    ref = dpmin_search(kind, cfg, rows, seeds, 0,
+                       SimpleNamespace(lo=40.0, hi=200.0, candidates=3, tol=40.0), 4, lanes=4)
+    assert r["dpmin_mwaypoint_per_seed_m"] == [float(x) for x in ref["dpmin_m"]]
+    assert r["dpmin_mwaypoint_status"] == ["ok", "ok"]
+    for s, row, D in zip(seeds, rows, r["dpmin_mwaypoint_per_seed_m"]):
+        key = jax.random.fold_in(jax.random.PRNGKey(0), s)
+        for d, want in ((D, True), (D - 40.0, False)):
+            summ, _ = world.herd_jit(key, kind.build(dict(row, start_distance=d), cfg), cfg)
+            assert bool(summ["success"]) is want, (s, d)
 
 
 def test_policy_eval_bad_folder_exit_2(tmp_path, capsys):
