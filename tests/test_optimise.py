@@ -58,6 +58,26 @@ def test_bootstrap_median_brackets_and_ratio():
     assert lo == pytest.approx(2.0) and hi == pytest.approx(2.0)
 
 
+def test_bootstrap_median_matches_a_direct_resampling():
+    """bootstrap_median (through analysis.common.bootstrap_ci) against the percentile bootstrap
+    written out: default_rng(seed).integers(0, N, (B, N)) resamples, nan-medians, quantiles."""
+    import warnings
+
+    rng = np.random.default_rng(7)
+    for n, reps, seed, level in ((13, 500, 3, 0.95), (5, 2000, 0, 0.9), (30, 300, 11, 0.99)):
+        a, b = rng.normal(100, 30, n), rng.normal(120, 20, n)
+        a[rng.random(n) < 0.3] = np.nan
+        idx = np.random.default_rng(seed).integers(0, n, (reps, n))
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            m_a, m_b = np.nanmedian(a[idx], axis=1), np.nanmedian(b[idx], axis=1)
+        q = [(1 - level) / 2, (1 + level) / 2]
+        for got, st in ((bootstrap_median(a, reps=reps, seed=seed, level=level), m_a),
+                        (bootstrap_median(a, b, reps=reps, seed=seed, level=level), m_a / m_b)):
+            np.testing.assert_allclose(got, np.quantile(st[np.isfinite(st)], q), rtol=1e-12)
+    assert all(math.isnan(v) for v in bootstrap_median([np.nan, np.nan]))
+
+
 # ------------------------------------------------------------------------------------- ES
 def test_es_climbs_a_quadratic():
     target = np.array([3.0, -1.0, 0.5, 2.0])
@@ -138,8 +158,12 @@ def _spec(tmp_path):
     return f
 
 
-def test_train_resume_after_sigkill_is_bitwise(tmp_path):
+def test_train_resume_after_sigkill_is_bitwise(tmp_path, monkeypatch):
+    from jaxflock.optimise import train as train_mod
     from jaxflock.optimise.train import load_spec, train
+
+    monkeypatch.setattr(train_mod, "_COMPILED", {})  # a fresh cache: the trace counts below
+    tr0, h0 = train_mod.TRACE_COUNT["train"], world.TRACE_COUNT["herd"]
 
     specf = _spec(tmp_path)
     spec = load_spec(specf)
@@ -180,6 +204,30 @@ def test_train_resume_after_sigkill_is_bitwise(tmp_path):
     train(spec, part, progress=False)
     np.testing.assert_array_equal(np.load(part / "ckpt.npz")["mean"], b["mean"])
     del killed_at
+    # every generation of the four in-process calls above (3 of them in the reference run) ran
+    # the one program, traced once: no retrace per generation or per call
+    assert train_mod.TRACE_COUNT["train"] - tr0 == 1
+    assert world.TRACE_COUNT["herd"] - h0 == 1
+
+
+def test_train_folder_locked_exit_2(tmp_path, capsys):
+    """A second ``policy train`` on a folder another run holds exits 2 naming the holder,
+    before writing anything; once the holder lets go, the folder is free again."""
+    from jaxflock.cli import main
+    from jaxflock.sweep.store import lock_folder
+
+    out = tmp_path / "o"
+    out.mkdir()
+    held = lock_folder(str(out))  # as a running train holds it (a separate open: flock conflicts)
+    try:
+        rc = main(["policy", "train", str(_spec(tmp_path)), "--out", str(out)])
+    finally:
+        held.close()
+    err = capsys.readouterr().err
+    assert rc == 2
+    assert "in use by another run" in err and f"pid {os.getpid()}" in err
+    assert not (out / "ckpt.npz").exists() and not (out / "spec.json").exists()
+    lock_folder(str(out)).close()  # released: a later run may take it
 
 
 def test_train_rejects_other_spec_in_folder(tmp_path):
@@ -236,6 +284,35 @@ def test_policy_eval_cli_fields(tmp_path):
     assert lo <= r["success_rate"] <= hi
     assert r["approach_violation_m"] <= 0.01 and r["min_pursuer_pz_clearance_m"] >= 0.0
     assert math.isfinite(r["min_pursuer_distance_m"])
+    # reference checks that can fail: m-waypoint's per-seed D_p,min is what the project's search
+    # (sweep.dpmin.dpmin_search) gives on rows and a config built here from the documented
+    # inputs -- preset, n = 3, the seed; t_max = ceil((hi + 2 R_div) / |v_d| * 1.5) =
+    # ceil((200 + 60) / 1 * 1.5) = 390 s; herding key fold_in(PRNGKey(0), seed) -- and the world
+    # itself (world.herd_jit, no batch engine) succeeds from it and fails from D - tol (these
+    # settings leave the search's last bracket [D - 40, D]). Not ``jaxflock dpmin --seed S``:
+    # its herding key is fold_in(PRNGKey(S), 0), and m-waypoint's run depends on the key (seed
+    # 1001 at 120 m fails under the eval's key, succeeds under dpmin's).
+    from types import SimpleNamespace
+
+    from jaxflock.sweep.dpmin import dpmin_search
+    from jaxflock.sweep.herding_kind import DEFAULT_V_D
+    from jaxflock.sweep.registry import KINDS
+
+    kind = KINDS["herding"]
+    seeds = [1000, 1001]
+    rows = [kind.resolve_row({"preset": "paper-fig17", "n": 3, "seed": s}) for s in seeds]
+    v_d = rows[0].get("v_d", DEFAULT_V_D)
+    assert kind.R_div(rows[0]) == 30.0 and math.hypot(float(v_d[0]), float(v_d[1])) == 1.0
+    cfg = kind.make_config({"policy": "mwaypoint", "t_max": 390.0}, 3)
+    ref = dpmin_search(kind, cfg, rows, seeds, 0,
+                       SimpleNamespace(lo=40.0, hi=200.0, candidates=3, tol=40.0), 4, lanes=4)
+    assert r["dpmin_mwaypoint_per_seed_m"] == [float(x) for x in ref["dpmin_m"]]
+    assert r["dpmin_mwaypoint_status"] == ["ok", "ok"]
+    for s, row, D in zip(seeds, rows, r["dpmin_mwaypoint_per_seed_m"]):
+        key = jax.random.fold_in(jax.random.PRNGKey(0), s)
+        for d, want in ((D, True), (D - 40.0, False)):
+            summ, _ = world.herd_jit(key, kind.build(dict(row, start_distance=d), cfg), cfg)
+            assert bool(summ["success"]) is want, (s, d)
 
 
 def test_policy_eval_bad_folder_exit_2(tmp_path, capsys):
@@ -244,3 +321,47 @@ def test_policy_eval_bad_folder_exit_2(tmp_path, capsys):
     rc = main(["policy", "eval", str(tmp_path), "--preset", "paper-fig17"])
     assert rc == 2
     assert "not a trained policy folder" in capsys.readouterr().err
+
+
+class _Stop(Exception):
+    pass
+
+
+def test_policy_eval_sets_reach_the_config(tmp_path, monkeypatch, capsys):
+    """``--set`` HerdConfig keys (response, dt, n_pursuers, graph, m) reach the eval's config
+    for both policies, scenario keys its rows; keys the eval fixes itself exit 2 naming them."""
+    import jaxflock.sweep.dpmin as dpmin_mod
+    from jaxflock.cli import main
+
+    seen = []
+
+    def fake_search(kind, cfg, rows, *a, **kw):
+        seen.append((cfg, rows))
+        if len(seen) == 2:
+            raise _Stop
+        return {"dpmin_m": np.full(len(rows), 50.0)}
+
+    monkeypatch.setattr(dpmin_mod, "dpmin_search", fake_search)
+    d = tmp_path / "pol"
+    d.mkdir()
+    (d / "policy.json").write_text(json.dumps({"policy": "param", "theta": [0.0] * 4}))
+    from jaxflock.cli import parse_sets
+    from jaxflock.optimise.evaluate import evaluate_policy
+
+    rec = {"policy": "param", "theta": [0.0] * 4}
+    with pytest.raises(_Stop):
+        evaluate_policy(rec, "paper-fig17", 3, 2, 1000, sets=parse_sets(
+            ["response=delayed", "dt=0.1", "m=3", "graph=knn:4", "v_d=[0.0, 4.0]"]))
+    assert [c.policy for c, _ in seen] == ["param", "mwaypoint"]
+    for cfg, rows in seen:
+        assert (cfg.response, cfg.dt, cfg.m, cfg.graph) == ("delayed", 0.1, 3, "knn:4")
+        assert all(list(r["v_d"]) == [0.0, 4.0] for r in rows)  # a scenario key: the rows
+    seen.clear()
+    with pytest.raises(_Stop):
+        evaluate_policy(rec, "paper-fig17", 3, 2, 1000, sets={"n_pursuers": 2})
+    assert [c.n_pursuers for c, _ in seen] == [2, 2]
+    capsys.readouterr()
+    for bad in ("seed=3", "t_max=30", "policy=hold", "start_distance=50", "policy.theta=1"):
+        rc = main(["policy", "eval", str(d), "--set", bad])
+        assert rc == 2
+        assert f"--set {bad.split('=')[0]} is not allowed" in capsys.readouterr().err

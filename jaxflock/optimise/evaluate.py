@@ -14,7 +14,13 @@ from types import SimpleNamespace
 
 import numpy as np
 
-__all__ = ["wilson", "bootstrap_median", "evaluate_policy"]
+__all__ = ["wilson", "bootstrap_median", "evaluate_policy", "split_sets"]
+
+#: --set keys the eval fixes itself (refused with one line, never silently dropped)
+_FIXED = {"seed": "the seeds are --seed0/--seeds", "start_distance": "it is what the search varies",
+          "policy": "the policy is the folder's (against mwaypoint)",
+          "t_max": "the eval derives it from --hi", "n_max": "fixed by the engine (n)",
+          "stride": "fixed by the engine (no trajectories)"}
 
 
 def wilson(k: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:
@@ -29,24 +35,42 @@ def wilson(k: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:
 
 
 def bootstrap_median(a, b=None, reps: int = 2000, seed: int = 0, level: float = 0.95):
-    """Percentile bootstrap (resampling seeds) of median(a), or of median(a) / median(b) with
-    a, b paired by seed. NaNs are ignored in the medians. Returns (lo, hi)."""
-    a = np.asarray(a, float)
-    rng = np.random.default_rng(seed)
-    idx = rng.integers(0, a.size, (reps, a.size))
-    with np.errstate(all="ignore"):
-        import warnings
+    """Percentile bootstrap (resampling seeds; ``analysis.common.bootstrap_ci``) of median(a),
+    or of median(a) / median(b) with a, b paired by seed. NaNs are ignored in the medians.
+    Returns (lo, hi), (nan, nan) when no resample gives a finite statistic."""
+    import warnings
 
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            stat = np.nanmedian(a[idx], axis=1)
-            if b is not None:
-                stat = stat / np.nanmedian(np.asarray(b, float)[idx], axis=1)
-    q = (1 - level) / 2
-    stat = stat[np.isfinite(stat)]
-    if stat.size == 0:
-        return float("nan"), float("nan")
-    return float(np.quantile(stat, q)), float(np.quantile(stat, 1 - q))
+    from jaxflock.analysis.common import bootstrap_ci
+
+    a = np.asarray(a, float)
+    x = a if b is None else np.stack([a, np.asarray(b, float)], axis=1)
+
+    def stat(r):  # r: (reps, N) or (reps, N, 2) resamples
+        with np.errstate(all="ignore"), warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # an all-NaN resample: nan, dropped
+            if b is None:
+                return np.nanmedian(r, axis=1)
+            return np.nanmedian(r[..., 0], axis=1) / np.nanmedian(r[..., 1], axis=1)
+
+    ci = bootstrap_ci(stat, x, B=reps, seed=seed, level=level)
+    return (float("nan"), float("nan")) if ci is None else (ci[0], ci[1])
+
+
+def split_sets(sets: dict | None) -> tuple[dict, dict]:
+    """``--set`` overrides split as ``jaxflock dpmin`` does: HerdConfig keys
+    (``presets.CONFIG_KEYS``) to the config, the rest to the scenario rows. Keys the eval fixes
+    itself (seed, start_distance, policy, policy.*, t_max, n_max, stride) raise ParameterError."""
+    from jaxflock import presets
+    from jaxflock.params import ParameterError
+
+    rows, config = {}, {}
+    for k, v in (sets or {}).items():
+        why = _FIXED.get(k) or ("the policy's parameters are the folder's theta"
+                                if k.startswith(presets.POLICY_PREFIX) else None)
+        if why:
+            raise ParameterError(f"policy eval: --set {k} is not allowed ({why})")
+        (config if k in presets.CONFIG_KEYS else rows)[k] = v
+    return rows, config
 
 
 class StrictHerding:
@@ -79,7 +103,9 @@ def evaluate_policy(rec: dict, preset: str, n: int | None, seeds: int, seed0: in
 
     kind = KINDS["herding"]
     name = rec["policy"]
-    base = {"preset": preset, **(sets or {})}
+    row_sets, config_sets = split_sets(sets)
+    kind.check_config(config_sets)
+    base = {"preset": preset, **row_sets}
     if n is not None:
         base["n"] = int(n)
     settings = SimpleNamespace(lo=lo, hi=hi, candidates=candidates, tol=tol)
@@ -94,7 +120,7 @@ def evaluate_policy(rec: dict, preset: str, n: int | None, seeds: int, seed0: in
         speed = math.hypot(float(v_d[0]), float(v_d[1]))
         R_div = kind.R_div(rows[0])
         t_max = math.ceil((hi + 2 * R_div) / speed * 1.5)
-        cfg = kind.make_config({"policy": pol, "t_max": float(t_max)}, n_birds)
+        cfg = kind.make_config({**config_sets, "policy": pol, "t_max": float(t_max)}, n_birds)
         k_ = StrictHerding(kind) if who == "policy" else kind
         res = dpmin_search(k_, cfg, rows, seeds_, 0, settings, max(candidates, lanes),
                            lanes=lanes)
