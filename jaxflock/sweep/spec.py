@@ -60,6 +60,7 @@ import numpy as np
 import pandas as pd
 
 from jaxflock.params import ParameterError
+from jaxflock import validate
 from jaxflock.validate import check_number, flatten_dotted as _dotted
 from jaxflock.sweep.registry import DEFAULT_KIND, KINDS
 
@@ -408,8 +409,6 @@ def _raw_count(data: Mapping[str, Any]) -> int:
 def _check_table_size(src: str, rows: int, kind, sw: Mapping[str, Any],
                       data: Mapping[str, Any]) -> None:
     """Refuse a sweep whose scenario table (and one chunk's inputs) would not fit in memory."""
-    from jaxflock import validate
-
     def num(v, default):
         return int(v) if _is_number(v) and v >= 1 else default
 
@@ -431,8 +430,6 @@ def _check_table_size(src: str, rows: int, kind, sw: Mapping[str, Any],
 def _check_run_size(spec: SweepSpec, kind, n_big: int) -> None:
     """Steps per scenario, as the kind's config for the largest flock has them, against the
     limits in force."""
-    from jaxflock import validate
-
     try:
         steps = kind.make_config(dict(spec.config), n_big).steps
         validate.check_run(f"{spec.source}: [config]", steps=steps)
