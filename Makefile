@@ -27,12 +27,15 @@ run: $(STAMP)
 report: $(STAMP)
 	$(VENV)/bin/jaxflock report --out $(OUT)/report
 
-# Default suite (slow studies excluded). pytest's exit code 5 (no tests ran) is a failure.
+# Default suite (slow studies excluded), on two worker processes (pytest-xdist; tests of one
+# file share a worker, so module fixtures are built once). JOBS=1 runs it in one process.
+# pytest's exit code 5 (no tests ran) is a failure.
+JOBS ?= 2
 test: $(STAMP)
-	$(PY) -m pytest -q; rc=$$?; if [ $$rc -eq 5 ]; then echo "error: no tests were collected" >&2; exit 1; fi; exit $$rc
+	$(PY) -m pytest -q -n $(JOBS) --dist loadfile; rc=$$?; if [ $$rc -eq 5 ]; then echo "error: no tests were collected" >&2; exit 1; fi; exit $$rc
 
 test-slow: $(STAMP)
-	$(PY) -m pytest -q -m slow
+	$(PY) -m pytest -q -m slow -n $(JOBS) --dist loadfile
 
 # A real single-node Slurm cluster (munged, slurmctld, slurmd started and stopped by the test;
 # slurm-wlm and munge installed with apt-get when missing, as root): sweeps through

@@ -42,12 +42,13 @@ def _elasticity(med: pd.Series, a: int, b: int) -> float:
 @pytest.mark.slow
 @pytest.mark.timeout(4 * 3600)
 def test_packed_flock_dpmin_jumps_between_64_and_128_and_stays_below_17n_at_128(tmp_path):
-    """docs/results.md 3c: 229 m at n = 64 (section 3); at 128 517-977 m (one seed above the
-    1025 m bracket), below 17 n = 2176 m; at 256 above 1025 m in every seed."""
+    """docs/results.md 3c: 239 m at n = 64 (section 3, issue 10's defaults; 229 m before); at
+    128 517-977 m (one seed above the 1025 m bracket), below 17 n = 2176 m; at 256 above 1025 m
+    in every seed (the 128 / 256 numbers were measured before issue 10 and not rerun)."""
     df = _run("dpmin_large_n.toml", tmp_path / "dense")
     d = _dpmin(df)
     n128, n256 = df["n"] == 128, df["n"] == 256
-    assert d[n128].median() > 2 * 229.0  # the jump: more than twice D_p,min(64)
+    assert d[n128].median() > 2 * 239.0  # the jump: more than twice D_p,min(64)
     assert (df.loc[n128, "dpmin_status"] == "ok").sum() >= 3
     assert (d[n128 & (df["dpmin_status"] == "ok")] < 17.0 * 128).all()  # not yet 17 n
     assert (d[n256] > 1025.0).all()  # still growing: above the bracket at 256 birds
