@@ -64,7 +64,7 @@ __all__ = ["REQUIRED", "INPUTS", "lag_factor", "ratio_stats", "check", "check_ta
 #: columns a dpmin sweep's results must have
 REQUIRED = ("dpmin_m", "dpmin_theorem2_m", "theta_rad", "tau_e_s", "tau_f_s")
 #: inputs whose values the statistics are broken down by, when a sweep varies them
-INPUTS = ("n", "k_p", "R_agg", "R_min", "tau_e", "k_g", "k_s", "k_a", "R_fear", "v_p_max",
+INPUTS = ("n", "n_pursuers", "policy", "k_p", "R_agg", "R_min", "tau_e", "k_g", "k_s", "k_a", "R_fear", "v_p_max",
           "delta_w", "t_samp_max", "s", "R_PZ", "shape", "preset")
 #: Table I's k_g (1/s), used when the results have no k_g column
 K_G_TABLE_I = paper.TABLE_I["k_g"]

@@ -1,4 +1,4 @@
-"""``jaxflock analyse law|theorem2|remark1|ratios|region RESULTS``: the analyses of
+"""``jaxflock analyse law|theorem2|remark1|ratios|region|policies RESULTS``: the analyses of
 ``jaxflock.analysis`` on a sweep's results, the same numbers ``jaxflock report`` prints.
 
 Each prints one JSON object with --json (the CLI's encoder), else readable lines; bad input
@@ -12,7 +12,7 @@ import sys
 
 import jax
 
-from jaxflock.analysis import common, law, ratios, region, remark1, theorem2
+from jaxflock.analysis import common, law, policies, ratios, region, remark1, theorem2
 from jaxflock.cli import UsageError, emit
 from jaxflock.fsio import write_json
 from jaxflock.validate import check_out_dir
@@ -86,6 +86,18 @@ def register(sub, parents):
     a.add_argument("--y", default="R_agg", help="the second swept parameter")
     a.add_argument("--plot", help="write the heat maps to this PNG")
     a.set_defaults(func=run_region)
+
+    a = kinds.add_parser("policies", parents=parents,
+                         help="D_p,min per pursuer policy and count (issues 12-13)",
+                         description=policies.__doc__.split("\n\n")[0])
+    a.add_argument("results", nargs="+",
+                   help="dpmin sweep folders (results.parquet + manifest.json), one per "
+                        "(policy, k), or one policy_study.csv written by --out")
+    a.add_argument("--out", default=None,
+                   help="folder for policy_study.csv, policies.json/.png, policies_*.md")
+    a.add_argument("--bootstrap", default=2000, **_BOOT)
+    a.add_argument("--seed", type=int, default=0, help="seed of the resampling")
+    a.set_defaults(func=run_policies)
 
 
 def _check(args) -> None:
@@ -217,4 +229,38 @@ def run_region(args):
         emit(out, args)
     else:
         print("\n".join(region.text_table(out, args.x, args.y)))
+    return 0
+
+
+def run_policies(args):
+    _check(args)
+    if args.out:
+        check_out_dir(args.out, "--out")
+    table = None
+    if len(args.results) == 1 and args.results[0].endswith(".csv"):
+        table = common.read_table(args.results[0])
+        folders = None
+    else:
+        for f in args.results:
+            if not os.path.isdir(f):
+                raise FileNotFoundError(2, "not a sweep folder", f)
+        folders = args.results
+    out = policies.analyse(folders, table=table, B=args.bootstrap, seed=args.seed, out=args.out)
+    if args.json:
+        emit(out, args)
+        return 0
+    print(policies.summary_markdown(out["summary"]))
+    if out["pursuer_value"]:
+        print()
+        print(policies.value_markdown(out["pursuer_value"]))
+    for v in out["versus_mwaypoint"]:
+        print(f"{v['policy']} / mwaypoint at R_min {v['R_min']:g} m, n = {v['n']}: "
+              f"{common.fmt_ci(v['ratio'], v['ratio_ci'], 3)} ({v['seeds']} seeds)")
+    for t in out["theorem2_by_k"]:
+        print(f"eq. (20) / simulated, {t['policy']} k = {t['n_pursuers']}, R_min "
+              f"{t['R_min']:g} m: {common.fmt_ci(t['ratio_median'], t['ratio_ci'])} "
+              f"(lag-corrected {common.fmt_ci(t['lag_corrected_median'], t['lag_corrected_ci'])}"
+              f", {t['rows']} rows)")
+    if args.out:
+        print(f"wrote {args.out}/policy_study.csv, policies.json, policies.png")
     return 0

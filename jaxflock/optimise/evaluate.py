@@ -73,32 +73,13 @@ def split_sets(sets: dict | None) -> tuple[dict, dict]:
     return rows, config
 
 
-class StrictHerding:
-    """The herding kind with ``success`` also requiring the pursuer never inside the PZ (the
-    issue's constraint on optimised policies; the paper's m-waypoint success does not ask it)."""
-
-    name = "herding-strict"
-    supports_dpmin = True
-
-    def __init__(self, base):
-        self._base = base
-
-    def __getattr__(self, k):
-        return getattr(self._base, k)
-
-    def run(self, key, inputs, cfg):
-        out = self._base.run(key, inputs, cfg)
-        out["success"] = out["success"] & ~out["pursuer_entered_pz"]
-        return out
-
-
 def evaluate_policy(rec: dict, preset: str, n: int | None, seeds: int, seed0: int,
                     lo: float = 25.0, hi: float = 600.0, candidates: int = 8, tol: float = 5.0,
                     lanes: int = 4, sets: dict | None = None) -> dict:
     """The eval result (see the module docstring). ``rec``: a policy folder's record."""
     from jaxflock.sweep.batch import evaluate
     from jaxflock.sweep.dpmin import dpmin_search
-    from jaxflock.sweep.herding_kind import DEFAULT_V_D
+    from jaxflock.sweep.herding_kind import DEFAULT_V_D, StrictHerding
     from jaxflock.sweep.registry import KINDS
 
     kind = KINDS["herding"]

@@ -49,7 +49,7 @@ from jaxflock.validate import check_heading, check_number
 from jaxflock.herding.scenario import SWITCHES, switch_code
 from jaxflock.sweep.kinds import FLOCK_FIELDS, check_flock_value, flock_params_from_row
 
-__all__ = ["HerdingKind", "resolve"]
+__all__ = ["HerdingKind", "StrictHerding", "resolve"]
 
 #: the preset a herding row starts from when the spec names none
 DEFAULT_PRESET = "paper-fig17"
@@ -263,6 +263,52 @@ class HerdingKind:
     def run(self, key, inputs, cfg):
         summary, _ = h.herd(key, inputs, cfg)
         return {k: jnp.asarray(v) for k, v in summary.items() if jnp.ndim(v) == 0}
+
+    def expand_spec(self, data: dict) -> dict:
+        """A trained policy's folder as the spec's policy: ``[config] policy = "DIR"`` (DIR holds
+        ``policy.json``, ``jaxflock.optimise.store``) becomes the folder's registered policy in
+        [config] and its ``theta`` as ``policy.theta`` in [base]. The policy's kind is static, so
+        one folder per spec (a grid over folders of one kind: ``[grid] "policy.theta"``).
+        ``data``: the spec's sections with dotted keys flattened; returns a new dict."""
+        from jaxflock.optimise.store import resolve_policy
+
+        config = dict(data.get("config", {}))
+        pol = config.get("policy")
+        if not isinstance(pol, str):
+            return data
+        name, over = resolve_policy(pol)  # ParameterError: a folder without policy.json
+        if not over:
+            return data
+        key = presets.POLICY_PREFIX + "theta"
+        for sec in ("base", "grid", "zip", "random"):
+            if key in data.get(sec, {}):
+                raise ParameterError(f"[config] policy = {pol!r} sets {key} from the folder; "
+                                     f"do not set [{sec}] {key} too")
+        out = dict(data)
+        out["config"] = dict(config, policy=name)
+        out["base"] = dict(data.get("base", {}), **{key: list(over["theta"])})
+        return out
+
+
+class StrictHerding:
+    """The herding kind with ``success`` also requiring the pursuer never inside the PZ (issue
+    13's constraint on optimised policies; the paper's m-waypoint success does not ask it).
+    Registered as the sweep kind ``herding-strict``; ``jaxflock policy eval`` uses it for the
+    trained policy."""
+
+    name = "herding-strict"
+    supports_dpmin = True
+
+    def __init__(self, base):
+        self._base = base
+
+    def __getattr__(self, k):
+        return getattr(self._base, k)
+
+    def run(self, key, inputs, cfg):
+        out = self._base.run(key, inputs, cfg)
+        out["success"] = out["success"] & ~out["pursuer_entered_pz"]
+        return out
 
 
 def _distinct(table):

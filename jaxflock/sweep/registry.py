@@ -5,13 +5,17 @@ from __future__ import annotations
 from typing import Any
 
 from jaxflock.params import ParameterError
-from jaxflock.sweep.herding_kind import HerdingKind
+from jaxflock.sweep.herding_kind import HerdingKind, StrictHerding
 from jaxflock.sweep.kinds import FlockKind
 
 __all__ = ["KINDS", "DEFAULT_KIND", "get_kind"]
 
 #: Scenario kinds by name (spec ``[sweep] kind``).
-KINDS: dict[str, Any] = {"herding": HerdingKind(), "flock": FlockKind()}
+#: ``herding-strict``: herding whose success also needs the pursuer never inside the PZ (the
+#: constraint of issue 13's optimised policies; ``jaxflock policy eval`` scores them so).
+_HERDING = HerdingKind()
+KINDS: dict[str, Any] = {"herding": _HERDING, "herding-strict": StrictHerding(_HERDING),
+                         "flock": FlockKind()}
 DEFAULT_KIND = "herding"
 
 
