@@ -13,7 +13,8 @@ import pandas as pd
 import pytest
 
 EXPECTED_FIGURES = {"fig16.png", "fig17.png", "fig18.png", "dpmin_law.png", "remark1.png",
-                    "theorem2.png", "spectrum.png", "identification.png", "preset_ratios.png"}
+                    "theorem2.png", "spectrum.png", "identification.png", "preset_ratios.png",
+                    "policies.png"}
 
 
 def _report(args, timeout):
@@ -95,11 +96,11 @@ def test_missing_and_failed_sections_are_reported_on_the_page(tmp_path):
     assert res["sections"]["table1"] == "ok" and res["sections"]["bounds"] == "ok"
     assert res["sections"]["theorem2"] == "failed"
     assert "dpmin_theorem2_m" in res["errors"]["theorem2"]
-    for key in ("herding", "ratios", "dpmin", "stability", "identification"):
+    for key in ("herding", "ratios", "dpmin", "stability", "identification", "policies"):
         assert res["sections"][key] == "missing"
     page = (out / "index.md").read_text()
     assert "**FAILED**" in page and "dpmin_theorem2_m" in page
-    assert page.count("**missing**") == 5 and "not requested" in page
+    assert page.count("**missing**") == 6 and "not requested" in page
     assert "5.345" in page and "6.379" in page
     assert "failed: theorem2" in r.stderr
 

@@ -102,9 +102,19 @@ def collect(folders: Sequence[str]):
 
 
 def _median_ci(x, B: int, seed: int):
+    """(median, percentile-bootstrap interval over the entries) ignoring NaN entries (an
+    all-NaN resample is dropped); no interval with fewer than 2 finite entries or B = 0."""
+    import warnings
+
     x = np.asarray(x, float)
-    ci = common.bootstrap_ci(lambda r: np.nanmedian(r, axis=1), x, B=B, seed=seed) \
-        if B and np.isfinite(x).sum() >= 2 else None
+
+    def stat(r):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            return np.nanmedian(r, axis=1)
+
+    ci = common.bootstrap_ci(stat, x, B=B, seed=seed) if B and np.isfinite(x).sum() >= 2 \
+        else None
     return (float(np.nanmedian(x)) if np.isfinite(x).any() else float("nan")), ci
 
 

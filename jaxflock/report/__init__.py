@@ -17,6 +17,9 @@ reported as such on the page, with the reason; the others still run):
 6. Stability (Section III): the spectrum of G for a relaxed 16-bird flock (``jaxflock.stability``).
 7. Identification (Section VII-A): the step-response fit (``jaxflock.identify``) on synthetic
    egret centroid tracks, with the paper's k_g 1.5, ||F_p|| 7.8, k_p 1755 and its k_g slip.
+8. Pursuer policies and several pursuers (issues 12-13): D_p,min per policy and k from the
+   recorded study ``docs/records/policies/policy_study.csv`` (``jaxflock.analysis.policies``;
+   read, not rerun: the study takes about an hour on 2 cores).
 
 Every figure carries the command that made it. ``quick=True`` runs a tiny D_p,min sweep (4 sizes
 x 2 seeds, 25 m tolerance, one compiled bucket) and takes Theorem 2's statistics from its rows;
@@ -26,7 +29,7 @@ DIR/sweeps/ and resume when the report is run again into the same DIR.
 
 Modules, one per topic: ``page`` (the Section record, titles, tables, formatting),
 ``paper_sections`` (1-2), ``herding`` (3, 3b), ``dpmin`` (4-5 and the report's sweeps),
-``stability`` (6), ``identification`` (7), ``build`` (the page and report.json).
+``stability`` (6), ``identification`` (7), ``policies`` (8), ``build`` (the page and report.json).
 """
 from jaxflock.report.build import BUILDERS, build_report
 from jaxflock.report.dpmin import quick_dpmin_spec

@@ -16,6 +16,7 @@ from jaxflock.report.herding import section_herding, section_ratios
 from jaxflock.report.identification import section_identification
 from jaxflock.report.page import SECTIONS, TITLES, Missing, Section, log
 from jaxflock.report.paper_sections import section_bounds, section_table1
+from jaxflock.report.policies import section_policies
 from jaxflock.report.stability import section_stability
 
 __all__ = ["BUILDERS", "build_report"]
@@ -24,7 +25,7 @@ BUILDERS: dict[str, Callable] = dict(
     table1=section_table1, bounds=section_bounds, herding=section_herding,
     ratios=section_ratios, dpmin=section_dpmin,
     theorem2=section_theorem2, stability=section_stability,
-    identification=section_identification)
+    identification=section_identification, policies=section_policies)
 
 
 def _render(sections: list[Section], out: str, meta: dict) -> str:
