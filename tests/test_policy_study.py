@@ -137,3 +137,27 @@ def test_shipped_policy_specs_hold_out_the_training_seeds():
         from jaxflock.optimise.store import load
 
         load("sweeps/policies")
+
+
+def test_success_vs_start_finds_a_second_failure_window(tmp_path):
+    from jaxflock.analysis import policies
+
+    d = tmp_path / "svs"
+    d.mkdir()
+    starts = [100.0, 200.0, 300.0, 400.0]
+    succ = [False, True, False, True]  # succeeds from 200 m, fails again at 300 m
+    pd.DataFrame(dict(start_distance=starts, R_min=5.0, success=succ,
+                      pursuer_entered_pz=[False, True, False, False])).to_parquet(
+        d / "results.parquet")
+    (d / "manifest.json").write_text(json.dumps(dict(spec=dict(
+        kind="herding", mode="simulate", config=dict(policy="drive")))))
+    res = policies.success_vs_start([str(d)])
+    (w,) = res["windows"]
+    assert w["first_all_success_m"] == 200.0 and w["fails_again_at_m"] == [300.0]
+    # strict: the 200 m success had the pursuer in the PZ, so the first success is 400 m
+    spec = json.loads((d / "manifest.json").read_text())
+    spec["spec"]["kind"] = "herding-strict"
+    (d / "manifest.json").write_text(json.dumps(spec))
+    (w,) = policies.success_vs_start([str(d)])["windows"]
+    assert w["first_all_success_m"] == 400.0 and w["fails_again_at_m"] == []
+    assert "1/1 (PZ 1)" in policies.success_markdown(res)

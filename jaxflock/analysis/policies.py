@@ -19,7 +19,10 @@ dpmin_m - dpmin_lo_m, the width of the final bracket: D_p,min lies in (dpmin_lo_
   bootstrap interval of the quotient of medians (as ``jaxflock policy eval``);
 * ``theorem2_by_k``: eq. (20) with the measured theta (the summed push enters through it),
   tau_e, tau_f over the simulated D_p,min, per k (m-waypoint: the only policy with tau_e, tau_f);
-* ``plot``: D_p,min against k (per bound) and against n (per policy).
+* ``plot``: D_p,min against k (per bound) and against n (per policy);
+* ``success_vs_start``: from simulate-mode sweeps over ``start_distance``
+  (``sweeps/policies/success_vs_start.toml``), successes per policy, bound and start distance,
+  the check that success holds beyond D_p,min (the search's premise).
 
 Command line::
 
@@ -41,7 +44,7 @@ import numpy as np
 from jaxflock.analysis import common
 
 __all__ = ["collect", "summarise", "pursuer_value", "versus", "theorem2_by_k", "plot",
-           "analyse", "STUDY_COLUMNS"]
+           "analyse", "success_vs_start", "STUDY_COLUMNS"]
 
 #: the columns ``collect`` keeps (those present)
 STUDY_COLUMNS = ("study", "policy", "n_pursuers", "strict", "R_min", "n", "seed", "dpmin_m",
@@ -356,3 +359,61 @@ def analyse(folders: Sequence[str] | None = None, table=None, B: int = 2000, see
         res["figure"] = plot(summ, os.path.join(out, "policies.png"),
                              "D_p,min per pursuer policy and count")
     return res
+
+
+def success_vs_start(folders: Sequence[str]) -> dict[str, Any]:
+    """Per (policy, strict, R_min, start distance): runs, successes, runs whose pursuer entered
+    the PZ, from simulate-mode sweep folders (one per policy). ``windows``: per (policy, strict,
+    R_min) the start distances where success fails again above a success (the success set is
+    then not of the form [D, inf) and a D_p,min search reports the edge inside its bracket)."""
+    import pandas as pd
+
+    parts = []
+    for f in folders:
+        with open(os.path.join(f, "manifest.json")) as fh:
+            spec = json.load(fh)["spec"]
+        df = common.read_table(os.path.join(f, "results.parquet"))
+        common.require_columns(df, ["start_distance", "R_min", "success"], f)
+        df = df.copy()
+        df["policy"] = str(spec.get("config", {}).get("policy", "mwaypoint"))
+        df["strict"] = spec.get("kind") == "herding-strict"
+        if df["strict"].iloc[0]:
+            df["success"] = df["success"].astype(bool) & ~df["pursuer_entered_pz"].astype(bool)
+        parts.append(df)
+    d = pd.concat(parts, ignore_index=True)
+    rows, windows = [], []
+    for key, g in d.groupby(["policy", "strict", "R_min", "start_distance"], sort=True):
+        rows.append(dict(policy=key[0], strict=bool(key[1]), R_min=float(key[2]),
+                         start_distance_m=float(key[3]), runs=int(len(g)),
+                         successes=int(g["success"].astype(bool).sum()),
+                         pursuer_entered_pz=int(g["pursuer_entered_pz"].astype(bool).sum())))
+    for key, g in pd.DataFrame(rows).groupby(["policy", "strict", "R_min"], sort=True):
+        g = g.sort_values("start_distance_m")
+        ok = (g["successes"] == g["runs"]).to_numpy()
+        first = int(np.argmax(ok)) if ok.any() else len(ok)
+        again = [float(x) for x, o in zip(g["start_distance_m"].to_numpy()[first:], ok[first:])
+                 if not o]
+        windows.append(dict(policy=key[0], strict=bool(key[1]), R_min=float(key[2]),
+                            first_all_success_m=float(g["start_distance_m"].iloc[first])
+                            if ok.any() else float("nan"),
+                            fails_again_at_m=again))
+    return dict(rows=rows, windows=windows)
+
+
+def success_markdown(res: dict) -> str:
+    """The success counts as a table: one row per start distance, one column per policy/bound."""
+    from jaxflock.report.page import md_table
+
+    cols = sorted({(r["policy"], r["strict"], r["R_min"]) for r in res["rows"]},
+                  key=lambda c: (c[2], c[0]))
+    dists = sorted({r["start_distance_m"] for r in res["rows"]})
+    cell = {(r["policy"], r["strict"], r["R_min"], r["start_distance_m"]): r for r in res["rows"]}
+    body = []
+    for dd in dists:
+        line = [f"{dd:g}"]
+        for c in cols:
+            r = cell.get(c + (dd,))
+            line.append("" if r is None else f"{r['successes']}/{r['runs']}"
+                        + (f" (PZ {r['pursuer_entered_pz']})" if r["pursuer_entered_pz"] else ""))
+        body.append(line)
+    return md_table(["start (m)"] + [f"{_label(p, s)} {R:g} m" for p, s, R in cols], body)

@@ -97,6 +97,9 @@ def register(sub, parents):
                    help="folder for policy_study.csv, policies.json/.png, policies_*.md")
     a.add_argument("--bootstrap", default=2000, **_BOOT)
     a.add_argument("--seed", type=int, default=0, help="seed of the resampling")
+    a.add_argument("--success", nargs="+", default=None, metavar="DIR",
+                   help="simulate-mode sweeps over start_distance "
+                        "(sweeps/policies/success_vs_start.toml): successes per start distance")
     a.set_defaults(func=run_policies)
 
 
@@ -246,6 +249,18 @@ def run_policies(args):
                 raise FileNotFoundError(2, "not a sweep folder", f)
         folders = args.results
     out = policies.analyse(folders, table=table, B=args.bootstrap, seed=args.seed, out=args.out)
+    if args.success:
+        for f in args.success:
+            if not os.path.isdir(f):
+                raise FileNotFoundError(2, "not a sweep folder", f)
+        out["success_vs_start"] = policies.success_vs_start(args.success)
+        if args.out:
+            from jaxflock.fsio import atomic_write_text
+
+            atomic_write_text(os.path.join(args.out, "policies_success_vs_start.md"),
+                              policies.success_markdown(out["success_vs_start"]) + "\n")
+            write_json(os.path.join(args.out, "policies_success_vs_start.json"),
+                       out["success_vs_start"], indent=1)
     if args.json:
         emit(out, args)
         return 0
@@ -256,6 +271,14 @@ def run_policies(args):
     for v in out["versus_mwaypoint"]:
         print(f"{v['policy']} / mwaypoint at R_min {v['R_min']:g} m, n = {v['n']}: "
               f"{common.fmt_ci(v['ratio'], v['ratio_ci'], 3)} ({v['seeds']} seeds)")
+    if args.success:
+        print()
+        print(policies.success_markdown(out["success_vs_start"]))
+        for w in out["success_vs_start"]["windows"]:
+            if w["fails_again_at_m"]:
+                print(f"{w['policy']} at {w['R_min']:g} m: succeeds from "
+                      f"{w['first_all_success_m']:g} m, fails again at "
+                      f"{', '.join(f'{x:g}' for x in w['fails_again_at_m'])} m")
     for t in out["theorem2_by_k"]:
         print(f"eq. (20) / simulated, {t['policy']} k = {t['n_pursuers']}, R_min "
               f"{t['R_min']:g} m: {common.fmt_ci(t['ratio_median'], t['ratio_ci'])} "
