@@ -98,14 +98,16 @@ def test_policy_study_statistics_on_known_numbers(tmp_path):
     summ = {(s["policy"], s["n_pursuers"], s["R_min"]): s for s in policies.summarise(df, B=200)}
     assert summ[("mwaypoint", 1, 5.0)]["median_m"] == pytest.approx(195.0)
     p = summ[("param", 1, 5.0)]
-    assert p["median_m"] == pytest.approx(100.0) and p["above_hi"] == 1 and p["ok"] == 3
+    # the search above the bracket ranks above every measured D_p,min: median of 95, 100, 110, inf
+    assert p["median_m"] == pytest.approx(105.0) and p["above_hi"] == 1 and p["ok"] == 3
+    assert p["dpmin_per_seed_m"][2] == np.inf
     lo, hi = summ[("mwaypoint", 1, 5.0)]["ci_m"]
     assert 180.0 <= lo <= 195.0 <= hi <= 220.0
     (v,) = policies.pursuer_value(df, B=200)
     assert v["k"] == 2 and v["ratio_median"] == pytest.approx(0.6)
     assert v["saving"] == pytest.approx(0.4) and v["shorter_on"] == 4
     (vs,) = [x for x in policies.versus(df, B=200) if x["R_min"] == 5.0]
-    assert vs["ratio"] == pytest.approx(100.0 / 195.0) and vs["worse_on"] == 0
+    assert vs["ratio"] == pytest.approx(105.0 / 195.0) and vs["worse_on"] == 1
     # the stacked table round-trips through the CSV the report reads
     out = tmp_path / "out"
     res = policies.analyse(folders, B=50, out=str(out))

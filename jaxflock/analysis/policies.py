@@ -121,6 +121,15 @@ def _median_ci(x, B: int, seed: int):
     return (float(np.nanmedian(x)) if np.isfinite(x).any() else float("nan")), ci
 
 
+def _dist(g) -> np.ndarray:
+    """D_p,min of the rows with a search whose every candidate failed (``above_hi``) as +inf:
+    such a D_p,min is above the bracket, so it ranks above every measured one in a median (a
+    median that lands on one reads '> hi')."""
+    d = g["dpmin_m"].to_numpy(float).copy()
+    d[(g["dpmin_status"].astype(str) == "above_hi").to_numpy()] = np.inf
+    return d
+
+
 def _groups(df):
     for key, g in df.groupby(_KEY, sort=True):
         yield dict(zip(_KEY, [v.item() if hasattr(v, "item") else v for v in key])), \
@@ -129,11 +138,11 @@ def _groups(df):
 
 def summarise(df, B: int = 2000, seed: int = 0) -> list[dict[str, Any]]:
     """One dict per (policy, k, strict, R_min, n): see the module docstring. A search whose
-    every candidate failed (``above_hi``) counts as D_p,min = NaN in the per-seed list and is
-    left out of the median (the count is ``above_hi``)."""
+    every candidate failed (``above_hi``) counts as D_p,min = +inf (above the bracket) in the
+    per-seed list, the median and its interval; the count is ``above_hi``."""
     out = []
     for key, g in _groups(df):
-        d = g["dpmin_m"].to_numpy(float)
+        d = _dist(g)
         med, ci = _median_ci(d, B, seed)
         st = g["dpmin_status"].astype(str)
         at = g[np.isfinite(d)]
@@ -169,7 +178,10 @@ def _paired(df, num_sel: dict, den_sel: dict):
         m = np.ones(len(df), bool)
         for k, v in sel.items():
             m &= (df[k] == v).to_numpy()
-        return df[m].set_index("seed")["dpmin_m"]
+        g = df[m]
+        return pd.Series(_dist(g), index=g["seed"].to_numpy())
+
+    import pandas as pd
 
     a, b = pick(num_sel), pick(den_sel)
     seeds = sorted(set(a.index) & set(b.index))
@@ -263,11 +275,13 @@ def plot(summary: list[dict], path: str, title: str = "") -> str:
     pols = sorted({(s["policy"], s["strict"]) for s in summary})
     colors = {p: f"C{i}" for i, p in enumerate(pols)}
 
-    def err(rows):
-        y = np.array([r["median_m"] for r in rows])
-        lo = np.array([r["ci_m"][0] if r["ci_m"] else r["median_m"] for r in rows])
-        hi = np.array([r["ci_m"][1] if r["ci_m"] else r["median_m"] for r in rows])
-        return y, np.vstack([y - lo, hi - y])
+    def err(rows):  # a median above the bracket is not drawn, an open interval only below
+        y = np.array([r["median_m"] for r in rows], float)
+        lo = np.array([r["ci_m"][0] if r["ci_m"] else r["median_m"] for r in rows], float)
+        hi = np.array([r["ci_m"][1] if r["ci_m"] else r["median_m"] for r in rows], float)
+        y[~np.isfinite(y)] = np.nan
+        hi = np.where(np.isfinite(hi), hi, y)
+        return y, np.nan_to_num(np.vstack([y - lo, hi - y]), nan=0.0)
 
     for (pol, strict) in pols:
         for R in sorted({s["R_min"] for s in summary}):
@@ -305,8 +319,12 @@ def plot(summary: list[dict], path: str, title: str = "") -> str:
     return path
 
 
+def _m(x: float) -> str:
+    return "> hi" if x == np.inf else ("n/a" if not math.isfinite(x) else f"{x:.0f}")
+
+
 def _fmt_ci(ci):
-    return "" if not ci else f"[{ci[0]:.0f}, {ci[1]:.0f}]"
+    return "" if not ci else f"[{_m(ci[0])}, {_m(ci[1])}]"
 
 
 def summary_markdown(summary: list[dict]) -> str:
@@ -314,10 +332,9 @@ def summary_markdown(summary: list[dict]) -> str:
 
     rows = []
     for s in summary:
-        per = ", ".join("> hi" if not math.isfinite(x) else f"{x:.0f}"
-                        for x in s["dpmin_per_seed_m"])
+        per = ", ".join(_m(x) for x in s["dpmin_per_seed_m"])
         rows.append([_label(s["policy"], s["strict"]), s["n_pursuers"], f"{s['R_min']:g}", s["n"],
-                     f"{s['median_m']:.0f} {_fmt_ci(s['ci_m'])}", per,
+                     f"{_m(s['median_m'])} {_fmt_ci(s['ci_m'])}", per,
                      f"{s['ok']}/{s['below_lo']}/{s['above_hi']}", f"{s['bracket_max_m']:.2f}",
                      f"{s['min_pursuer_distance_m']:.2f}", s["pursuer_entered_pz"],
                      s["fragmented"]])
