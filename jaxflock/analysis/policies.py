@@ -283,13 +283,14 @@ def plot(summary: list[dict], path: str, title: str = "") -> str:
         hi = np.where(np.isfinite(hi), hi, y)
         return y, np.nan_to_num(np.vstack([y - lo, hi - y]), nan=0.0)
 
-    for (pol, strict) in pols:
+    for ip, (pol, strict) in enumerate(pols):
+        dx = 0.05 * (ip - (len(pols) - 1) / 2)  # side by side at one k
         for R in sorted({s["R_min"] for s in summary}):
             rows = sorted([s for s in summary if s["policy"] == pol and s["strict"] == strict
                            and s["R_min"] == R and s["n"] == n0], key=lambda s: s["n_pursuers"])
             if rows:
                 y, e = err(rows)
-                ax1.errorbar([r["n_pursuers"] for r in rows], y, yerr=e, marker="o",
+                ax1.errorbar([r["n_pursuers"] + dx for r in rows], y, yerr=e, marker="o",
                              ls=styles.get(R, ":"), color=colors[(pol, strict)], capsize=3,
                              label=f"{_label(pol, strict)}, {R:g} m")
             for k in (1, 2):
