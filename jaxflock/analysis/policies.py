@@ -394,24 +394,28 @@ def success_vs_start(folders: Sequence[str]) -> dict[str, Any]:
         common.require_columns(df, ["start_distance", "R_min", "success"], f)
         df = df.copy()
         df["policy"] = str(spec.get("config", {}).get("policy", "mwaypoint"))
+        df["n_pursuers"] = int(spec.get("config", {}).get("n_pursuers", 1))
         df["strict"] = spec.get("kind") == "herding-strict"
         if df["strict"].iloc[0]:
             df["success"] = df["success"].astype(bool) & ~df["pursuer_entered_pz"].astype(bool)
         parts.append(df)
     d = pd.concat(parts, ignore_index=True)
     rows, windows = [], []
-    for key, g in d.groupby(["policy", "strict", "R_min", "start_distance"], sort=True):
-        rows.append(dict(policy=key[0], strict=bool(key[1]), R_min=float(key[2]),
-                         start_distance_m=float(key[3]), runs=int(len(g)),
+    for key, g in d.groupby(["policy", "strict", "n_pursuers", "R_min", "start_distance"],
+                            sort=True):
+        rows.append(dict(policy=key[0], strict=bool(key[1]), n_pursuers=int(key[2]),
+                         R_min=float(key[3]), start_distance_m=float(key[4]), runs=int(len(g)),
                          successes=int(g["success"].astype(bool).sum()),
                          pursuer_entered_pz=int(g["pursuer_entered_pz"].astype(bool).sum())))
-    for key, g in pd.DataFrame(rows).groupby(["policy", "strict", "R_min"], sort=True):
+    for key, g in pd.DataFrame(rows).groupby(["policy", "strict", "n_pursuers", "R_min"],
+                                             sort=True):
         g = g.sort_values("start_distance_m")
         ok = (g["successes"] == g["runs"]).to_numpy()
         first = int(np.argmax(ok)) if ok.any() else len(ok)
         again = [float(x) for x, o in zip(g["start_distance_m"].to_numpy()[first:], ok[first:])
                  if not o]
-        windows.append(dict(policy=key[0], strict=bool(key[1]), R_min=float(key[2]),
+        windows.append(dict(policy=key[0], strict=bool(key[1]), n_pursuers=int(key[2]),
+                            R_min=float(key[3]),
                             first_all_success_m=float(g["start_distance_m"].iloc[first])
                             if ok.any() else float("nan"),
                             fails_again_at_m=again))
@@ -422,10 +426,11 @@ def success_markdown(res: dict) -> str:
     """The success counts as a table: one row per start distance, one column per policy/bound."""
     from jaxflock.report.page import md_table
 
-    cols = sorted({(r["policy"], r["strict"], r["R_min"]) for r in res["rows"]},
-                  key=lambda c: (c[2], c[0]))
+    cols = sorted({(r["policy"], r["strict"], r.get("n_pursuers", 1), r["R_min"])
+                   for r in res["rows"]}, key=lambda c: (c[3], c[0], c[2]))
     dists = sorted({r["start_distance_m"] for r in res["rows"]})
-    cell = {(r["policy"], r["strict"], r["R_min"], r["start_distance_m"]): r for r in res["rows"]}
+    cell = {(r["policy"], r["strict"], r.get("n_pursuers", 1), r["R_min"], r["start_distance_m"]): r
+            for r in res["rows"]}
     body = []
     for dd in dists:
         line = [f"{dd:g}"]
@@ -434,4 +439,5 @@ def success_markdown(res: dict) -> str:
             line.append("" if r is None else f"{r['successes']}/{r['runs']}"
                         + (f" (PZ {r['pursuer_entered_pz']})" if r["pursuer_entered_pz"] else ""))
         body.append(line)
-    return md_table(["start (m)"] + [f"{_label(p, s)} {R:g} m" for p, s, R in cols], body)
+    return md_table(["start (m)"] + [f"{_label(p, s)}{f' k={k}' if k > 1 else ''} {R:g} m"
+                                     for p, s, k, R in cols], body)

@@ -276,7 +276,7 @@ def run_policies(args):
         print(policies.success_markdown(out["success_vs_start"]))
         for w in out["success_vs_start"]["windows"]:
             if w["fails_again_at_m"]:
-                print(f"{w['policy']} at {w['R_min']:g} m: succeeds from "
+                print(f"{w['policy']} k={w['n_pursuers']} at {w['R_min']:g} m: succeeds from "
                       f"{w['first_all_success_m']:g} m, fails again at "
                       f"{', '.join(f'{x:g}' for x in w['fails_again_at_m'])} m")
     for t in out["theorem2_by_k"]:
