@@ -8,7 +8,7 @@ import pandas as pd
 import pytest
 
 from jaxflock.params import ParameterError
-from jaxflock.sweep.spec import SpecError, parse_spec, scenario_table
+from jaxflock.sweep.spec import parse_spec, scenario_table
 
 
 def _policy_dir(tmp_path, theta=(0.3, -0.2, 0.1, 0.0)):
@@ -41,9 +41,9 @@ def test_sweep_spec_takes_a_trained_policy_folder(tmp_path):
     sc = kind.build(dict(row, start_distance=60.0), cfg)
     np.testing.assert_allclose(np.asarray(sc.policy_params["theta"]), theta)
     # the folder sets theta: a second theta in the spec is refused, a bad folder is one message
-    with pytest.raises(SpecError, match="policy.theta"):
+    with pytest.raises(ParameterError, match="policy.theta"):
         parse_spec(_spec({"policy": str(d)}, base={"policy.theta": [0.0] * 4}))
-    with pytest.raises(SpecError, match="no policy.json"):
+    with pytest.raises(ParameterError, match="no policy.json"):
         parse_spec(_spec({"policy": str(tmp_path / "nope") + "/"}))
 
 

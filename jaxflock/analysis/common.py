@@ -11,7 +11,7 @@ import numpy as np
 from jaxflock.params import ParameterError
 
 __all__ = ["AnalysisError", "read_table", "require_columns", "bootstrap_ci", "quantiles",
-           "fmt", "fmt_ci", "save_figure"]
+           "fmt", "fmt_ci", "save_figure", "md_table"]
 
 
 class AnalysisError(ParameterError):
@@ -122,3 +122,17 @@ def fmt_ci(value: Any, ci: Any, digits: int = 2) -> str:
         s += f" [{fmt(ci[0], digits)}, {fmt(ci[1], digits)}]"
     return s
 
+
+def md_table(header: list[str], rows: list[list[Any]]) -> str:
+    """A Markdown table: bools as yes/no, floats to 4 significant digits (NaN, inf: n/a)."""
+
+    def cell(v):
+        if isinstance(v, bool):
+            return "yes" if v else "no"
+        if isinstance(v, float):
+            return "n/a" if not math.isfinite(v) else f"{v:.4g}"
+        return str(v)
+
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(cell(v) for v in r) + " |" for r in rows]
+    return "\n".join(lines)

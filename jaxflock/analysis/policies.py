@@ -329,7 +329,7 @@ def _fmt_ci(ci):
 
 
 def summary_markdown(summary: list[dict]) -> str:
-    from jaxflock.report.page import md_table
+    from jaxflock.analysis.common import md_table
 
     rows = []
     for s in summary:
@@ -345,7 +345,7 @@ def summary_markdown(summary: list[dict]) -> str:
 
 
 def value_markdown(value: list[dict]) -> str:
-    from jaxflock.report.page import md_table
+    from jaxflock.analysis.common import md_table
 
     rows = [[_label(v["policy"], v["strict"]), f"{v['R_min']:g}", v["n"], v["k"],
              f"{v['dpmin_k1_median_m']:.0f}", f"{v['dpmin_k_median_m']:.0f}",
@@ -424,7 +424,7 @@ def success_vs_start(folders: Sequence[str]) -> dict[str, Any]:
 
 def success_markdown(res: dict) -> str:
     """The success counts as a table: one row per start distance, one column per policy/bound."""
-    from jaxflock.report.page import md_table
+    from jaxflock.analysis.common import md_table
 
     cols = sorted({(r["policy"], r["strict"], r.get("n_pursuers", 1), r["R_min"])
                    for r in res["rows"]}, key=lambda c: (c[3], c[0], c[2]))

@@ -11,6 +11,8 @@ from typing import Any
 
 import pandas as pd
 
+from jaxflock.analysis.common import md_table  # noqa: F401 - the report's tables
+
 __all__ = ["SECTIONS", "TITLES", "Section", "Missing", "log", "md_table", "write_table", "shown",
            "then", "write_toml"]
 
@@ -50,20 +52,6 @@ class Missing(Exception):
 
 def log(msg: str) -> None:
     print(f"jaxflock report: {msg}", file=sys.stderr, flush=True)
-
-
-def md_table(header: list[str], rows: list[list[Any]]) -> str:
-    def cell(v):
-        if isinstance(v, bool):
-            return "yes" if v else "no"
-        if isinstance(v, float):
-            return "n/a" if not math.isfinite(v) else f"{v:.4g}"
-        return str(v)
-
-    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-    lines += ["| " + " | ".join(cell(v) for v in r) + " |" for r in rows]
-    return "\n".join(lines)
-
 
 
 def write_table(out: str, name: str, header: list[str], rows: list[list[Any]]) -> list[str]:

@@ -264,26 +264,30 @@ class HerdingKind:
         summary, _ = h.herd(key, inputs, cfg)
         return {k: jnp.asarray(v) for k, v in summary.items() if jnp.ndim(v) == 0}
 
-    def expand_spec(self, data: dict) -> dict:
+    def expand_spec(self, data: dict, src: str = "<spec>") -> dict:
         """A trained policy's folder as the spec's policy: ``[config] policy = "DIR"`` (DIR holds
         ``policy.json``, ``jaxflock.optimise.store``) becomes the folder's registered policy in
         [config] and its ``theta`` as ``policy.theta`` in [base]. The policy's kind is static, so
         one folder per spec (a grid over folders of one kind: ``[grid] "policy.theta"``).
-        ``data``: the spec's sections with dotted keys flattened; returns a new dict."""
+        ``data``: the spec's sections with dotted keys flattened; returns a new dict. A bad
+        folder, or a theta given twice: ParameterError naming ``src`` (the spec's source)."""
         from jaxflock.optimise.store import resolve_policy
 
         config = dict(data.get("config", {}))
         pol = config.get("policy")
         if not isinstance(pol, str):
             return data
-        name, over = resolve_policy(pol)  # ParameterError: a folder without policy.json
+        try:
+            name, over = resolve_policy(pol)  # a folder without policy.json
+        except ParameterError as exc:
+            raise ParameterError(f"{src}: [config] policy: {exc}") from None
         if not over:
             return data
         key = presets.POLICY_PREFIX + "theta"
         for sec in ("base", "grid", "zip", "random"):
             if key in data.get(sec, {}):
-                raise ParameterError(f"[config] policy = {pol!r} sets {key} from the folder; "
-                                     f"do not set [{sec}] {key} too")
+                raise ParameterError(f"{src}: [config] policy = {pol!r} sets {key} from the "
+                                     f"folder; do not set [{sec}] {key} too")
         out = dict(data)
         out["config"] = dict(config, policy=name)
         out["base"] = dict(data.get("base", {}), **{key: list(over["theta"])})

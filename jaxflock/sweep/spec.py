@@ -189,12 +189,7 @@ def parse_spec(data: Mapping[str, Any], source: str = "<spec>",
     if kind_name not in kinds:
         raise _err(src, "[sweep] kind", f"unknown kind {kind_name!r} (known: {', '.join(kinds)})")
     kind = kinds[kind_name]
-    if hasattr(kind, "expand_spec"):  # herding: [config] policy = a trained policy's folder
-        try:
-            data = kind.expand_spec(data)
-        except (ParameterError, ValueError, TypeError) as exc:
-            msg = exc.args[0] if exc.args else str(exc)
-            raise _err(src, "[config] policy", msg) from None
+    data = kind.expand_spec(data, src) if hasattr(kind, "expand_spec") else data  # policy=DIR
     mode = sw.get("mode", "simulate")
     if mode not in _MODES:
         raise _err(src, "[sweep] mode", f"must be one of {', '.join(_MODES)}, got {mode!r}")
