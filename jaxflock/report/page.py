@@ -11,6 +11,8 @@ from typing import Any
 
 import pandas as pd
 
+from jaxflock.analysis.common import md_table  # noqa: F401 - the report's tables
+
 __all__ = ["SECTIONS", "TITLES", "Section", "Missing", "log", "md_table", "write_table", "shown",
            "then", "write_toml"]
 
@@ -22,7 +24,8 @@ TITLES = dict(table1="Table I: the flocking parameters",
               dpmin="D_p,min(n): the fitted law and Remark 1",
               theorem2="Theorem 2: eq. (20) against the simulated D_p,min",
               stability="Section III: stability of a relaxed 16-bird flock",
-              identification="Section VII-A: identifying k_g and k_p from a step response")
+              identification="Section VII-A: identifying k_g and k_p from a step response",
+              policies="Pursuer policies and several pursuers: D_p,min per policy and k")
 SECTIONS = tuple(TITLES)
 
 
@@ -49,20 +52,6 @@ class Missing(Exception):
 
 def log(msg: str) -> None:
     print(f"jaxflock report: {msg}", file=sys.stderr, flush=True)
-
-
-def md_table(header: list[str], rows: list[list[Any]]) -> str:
-    def cell(v):
-        if isinstance(v, bool):
-            return "yes" if v else "no"
-        if isinstance(v, float):
-            return "n/a" if not math.isfinite(v) else f"{v:.4g}"
-        return str(v)
-
-    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-    lines += ["| " + " | ".join(cell(v) for v in r) + " |" for r in rows]
-    return "\n".join(lines)
-
 
 
 def write_table(out: str, name: str, header: list[str], rows: list[list[Any]]) -> list[str]:

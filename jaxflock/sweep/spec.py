@@ -189,6 +189,7 @@ def parse_spec(data: Mapping[str, Any], source: str = "<spec>",
     if kind_name not in kinds:
         raise _err(src, "[sweep] kind", f"unknown kind {kind_name!r} (known: {', '.join(kinds)})")
     kind = kinds[kind_name]
+    data = kind.expand_spec(data, src) if hasattr(kind, "expand_spec") else data  # policy=DIR
     mode = sw.get("mode", "simulate")
     if mode not in _MODES:
         raise _err(src, "[sweep] mode", f"must be one of {', '.join(_MODES)}, got {mode!r}")
