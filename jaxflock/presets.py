@@ -18,9 +18,12 @@ from jaxflock.optimise.store import resolve_policy
 from jaxflock.params import FlockParams, ParameterError
 from jaxflock.response import ResponseParams
 from jaxflock.wind import WindParams
+from jaxflock.herding.tracker import ObsParams
 
 __all__ = ["PRESETS", "names", "get", "build", "default_t_max", "SCENARIO_KEYS", "CONFIG_KEYS",
-           "all_keys", "PAPER_HERDING_M", "RESPONSE_KEYS", "WIND_KEYS", "CONFIG_ALIASES"]
+           "all_keys", "PAPER_HERDING_M", "RESPONSE_KEYS", "WIND_KEYS", "CONFIG_ALIASES",
+           "BELIEF_KEYS", "OBS_KEYS", "BELIEF_FIELDS", "belief_params", "R_MIN_READINGS",
+           "approach_bound"]
 
 #: Section VIII's herding distances (m) of Figs. 16, 17, 18, the presets' calibration targets
 PAPER_HERDING_M = paper.HERDING_DISTANCE_M
@@ -34,9 +37,17 @@ SCENARIO_DEFAULTS: dict[str, Any] = dict(
 SCENARIO_KEYS = tuple(SCENARIO_DEFAULTS)
 #: HerdConfig keys that a preset or --set may change
 CONFIG_KEYS = ("dt", "m", "n_samples", "n_eval", "n_pool", "block", "stride", "integrator", "graph",
-               "n_max", "response", "response.tau_max", "policy", "n_pursuers")
+               "n_max", "response", "response.tau_max", "policy", "n_pursuers",
+               "belief.response", "obs.latency")
 #: dotted CONTRACT names of HerdConfig fields
-CONFIG_ALIASES = {"response.tau_max": "response_tau_max"}
+CONFIG_ALIASES = {"response.tau_max": "response_tau_max", "belief.response": "belief_response",
+                  "obs.latency": "obs_latency"}
+#: the FlockParams fields the herder holds a belief of (issue 14, model mismatch; v_d is shared)
+BELIEF_FIELDS = ("k_s", "k_a", "k_g", "k_p", "R_safe", "R_com", "R_fear", "R_agg")
+#: ``belief.KEY``: the herder's belief of a gain or radius (traced; unset: the truth)
+BELIEF_KEYS = tuple("belief." + k for k in BELIEF_FIELDS)
+#: ``obs.KEY``: the tracker's traced parameters (jaxflock.herding.tracker.ObsParams)
+OBS_KEYS = tuple("obs." + k for k in ObsParams.field_names())
 #: the response models' traced parameters (jaxflock.response.ResponseParams), CONTRACT names
 RESPONSE_KEYS = tuple("response." + k for k in ResponseParams.field_names())
 #: the wind (jaxflock.wind.WindParams)
@@ -74,7 +85,8 @@ def names() -> tuple[str, ...]:
 def all_keys() -> set[str]:
     """The plain keys (``policy.KEY`` keys are accepted too: ``is_key``)."""
     return (set(FlockParams.field_names()) | set(HerdParams.field_names()) | set(SCENARIO_KEYS)
-            | set(CONFIG_KEYS) | set(RESPONSE_KEYS) | set(WIND_KEYS) | {"steps"})
+            | set(CONFIG_KEYS) | set(RESPONSE_KEYS) | set(WIND_KEYS) | set(BELIEF_KEYS)
+            | set(OBS_KEYS) | {"steps"})
 
 
 def is_key(k: str) -> bool:
@@ -86,6 +98,50 @@ def policy_overrides(values: dict[str, Any]) -> dict[str, Any]:
     """The ``policy.KEY`` entries of ``values`` as {KEY: value}."""
     return {k[len(POLICY_PREFIX):]: v for k, v in values.items()
             if isinstance(k, str) and k.startswith(POLICY_PREFIX) and v is not None}
+
+
+#: the names ``R_min`` may take instead of a number: the approach bound of eq. (13) from the
+#: herder's belief (``approach_bound``)
+R_MIN_READINGS = ("R_agg", "eq11", "eq12")
+
+
+def approach_bound(reading: str, values: dict[str, Any]) -> float:
+    """The approach bound R_min (m) of eq. (13) the herder derives from its belief: ``R_agg``,
+    ``eq11`` = max(R_agg, eq. 11 with c = 0.5: dense flock), ``eq12`` = max(R_agg, eq. 12:
+    sparse flock). Each gain is ``belief.KEY`` of ``values``, else ``KEY``, else Table I."""
+    from jaxflock import theory
+    from jaxflock.params import PAPER_TABLE_I
+
+    def b(k):
+        v = values.get("belief." + k)
+        v = values.get(k) if v is None else v
+        return float(PAPER_TABLE_I[k] if v is None else v)
+
+    if reading not in R_MIN_READINGS:
+        raise ParameterError(f"R_min must be a number or one of {', '.join(R_MIN_READINGS)}, "
+                             f"got {reading!r}")
+    r = b("R_agg")
+    if reading == "eq11":
+        r = max(r, float(theory.r_min_dense(b("k_p"), b("k_s"), b("R_safe"), paper.EQ11_C)))
+    elif reading == "eq12":
+        r = max(r, float(theory.r_min_sparse(b("k_p"), b("k_s"), b("R_safe"), b("R_com"))))
+    return r
+
+
+def belief_params(flock: FlockParams, values: dict[str, Any]) -> FlockParams | None:
+    """The herder's belief: ``flock`` (the truth) with the ``belief.KEY`` entries of ``values``
+    applied; None when ``values`` has none (the world then plans with the truth itself)."""
+    over = {k[len("belief."):]: v for k, v in values.items() if k in BELIEF_KEYS and v is not None}
+    if not over:
+        return None
+    for k, v in over.items():
+        if isinstance(v, (bool, str)) or not isinstance(v, (int, float)):
+            raise ParameterError(f"belief.{k} must be a number, got {v!r}")
+    try:
+        b = flock.replace(**{k: float(v) for k, v in over.items()}).validate()
+    except ParameterError as exc:
+        raise ParameterError(f"belief: {exc}") from None
+    return b
 
 
 def default_t_max(start: float, herd: HerdParams, speed: float) -> float:
@@ -109,6 +165,8 @@ def build(name: str, overrides: dict[str, Any] | None = None, pursuer_on: bool =
     if unknown:
         raise ParameterError(f"unknown parameter(s): {', '.join(sorted(unknown))}")
     values.update(overrides)
+    if isinstance(values.get("R_min"), str):  # "R_agg" | "eq11" | "eq12": from the belief
+        values["R_min"] = approach_bound(values["R_min"], values)
     fp_keys = set(FlockParams.field_names())
     hp_keys = set(HerdParams.field_names())
     fp = {k: v for k, v in values.items() if k in fp_keys}
@@ -130,6 +188,13 @@ def build(name: str, overrides: dict[str, Any] | None = None, pursuer_on: bool =
     response = ResponseParams.defaults(
         **{k[len("response."):]: v for k, v in values.items() if k in RESPONSE_KEYS})
     wind = WindParams.calm(**{k[len("wind."):]: v for k, v in values.items() if k in WIND_KEYS})
+    belief = belief_params(flock, values)
+    obs_over = {k[len("obs."):]: v for k, v in values.items() if k in OBS_KEYS}
+    obs = ObsParams.defaults(**obs_over) if obs_over else None
+    belief_kind = values.get("belief.response")
+    obs_latency = values.get("obs.latency", 0.0)
+    if isinstance(obs_latency, (bool, str)) or not isinstance(obs_latency, (int, float)):
+        raise ParameterError(f"obs.latency must be a number, got {obs_latency!r}")
     kind = values.get("response", "paper")
     if not isinstance(kind, str):
         raise ParameterError(f"response must be a name, got {kind!r}")
@@ -177,7 +242,8 @@ def build(name: str, overrides: dict[str, Any] | None = None, pursuer_on: bool =
                      block=block, stride=stride or None,
                      integrator=str(values.get("integrator", "euler")),
                      graph=str(values.get("graph", "undirected")), response=kind,
-                     response_tau_max=float(tau_max), policy=policy_name, n_pursuers=k_p)
+                     response_tau_max=float(tau_max), policy=policy_name, n_pursuers=k_p,
+                     belief_response=belief_kind, obs_latency=float(obs_latency))
     shape = str(sc["shape"])
     seed = _int(sc, "seed", 0)
     if seed >= 2**31:
@@ -202,7 +268,8 @@ def build(name: str, overrides: dict[str, Any] | None = None, pursuer_on: bool =
     # refuse what cannot run before anything is allocated (steps, pair temporaries, records)
     validate.check_run(f"preset {name}", steps=steps, bytes_=validate.estimate_run_bytes(
         n_max, records=steps // stride if stride else 0))
-    scen = make_scenario(flock, herd, **scen_kw).replace(policy_params=pol_params)
+    scen = make_scenario(flock, herd, **scen_kw).replace(policy_params=pol_params,
+                                                         belief=belief, obs=obs)
     info = dict(preset=name, **{k: v for k, v in sc.items()}, steps=steps, policy=policy_name,
                 n_pursuers=k_p)
     info.update({POLICY_PREFIX + k: v for k, v in policy_overrides(values).items()})
@@ -213,6 +280,11 @@ def build(name: str, overrides: dict[str, Any] | None = None, pursuer_on: bool =
     info.update({f"response.{k}": float(getattr(response, k))
                  for k in ResponseParams.field_names()})
     info.update({f"wind.{k}": float(getattr(wind, k)) for k in WindParams.field_names()})
+    bel = flock if belief is None else belief
+    info.update({f"belief.{k}": float(getattr(bel, k)) for k in BELIEF_FIELDS})
+    info.update({"belief.response": cfg.planning_response, "obs.latency": cfg.obs_latency})
+    ob = ObsParams.defaults() if obs is None else obs
+    info.update({f"obs.{k}": float(getattr(ob, k)) for k in ObsParams.field_names()})
     return scen, cfg, info
 
 

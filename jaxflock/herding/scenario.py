@@ -199,6 +199,11 @@ class HerdConfig(StaticConfig):
       policy: the pursuer policy (``jaxflock.herding.policies`` registry: ``mwaypoint``,
         ``hold``, ``drive``); its parameters are ``Scenario.policy_params``.
       n_pursuers: number of pursuers k (1..4); eq. (5) is summed over them.
+      belief_response: the response model the herder *believes* (key ``belief.response``;
+        None: the true one, ``response``). m-waypoint's rho (Alg. 2) evaluates F_p (eq. 14)
+        with it (``waypoints.select_waypoints``' ``model``); the flock flies ``response``.
+      obs_latency: the tracker's latency, s (key ``obs.latency``; static: a ring buffer of
+        round(obs_latency / dt) + 1 true states; 0: no buffer). jaxflock.herding.tracker.
     """
 
     steps: int = 20000
@@ -218,6 +223,8 @@ class HerdConfig(StaticConfig):
     response_tau_max: float = 1.0
     policy: str = "mwaypoint"
     n_pursuers: int = 1
+    belief_response: str | None = None
+    obs_latency: float = 0.0
 
     min_steps: ClassVar[int] = 1
 
@@ -238,6 +245,18 @@ class HerdConfig(StaticConfig):
                 object.__setattr__(self, "n_eval", None)
         from jaxflock.response import check_kind
         check_kind(self.response)
+        if self.belief_response is not None:
+            if not isinstance(self.belief_response, str):
+                raise ParameterError(f"belief.response must be a name, got "
+                                     f"{self.belief_response!r}")
+            try:
+                check_kind(self.belief_response)
+            except ParameterError as exc:
+                raise ParameterError(f"belief.{exc}") from None
+        la = self.obs_latency
+        if isinstance(la, (bool, str)) or not isinstance(la, (int, float)) \
+                or not (math.isfinite(float(la)) and 0 <= float(la) <= 10):
+            raise ParameterError(f"obs.latency must be a number in [0, 10] s, got {la!r}")
         tm = float(self.response_tau_max)
         if not (math.isfinite(tm) and 0 <= tm <= 60):
             raise ParameterError(f"response.tau_max must be in [0, 60] s, got {tm}")
@@ -261,6 +280,11 @@ class HerdConfig(StaticConfig):
         if self.stride and int(self.stride) % int(self.block):
             raise ParameterError(
                 f"stride ({self.stride}) must be a multiple of block ({self.block})")
+
+    @property
+    def planning_response(self) -> str:
+        """The response model the herder plans with (``belief_response``, else ``response``)."""
+        return self.response if self.belief_response is None else self.belief_response
 
     @property
     def pool(self) -> int:
@@ -290,6 +314,11 @@ class Scenario:
         (None: the defaults; eq. 5 reads none of them).
       wind: ``jaxflock.wind.WindParams`` (None: calm air).
       policy_params: the pursuer policy's parameters (a pytree; ``()`` for m-waypoint).
+      belief: the herder's *belief* of the flock's gains and radii, a ``FlockParams`` (None:
+        the truth, ``flock``). The policies plan with it (m-waypoint's rho, F_p, X_p's R_fear,
+        the abort test); the flock flies ``flock`` (issue 14, model mismatch).
+      obs: ``jaxflock.herding.tracker.ObsParams`` of the tracker between the world and the
+        policy (None: the policy and the safety filter see the true state; issue 14).
     """
 
     flock: Any
@@ -302,6 +331,8 @@ class Scenario:
     response: Any = None
     wind: Any = None
     policy_params: Any = ()
+    belief: Any = None
+    obs: Any = None
 
 
 def make_scenario(flock_params: FlockParams, herd_params: HerdParams, *, n: int, shape: str,

@@ -85,9 +85,25 @@ def sample_X_p(key, x, mask, R_min, R_fear, n_samples: int, z_half=0.0, sample_3
     return s, ok, d2
 
 
+def _rho_weights(d2, p, model: str, rp):
+    """(S, n) weights w with F_p = (k_p / n) sum_i w_i (x_i - x_s): ||H|| / d under ``model``."""
+    inv = jax.lax.rsqrt(jnp.maximum(d2, 1e-6))
+    if model == "smooth":
+        d = jnp.maximum(d2, 1e-6) * inv
+        return inv * inv * inv * jax.nn.sigmoid((p.R_fear - d) / rp.width)
+    on = d2 < p.R_fear * p.R_fear
+    w = jnp.where(on, inv * inv * inv, 0.0)
+    if model == "saturated":  # k_p ||H|| = k_p / d^2 clipped to a_max
+        mag = p.k_p * inv * inv
+        w = w * jnp.where(mag > rp.a_max, rp.a_max / jnp.maximum(mag, 1e-30), 1.0)
+    elif model not in ("paper", "delayed", "heterogeneous"):
+        raise ValueError(f"unknown response model {model!r}")
+    return w
+
+
 def select_waypoints(key, x, mask, x_cg, side, sigma, p, hp, m: int, n_samples: int,
                      sample_3d: bool = False, u=None, n_eval: int | None = None,
-                     n_pool: int | None = None):
+                     n_pool: int | None = None, model: str = "paper", rp=None):
     """Algorithm 2 (see module docstring).
 
     Args:
@@ -101,6 +117,14 @@ def select_waypoints(key, x, mask, x_cg, side, sigma, p, hp, m: int, n_samples: 
       n_pool: static; box draws (None: n_samples). ``hp.sampling`` = box uses the first
         n_samples of them, = paper all of them (see the module docstring).
       hp.selection: 0 greedy, 1 paper (module docstring).
+      model: static; the response model F_p (eq. 14) is evaluated with, the herder's belief
+        (``HerdConfig.planning_response``): ``paper``, ``delayed`` and ``heterogeneous`` use
+        eq. (5) (a delay does not change a static evaluation; the herder cannot know which bird
+        is bold, so it plans with the median gains); ``saturated`` clips each bird's k_p ||H||
+        to ``rp.a_max``; ``smooth`` replaces the R_fear switch by sigmoid((R_fear - d) /
+        rp.width) (the approach factor taken as 1: the pursuer arrives closing).
+      rp: ``ResponseParams`` of ``model`` (read by saturated / smooth only).
+      ``p`` is the herder's belief of the gains (k_p, k_g, R_fear): ``Scenario.belief``.
     Returns:
       (W_rel (m, 3) waypoints minus x_cg, valid (m,) bool, rho (m,) signed rho in m^2/s^2).
     """
@@ -124,9 +148,7 @@ def select_waypoints(key, x, mask, x_cg, side, sigma, p, hp, m: int, n_samples: 
         ok = jnp.arange(n_eval) < jnp.sum(ok)
         d2 = _dist2(s, x, mask)
     # eq. (14) at every sample, as if the pursuer arrives closing on the flock
-    on = d2 < p.R_fear * p.R_fear
-    inv = jax.lax.rsqrt(jnp.maximum(d2, 1e-6))
-    w = jnp.where(on, inv * inv * inv, 0.0)
+    w = _rho_weights(d2, p, model, rp)
     n = jnp.maximum(jnp.sum(mask), 1).astype(x.dtype)
     gain = p.k_p / n
     v_d = jnp.asarray(p.v_d, x.dtype)

@@ -197,11 +197,15 @@ def herd(key, scenario: Scenario, cfg: HerdConfig, params=None):
     R_div = hp.R_PZ + hp.s
     v_hat, v_perp = geometry.unit_axes(p.v_d)
     v_d = jnp.asarray(p.v_d, dt_)
-    ctx = Context(cfg=cfg, k=k, dtype=dt_, p=p, hp=hp, v_d=v_d, v_hat=v_hat, v_perp=v_perp,
-                  R_div=R_div, n=n, maskf=maskf, pursuer_on=on)
     # the evasion-response model (None: eq. 5 exactly as before) and the wind (None: calm)
     rp = resp_mod.ResponseParams.defaults() if scenario.response is None else scenario.response
     rp = _cast(rp, dt_)
+    # model mismatch: the policy plans with the belief (gains, radii, response model), the
+    # flock flies the truth (p, cfg.response); no belief: the truth
+    p_belief = p if scenario.belief is None else _cast(scenario.belief, dt_)
+    ctx = Context(cfg=cfg, k=k, dtype=dt_, p=p_belief, hp=hp, v_d=v_d, v_hat=v_hat,
+                  v_perp=v_perp, R_div=R_div, n=n, maskf=maskf, pursuer_on=on,
+                  response=cfg.planning_response, rp=rp)
     resp = None if cfg.response == "paper" else resp_mod.make(cfg.response, rp, key, mask)
     wind = None if scenario.wind is None else wind_mod.velocity(_cast(scenario.wind, dt_), dt_)
     delayed = cfg.response == "delayed"

@@ -7,11 +7,17 @@ overrides any of its keys. Parameters a spec may fix or vary:
 - ``preset`` itself (e.g. a grid over paper-fig16 / paper-fig17);
 - the flock: every FlockParams field (``k_s k_a k_g k_p R_safe R_com R_fear R_agg``, ``v_d``);
 - the herder: every HerdParams field (``R_PZ s tau_e t_samp_max delta_w R_min eps_fly v_p_max``
-  ...); ``R_min = "R_agg"`` ties the approach bound to the row's R_agg (Fig. 17-18);
+  ...); ``R_min = "R_agg"`` ties the approach bound to the row's R_agg (Fig. 17-18),
+  ``"eq11"`` / ``"eq12"`` to max(R_agg, eq. 11 / 12); each from the row's ``belief.KEY``
+  where it gives one (the bound is the herder's: presets.approach_bound);
 - the flock's evasion response and the wind: ``response.KEY`` (jaxflock.response.ResponseParams:
   ``response.a_max``, ``response.tau_r``, ``response.width``, ``response.rate_width``,
   ``response.spread``, ``response.spread_R``) and ``wind.speed``, ``wind.heading_deg``; the model
   itself, ``response``, and the delay buffer's ``response.tau_max`` are [config] keys (static);
+- the herder's belief (issue 14): ``belief.KEY`` for ``k_s k_a k_g k_p R_safe R_com R_fear
+  R_agg`` (unset: the truth; traced); ``belief.response`` is a [config] key (static);
+- the tracker (issue 14): ``obs.sigma`` (m), ``obs.sigma_v`` (m/s), ``obs.drop`` (traced);
+  ``obs.latency`` (s) is a [config] key (static: the buffer's length);
 - the initial condition (the presets' scenario keys): ``n``, ``shape`` (dense | linear),
   ``start_distance`` (m), ``lateral_offset``, ``altitude``, ``spacing``, ``sigma`` (m),
   ``relax_t`` (s), ``linear_angle_deg``, ``pursuer_along``, ``pursuer_lateral``,
@@ -64,6 +70,7 @@ def _row_keys() -> tuple[str, ...]:
     keys = ["preset"] + list(FLOCK_FIELDS) + ["v_d"] + list(h.HerdParams.field_names())
     keys += [k for k in presets.SCENARIO_KEYS if k not in ("seed", "t_max")]
     keys += list(presets.RESPONSE_KEYS) + list(presets.WIND_KEYS)
+    keys += list(presets.BELIEF_KEYS) + list(presets.OBS_KEYS)
     keys += _policy_keys()
     return tuple(dict.fromkeys(keys))
 
@@ -78,7 +85,7 @@ def _policy_keys() -> list[str]:
 
 def resolve(row: dict) -> dict[str, Any]:
     """The full settings of a row: its preset's values, then the row's own (non-None) values;
-    ``R_min = "R_agg"`` becomes the row's R_agg. Includes ``seed``. The scenario table does this
+    ``R_min = "R_agg" | "eq11" | "eq12"`` becomes the number (presets.approach_bound). Includes ``seed``. The scenario table does this
     once per row (``HerdingKind.resolve_row``); the kind's other methods take resolved rows."""
     name = row.get("preset") or DEFAULT_PRESET
     vals = dict(presets.SCENARIO_DEFAULTS)
@@ -86,8 +93,8 @@ def resolve(row: dict) -> dict[str, Any]:
     for k, v in row.items():
         if v is not None and k not in ("scenario_id", "bucket", "preset"):
             vals[k] = v
-    if vals.get("R_min") == "R_agg":
-        vals["R_min"] = float(vals.get("R_agg", PAPER_TABLE_I["R_agg"]))
+    if isinstance(vals.get("R_min"), str):  # "R_agg" | "eq11" | "eq12": the herder's bound,
+        vals["R_min"] = presets.approach_bound(vals["R_min"], vals)  # from its belief
     vals["preset"] = name
     return vals
 
@@ -139,6 +146,9 @@ class HerdingKind:
                       f"HerdParams.{k}" if k in herd_fields else
                       f"ResponseParams.{k[9:]}" if k in presets.RESPONSE_KEYS else
                       f"WindParams.{k[5:]}" if k in presets.WIND_KEYS else
+                      f"the herder's belief of FlockParams.{k[7:]} (unset: the truth)"
+                      if k in presets.BELIEF_KEYS else
+                      f"ObsParams.{k[4:]} (the tracker)" if k in presets.OBS_KEYS else
                       "pursuer policy parameter" if k.startswith(presets.POLICY_PREFIX) else
                       "initial condition")
         return out
@@ -164,7 +174,7 @@ class HerdingKind:
             return
         if check_flock_value(key, value):
             return
-        if key == "R_min" and value == "R_agg":
+        if key == "R_min" and value in presets.R_MIN_READINGS:
             return
         if key.startswith(presets.POLICY_PREFIX):  # checked by the policy's make_params
             vals = value if isinstance(value, list) else [value]
@@ -220,6 +230,10 @@ class HerdingKind:
             **{k[9:]: float(r[k]) for k in presets.RESPONSE_KEYS if r.get(k) is not None})
         presets.WindParams.calm(
             **{k[5:]: float(r[k]) for k in presets.WIND_KEYS if r.get(k) is not None})
+        presets.belief_params(p, {k: float(r[k]) for k in presets.BELIEF_KEYS
+                                  if r.get(k) is not None})
+        presets.ObsParams.defaults(
+            **{k[4:]: float(r[k]) for k in presets.OBS_KEYS if r.get(k) is not None})
 
     def make_config(self, config: dict, n_max: int):
         common = {k: v for k, v in presets.PRESETS[DEFAULT_PRESET].items()
@@ -245,14 +259,22 @@ class HerdingKind:
         r = {k: v for k, v in row.items() if k not in ("scenario_id", "bucket")}
         d = float(r.pop("start_distance"))
         # the response and wind keys do not change the initial flock: applied after the cache
+        # (nor do the belief and the tracker: the herder's, not the flock's)
         rk = {k[9:]: float(r.pop(k)) for k in presets.RESPONSE_KEYS if k in r and r[k] is not None}
         wk = {k[5:]: float(r.pop(k)) for k in presets.WIND_KEYS if k in r and r[k] is not None}
-        frozen = tuple(sorted((k, _freeze(v)) for k, v in r.items()
-                              if k not in presets.RESPONSE_KEYS and k not in presets.WIND_KEYS))
+        bk = {k: float(r.pop(k)) for k in presets.BELIEF_KEYS if k in r and r[k] is not None}
+        ok = {k[4:]: float(r.pop(k)) for k in presets.OBS_KEYS if k in r and r[k] is not None}
+        late = set(presets.RESPONSE_KEYS) | set(presets.WIND_KEYS) | set(presets.BELIEF_KEYS) \
+            | set(presets.OBS_KEYS)
+        frozen = tuple(sorted((k, _freeze(v)) for k, v in r.items() if k not in late))
         sc = _base_scenario(frozen, int(cfg.n_max), str(cfg.graph), str(cfg.policy),
                             int(cfg.n_pursuers))
+        # belief and obs always set (the truth / a perfect tracker when a row gives none), so
+        # every row of a sweep has the same pytree and a belief or noise axis does not recompile
         sc = sc.replace(response=_as_numpy(presets.ResponseParams.defaults(**rk)),
-                        wind=_as_numpy(presets.WindParams.calm(**wk)))
+                        wind=_as_numpy(presets.WindParams.calm(**wk)),
+                        belief=_as_numpy(presets.belief_params(sc.flock, bk) or sc.flock),
+                        obs=_as_numpy(presets.ObsParams.defaults(**ok)))
         v_d = np.asarray(sc.flock.v_d, dtype=np.float64)
         vh = np.array([v_d[0], v_d[1], 0.0]) / math.hypot(v_d[0], v_d[1])
         shift = (_D_REF - d) * vh

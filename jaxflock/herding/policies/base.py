@@ -74,11 +74,14 @@ class Context:
 
     Attributes:
       cfg: HerdConfig (static). k: number of pursuers (static). dtype: float dtype of the run.
-      p: FlockParams (the scenario's; k_p not switched off by --no-pursuer).
+      p: FlockParams the herder *believes* (``Scenario.belief``, else the truth; k_p not
+        switched off by --no-pursuer). A policy plans with it; the flock flies the truth.
       hp: HerdParams (the world's bounds and Algs. 1-2's floats).
       v_d, v_hat, v_perp: (3,) desired velocity and its horizontal unit axes.
       R_div: R_PZ + s. n: number of real birds (float). maskf: (n_max,) mask as floats.
       pursuer_on: 1.0 / 0.0 (--no-pursuer).
+      response: the response model the herder plans with (static str,
+        ``cfg.planning_response``). rp: its ``ResponseParams`` (the scenario's).
     """
 
     cfg: Any
@@ -93,6 +96,8 @@ class Context:
     n: Any
     maskf: Any
     pursuer_on: Any
+    response: str = "paper"
+    rp: Any = None
 
 
 class PolicyInfo(NamedTuple):

@@ -89,7 +89,8 @@ def plan(key, s: MWState, obs, params, ctx):
     u = jnp.mod(s.U0 + shift[None, :], 1.0)
     W, Wv, _ = select_waypoints(None, obs.xT.T, obs.mask, obs.x_cg, obs.side, obs.sigma, ctx.p,
                                 ctx.hp, k * m, cfg.n_samples, cfg.sample_3d, u=u,
-                                n_eval=cfg.n_eval, n_pool=cfg.pool)
+                                n_eval=cfg.n_eval, n_pool=cfg.pool, model=ctx.response,
+                                rp=ctx.rp)
     # node i (in rho order) to pursuer i mod k; each pursuer's valid nodes stay first
     W = W.reshape(m, k, 3).transpose(1, 0, 2)
     Wv = Wv.reshape(m, k).T
