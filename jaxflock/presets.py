@@ -190,7 +190,10 @@ def build(name: str, overrides: dict[str, Any] | None = None, pursuer_on: bool =
     wind = WindParams.calm(**{k[len("wind."):]: v for k, v in values.items() if k in WIND_KEYS})
     belief = belief_params(flock, values)
     obs_over = {k[len("obs."):]: v for k, v in values.items() if k in OBS_KEYS}
-    obs = ObsParams.defaults(**obs_over) if obs_over else None
+    obs = ObsParams.defaults(**obs_over)
+    # a perfect tracker is no tracker: the true state, main's program (bit for bit; the traced
+    # zero-noise tracker agrees to rounding only, XLA fusing the extra operations differently)
+    obs = obs if any(float(v) != 0.0 for v in obs_over.values()) else None
     belief_kind = values.get("belief.response")
     obs_latency = values.get("obs.latency", 0.0)
     if isinstance(obs_latency, (bool, str)) or not isinstance(obs_latency, (int, float)):

@@ -22,6 +22,7 @@ from jaxflock.response import ResponseParams
 TRUTH = {f"belief.{k}": float(PAPER_TABLE_I[k]) for k in presets.BELIEF_FIELDS}
 
 
+@pytest.mark.slow  # (the default suite runs it with a perfect tracker: test_tracker.py)
 def test_belief_equal_to_truth_is_main_bit_for_bit():
     got = _summary("paper-fig18", t_max=60.0, **TRUTH, **{"belief.response": "paper"})
     _assert_bitwise(got, RECORDED["quick:paper-fig18"], "belief == truth")
@@ -136,6 +137,7 @@ def test_planner_uses_the_belief_as_the_numpy_reference(dtype, tol, belief):
     assert W_bel.shape != W_truth.shape or np.max(np.abs(W_bel - W_truth)) > 0.1
 
 
+@pytest.mark.slow
 def test_belief_never_reaches_the_flock():
     """hold reads no gain (only the approach bound): a wrong belief leaves its run, the flock's
     dynamics included, bit for bit as it was (m-waypoint's changes: the slow test below)."""

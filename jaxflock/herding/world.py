@@ -30,6 +30,7 @@ flown past the PZ (along-track beyond R_PZ + R_div).
 """
 from __future__ import annotations
 
+import functools
 from typing import Any
 
 import jax
@@ -38,7 +39,7 @@ import jax.numpy as jnp
 from jaxflock import metrics, struct
 from jaxflock import response as resp_mod
 from jaxflock import wind as wind_mod
-from jaxflock.herding import geometry, safety
+from jaxflock.herding import geometry, safety, tracker
 from jaxflock.herding.policies import base as pbase
 from jaxflock.herding.policies.base import Context, Observation
 from jaxflock.herding.scenario import HerdConfig, Scenario
@@ -56,6 +57,7 @@ SUMMARY_FIELDS = (
     "min_pursuer_distance_m", "sim_time_s", "reached_line", "side", "theta_rad", "tau_e_s",
     "tau_f_s", "n_engagements", "n_refreshes", "final_lateral_m", "pursuer_entered_pz",
     "min_pursuer_pz_clearance_m", "approach_violation_m", "min_pursuer_separation_m",
+    "approach_break_steps", "approach_break_fraction",
 )
 
 #: ``success`` needs the approach bound kept within this much (m): eq. (13) is a hard constraint
@@ -86,8 +88,11 @@ class HerdState:
     theta_sum: Any  # sum of v_cg heading (rad, towards the locus) over engaged periods' steps
     eng_steps: Any  # int32
     fly_steps: Any  # int32
+    n_break: Any = 0  # int32: steps whose true least pursuer-bird distance broke R_min - tol
     pbuf: Any = None  # (L, 6) ring buffer of pursuer (x_p, v_p) (response "delayed", k = 1)
     pptr: Any = None  # int32, its write slot
+    obuf: Any = None  # (lag + 1, 6, n) ring buffer of the true birds (the tracker's latency)
+    optr: Any = None  # int32, its write (and delayed-read) slot
 
 
 #: host-side progress hook of ``cfg.progress`` (the CLI installs a tqdm bar here)
@@ -132,14 +137,17 @@ def _cast(tree, dtype):
     return jax.tree_util.tree_map(lambda a: jnp.asarray(a, dtype=dtype), tree)
 
 
-def observe(c: HerdState, x_cg, v_cg, side, sigma, ctx: Context, b, j) -> Observation:
-    """The policy's observation of the world state ``c`` (true: no noise, no delay).
+def observe(c: HerdState, x_cg, v_cg, side, sigma, ctx: Context, b, j, birds=None) -> Observation:
+    """The policy's observation of the world state ``c``.
 
-    The one place an observation model goes (issue 14: noise, belief, delay): it receives the
-    true state and returns what the policy sees; the world's metrics never read it.
+    ``birds``: None, the true birds (``c.xT``, ``c.vT``, the mask); else the tracker's report
+    (xT, vT, seen) (``jaxflock.herding.tracker``: noise, dropped birds, latency), whose centroid
+    the caller passes as x_cg, v_cg. The pursuer's own state is always the true one. The world's
+    metrics never read the Observation.
     """
+    xT, vT, seen = (c.xT, c.vT, ctx.maskf > 0) if birds is None else birds
     return Observation(
-        xT=c.xT, vT=c.vT, mask=ctx.maskf > 0, x_cg=x_cg, v_cg=v_cg, x_p=c.x_p, v_p=c.v_p,
+        xT=xT, vT=vT, mask=seen, x_cg=x_cg, v_cg=v_cg, x_p=c.x_p, v_p=c.v_p,
         x_div=geometry.x_div(side, ctx.R_div, ctx.v_d, x_cg[2]), side=side, sigma=sigma, t=c.t,
         block=b, period=j)
 
@@ -211,6 +219,11 @@ def herd(key, scenario: Scenario, cfg: HerdConfig, params=None):
     delayed = cfg.response == "delayed"
     n_buf = resp_mod.buffer_length(cfg.response_tau_max, dt) if delayed else 0
     d_buf = resp_mod.delay_steps(rp, dt, n_buf) if delayed else None
+    # the tracker (None: the policy and the safety filter see the true birds, as before)
+    lag = tracker.latency_steps(cfg.obs_latency, dt)
+    track = scenario.obs is not None or lag > 0
+    op = _cast(tracker.ObsParams.defaults() if scenario.obs is None else scenario.obs, dt_)
+    per_block = cfg.block // cfg.control_every
 
     xT0 = x0.T
     vT0 = jnp.asarray(scenario.v0, dt_).T
@@ -226,19 +239,42 @@ def herd(key, scenario: Scenario, cfg: HerdConfig, params=None):
     after = policy.after
     mask_on = mask & (on > 0)
 
+    def delayed_birds(xT, vT, obuf, optr):
+        """The true birds the tracker reports on: ``lag`` steps old (now when lag = 0)."""
+        return tracker.buffer_read(obuf, optr) if lag else (xT, vT)
+
+    def view(c, g, b, j):
+        """(Observation, tracker error of measurement g or None) of the state ``c``."""
+        if not track:
+            return observe(c, _cg(c.xT, maskf, n), _cg(c.vT, maskf, n), side, sigma, ctx, b,
+                           j), None
+        err = tracker.measurement_error(key, g, mask, op, dt_)
+        xs, vs = delayed_birds(c.xT, c.vT, c.obuf, c.optr)
+        e, ev, seen = err
+        xo, vo = xs + e, vs + ev
+        sf = seen.astype(dt_)
+        ns = jnp.maximum(jnp.sum(sf), 1.0)
+        return observe(c, _cg(xo, sf, ns), _cg(vo, sf, ns), side, sigma, ctx, b, j,
+                       birds=(xo, vo, seen)), err
+
     def step(carry, j, b, kb):
         c, ps = carry
-        x_cg = _cg(c.xT, maskf, n)
-        v_cg = _cg(c.vT, maskf, n)
-        obs = observe(c, x_cg, v_cg, side, sigma, ctx, b, j)
+        g = b * per_block + j  # the tracker's measurement index (global control period)
+        obs, err = view(c, g, b, j)
         u, ps1 = policy.act(jax.random.fold_in(kb, 2 * j + 1), ps, obs, params, ctx)
         u = jnp.asarray(u, dt_).reshape(k, 3)
 
         # the control period: u held (zero-order hold), eq. (4)-(5) stepped by integrate.step_T
         def dyn(d, _):
-            xT, vT, x_p, v_p, t, mc, mpd, mpc, msep, buf, ptr = d
-            # the approach bound (eq. 13) at every integration step (safety.filter_velocity)
-            u_s = _filter(x_p, u, xT, vT, mask_on, hp, dt)
+            xT, vT, x_p, v_p, t, mc, mpd, mpc, msep, nbr, buf, ptr, obuf, optr = d
+            # the approach bound (eq. 13) at every integration step (safety.filter_velocity),
+            # on the birds the tracker reports (the true ones without a tracker)
+            if track:
+                e, ev, seen = err
+                xs, vs = delayed_birds(xT, vT, obuf, optr)
+                u_s = _filter(x_p, u, xs + e, vs + ev, seen & mask_on, hp, dt)
+            else:
+                u_s = _filter(x_p, u, xT, vT, mask_on, hp, dt)
             if k == 1:
                 seen = None
                 if delayed:  # the birds see the pursuer of d_buf steps ago (response "delayed")
@@ -250,26 +286,34 @@ def herd(key, scenario: Scenario, cfg: HerdConfig, params=None):
             else:  # (HerdConfig refuses response models other than eq. 5 for k > 1)
                 xT, vT, x_p = step_T(xT, vT, x_p, u_s, p_dyn, dt, mask, cfg.graph,
                                      cfg.integrator, wind=wind)
+            if lag:
+                obuf, optr = tracker.buffer_push(obuf, optr, xT, vT)
             h2 = xT[0] * xT[0] + xT[1] * xT[1]
             mc = jnp.minimum(mc, jnp.sqrt(jnp.min(jnp.where(mask, h2, jnp.inf))) - hp.R_PZ)
+            pdi = [_least_dist(xT, mask, x_p[i]) for i in range(k)]  # true distances
             for i in range(k):
-                mpd = jnp.minimum(mpd, _least_dist(xT, mask, x_p[i]))
+                mpd = jnp.minimum(mpd, pdi[i])
                 mpc = jnp.minimum(mpc, jnp.sqrt(x_p[i, 0] * x_p[i, 0] + x_p[i, 1] * x_p[i, 1])
                                   - hp.R_PZ)
             if k > 1:
                 msep = jnp.minimum(msep, _least_sep(x_p))
-            return (xT, vT, x_p, u_s, t + dt, mc, mpd, mpc, msep, buf, ptr), None
+            broke = (functools.reduce(jnp.minimum, pdi) < hp.R_min - APPROACH_TOL) & (on > 0)
+            nbr = nbr + broke.astype(i32)
+            return (xT, vT, x_p, u_s, t + dt, mc, mpd, mpc, msep, nbr, buf, ptr, obuf,
+                    optr), None
 
-        (xT, vT, x_p, v_p, t, min_clear, min_pd, min_pclear, min_psep, pbuf, pptr), _ = (
-            jax.lax.scan(dyn, (c.xT, c.vT, c.x_p, c.v_p, c.t, c.min_clear, c.min_pd,
-                               c.min_pclear, c.min_psep, c.pbuf, c.pptr),
-                         None, length=ce, unroll=True))
-        c1 = c.replace(xT=xT, vT=vT, x_p=x_p, v_p=v_p, t=t, pbuf=pbuf, pptr=pptr)
+        (xT, vT, x_p, v_p, t, min_clear, min_pd, min_pclear, min_psep, n_break, pbuf, pptr,
+         obuf, optr), _ = jax.lax.scan(
+            dyn, (c.xT, c.vT, c.x_p, c.v_p, c.t, c.min_clear, c.min_pd, c.min_pclear,
+                  c.min_psep, c.n_break, c.pbuf, c.pptr, c.obuf, c.optr),
+            None, length=ce, unroll=True)
+        c1 = c.replace(xT=xT, vT=vT, x_p=x_p, v_p=v_p, t=t, n_break=n_break, pbuf=pbuf,
+                       pptr=pptr, obuf=obuf, optr=optr)
         x_cg1 = _cg(xT, maskf, n)
         v_cg1 = _cg(vT, maskf, n)
-        if after is not None:
-            ps1 = after(jax.random.fold_in(kb, 2 * j + 2), ps1,
-                        observe(c1, x_cg1, v_cg1, side, sigma, ctx, b, j), params, ctx)
+        if after is not None:  # (the tracker's next measurement, g + 1, at the period's end)
+            ps1 = after(jax.random.fold_in(kb, 2 * j + 2), ps1, view(c1, g + 1, b, j)[0],
+                        params, ctx)
         inf = policy.info(ps1)
         engaged = inf.engaged
         # metrics and termination on the new state
@@ -301,10 +345,8 @@ def herd(key, scenario: Scenario, cfg: HerdConfig, params=None):
         c, ps = carry
         kb = jax.random.fold_in(key, b)
         if plan is not None:
-            x_cg = _cg(c.xT, maskf, n)
-            v_cg = _cg(c.vT, maskf, n)
-            ps = plan(kb, ps, observe(c, x_cg, v_cg, side, sigma, ctx, b, jnp.zeros((), i32)),
-                      params, ctx)
+            zero_j = jnp.zeros((), i32)
+            ps = plan(kb, ps, view(c, b * per_block, b, zero_j)[0], params, ctx)
         (c, ps), _ = jax.lax.scan(lambda cc, j: step(cc, j, b, kb), (c, ps),
                                   jnp.arange(cfg.block // ce))
         frag = jax.lax.cond(
@@ -322,11 +364,12 @@ def herd(key, scenario: Scenario, cfg: HerdConfig, params=None):
         R_max=R0, min_pd=pd0,
         min_pclear=jnp.min(jnp.sqrt(x_p0[:, 0] * x_p0[:, 0] + x_p0[:, 1] * x_p0[:, 1]) - hp.R_PZ),
         min_psep=_least_sep(x_p0), theta_sum=zero, eng_steps=jnp.zeros((), i32),
-        fly_steps=jnp.zeros((), i32),
+        fly_steps=jnp.zeros((), i32), n_break=jnp.zeros((), i32),
         **(dict(zip(("pbuf", "pptr"), resp_mod.buffer_init(x_p0[0], n_buf))) if delayed else {}),
+        **(dict(zip(("obuf", "optr"), tracker.buffer_init(xT0, vT0, lag))) if lag else {}),
     )
-    ps0 = policy.init(key, observe(c0, x_cg0, _cg(vT0, maskf, n), side, sigma, ctx,
-                                   jnp.zeros((), i32), jnp.zeros((), i32)), params, ctx)
+    z_i = jnp.zeros((), i32)
+    ps0 = policy.init(key, view(c0, z_i, z_i, z_i)[0], params, ctx)
 
     n_blocks = cfg.n_blocks
     per_rec = (int(cfg.stride) // cfg.block) if cfg.record else 1
@@ -410,6 +453,10 @@ def herd(key, scenario: Scenario, cfg: HerdConfig, params=None):
         approach_violation_m=violation,
         # k > 1: the least distance between two pursuers (NaN for one pursuer)
         min_pursuer_separation_m=jnp.where(k > 1, c.min_psep, nan),
+        # the steps (and their fraction of the run) whose *true* least pursuer-bird distance
+        # was below R_min - APPROACH_TOL: with a tracker the filter acts on what it reports
+        approach_break_steps=c.n_break,
+        approach_break_fraction=c.n_break / jnp.maximum(jnp.round(c.t / dt), 1.0),
     )
     return summary, traj
 

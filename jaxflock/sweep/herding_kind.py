@@ -269,12 +269,14 @@ class HerdingKind:
         frozen = tuple(sorted((k, _freeze(v)) for k, v in r.items() if k not in late))
         sc = _base_scenario(frozen, int(cfg.n_max), str(cfg.graph), str(cfg.policy),
                             int(cfg.n_pursuers))
-        # belief and obs always set (the truth / a perfect tracker when a row gives none), so
-        # every row of a sweep has the same pytree and a belief or noise axis does not recompile
+        # the belief always set (the truth where a row gives none: the same program, bit for
+        # bit), so a belief axis does not recompile; the tracker where the row names an obs.KEY
+        # (every row of a spec with an obs axis: sigma = 0 rows run it with zero noise, equal to
+        # the untracked run to rounding only); none otherwise (the true state, as before)
         sc = sc.replace(response=_as_numpy(presets.ResponseParams.defaults(**rk)),
                         wind=_as_numpy(presets.WindParams.calm(**wk)),
                         belief=_as_numpy(presets.belief_params(sc.flock, bk) or sc.flock),
-                        obs=_as_numpy(presets.ObsParams.defaults(**ok)))
+                        obs=_as_numpy(presets.ObsParams.defaults(**ok)) if ok else None)
         v_d = np.asarray(sc.flock.v_d, dtype=np.float64)
         vh = np.array([v_d[0], v_d[1], 0.0]) / math.hypot(v_d[0], v_d[1])
         shift = (_D_REF - d) * vh
