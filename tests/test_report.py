@@ -95,11 +95,11 @@ def test_missing_and_failed_sections_are_reported_on_the_page(tmp_path):
     assert res["sections"]["table1"] == "ok" and res["sections"]["bounds"] == "ok"
     assert res["sections"]["theorem2"] == "failed"
     assert "dpmin_theorem2_m" in res["errors"]["theorem2"]
-    for key in ("herding", "ratios", "dpmin", "stability", "identification"):
+    for key in ("herding", "ratios", "dpmin", "stability", "identification", "robustness"):
         assert res["sections"][key] == "missing"
     page = (out / "index.md").read_text()
     assert "**FAILED**" in page and "dpmin_theorem2_m" in page
-    assert page.count("**missing**") == 5 and "not requested" in page
+    assert page.count("**missing**") == 6 and "not requested" in page
     assert "5.345" in page and "6.379" in page
     assert "failed: theorem2" in r.stderr
 

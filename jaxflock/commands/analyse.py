@@ -1,4 +1,4 @@
-"""``jaxflock analyse law|theorem2|remark1|ratios|region RESULTS``: the analyses of
+"""``jaxflock analyse law|theorem2|remark1|ratios|region|robustness RESULTS``: the analyses of
 ``jaxflock.analysis`` on a sweep's results, the same numbers ``jaxflock report`` prints.
 
 Each prints one JSON object with --json (the CLI's encoder), else readable lines; bad input
@@ -12,7 +12,7 @@ import sys
 
 import jax
 
-from jaxflock.analysis import common, law, ratios, region, remark1, theorem2
+from jaxflock.analysis import common, law, ratios, region, remark1, robustness, theorem2
 from jaxflock.cli import UsageError, emit
 from jaxflock.fsio import write_json
 from jaxflock.validate import check_out_dir
@@ -27,7 +27,8 @@ def register(sub, parents):
                     "law (D_p,min(n) with bootstrap intervals), theorem2 (eq. 20 against the "
                     "simulated D_p,min), remark1 (elasticity of D_p,min in n), ratios (the "
                     "Figs. 16-18 herding-distance ratios on several neighbour graphs), region "
-                    "(the success region of a two-parameter sweep).")
+                    "(the success region of a two-parameter sweep), robustness (issue 14: "
+                    "success rates of each policy against model, belief, noise and wind).")
     kinds = p.add_subparsers(dest="analysis", metavar="ANALYSIS", required=True,
                              parser_class=type(p))
 
@@ -86,6 +87,16 @@ def register(sub, parents):
     a.add_argument("--y", default="R_agg", help="the second swept parameter")
     a.add_argument("--plot", help="write the heat maps to this PNG")
     a.set_defaults(func=run_region)
+
+    a = kinds.add_parser("robustness", parents=parents,
+                         help="the robustness study: success rates per policy and axis",
+                         description=robustness.__doc__.split("\n\n")[0])
+    a.add_argument("results", help="folder of sweep outputs (DIR/NAME/manifest.json + "
+                                   "results.parquet), e.g. out/robustness")
+    a.add_argument("--out", default=None,
+                   help="folder for robustness.csv/.md/.json and one figure per axis "
+                        "(default: RESULTS)")
+    a.set_defaults(func=run_robustness)
 
 
 def _check(args) -> None:
@@ -217,4 +228,23 @@ def run_region(args):
         emit(out, args)
     else:
         print("\n".join(region.text_table(out, args.x, args.y)))
+    return 0
+
+
+def run_robustness(args):
+    _check(args)
+    if not os.path.isdir(args.results):
+        raise FileNotFoundError(2, "no such folder", args.results)
+    out_dir = args.out or args.results
+    check_out_dir(out_dir, "--out")
+    out = robustness.write(args.results, out_dir)
+    if args.json:
+        emit({k: v for k, v in out.items() if k != "rows"}, args)
+        return 0
+    print(robustness.markdown(out["rows"]))
+    for pol, g in out["grace"].items():
+        worst = ", ".join(f"{a} {w['rate']:.2f} at {w['at']}" for a, w in g["worst"].items())
+        print(f"{pol}: nominal {g['nominal']:.2f}, grace {g['grace']:.2f} (worst: {worst}); "
+              f"breaks at: {'; '.join(g['breaks']) or 'none'}")
+    print(f"most graceful: {out['most_graceful']} ({out['rollouts']} rollouts)")
     return 0

@@ -31,6 +31,9 @@ def register(sub, parents):
                    help="analyse these dpmin-sweep results instead of running the D_p,min sweep")
     p.add_argument("--theorem2-results", default=None, metavar="PARQUET",
                    help="analyse these results for Theorem 2 instead of running its sweep")
+    p.add_argument("--robustness-results", default=None, metavar="DIR",
+                   help="the robustness study's sweep outputs (DIR/NAME/results.parquet; "
+                        "docs/results.md section 9) for its section")
     p.add_argument("--only", default=None, metavar="A,B",
                    help=f"build only these sections (of {','.join(SECTIONS)})")
     p.add_argument("--bootstrap", type=int, default=None,
@@ -56,6 +59,8 @@ def run(args):
         path = getattr(args, name)
         if path is not None and not os.path.isfile(path):
             raise FileNotFoundError(2, "no such file", path)
+    if args.robustness_results is not None and not os.path.isdir(args.robustness_results):
+        raise FileNotFoundError(2, "no such folder", args.robustness_results)
     if args.bootstrap is not None and args.bootstrap < 0:
         raise UsageError(f"--bootstrap must be >= 0, got {args.bootstrap}")
     from jaxflock.validate import check_out_dir
@@ -64,7 +69,8 @@ def run(args):
     cmd = "jaxflock report --out " + args.out + (" --quick" if args.quick else "")
     res = build_report(args.out, quick=args.quick, dpmin_results=args.dpmin_results,
                        theorem2_results=args.theorem2_results, only=only,
-                       bootstrap=args.bootstrap, progress=not args.no_progress, command=cmd)
+                       bootstrap=args.bootstrap, progress=not args.no_progress, command=cmd,
+                       robustness_results=args.robustness_results)
     failed = [k for k, v in res["sections"].items() if v == "failed"]
     missing = [k for k, v in res["sections"].items() if v == "missing"]
     print(f"jaxflock report: wrote {res['index']} in {res['seconds']:.0f} s"

@@ -124,7 +124,9 @@ def run(args):
                  pursuer_entered_pz=bool(summary["pursuer_entered_pz"]),
                  min_pursuer_pz_clearance_m=float(summary["min_pursuer_pz_clearance_m"]),
                  approach_violation_m=float(summary["approach_violation_m"]),
-                 min_pursuer_separation_m=float(summary["min_pursuer_separation_m"]))
+                 min_pursuer_separation_m=float(summary["min_pursuer_separation_m"]),
+                 approach_break_steps=int(summary["approach_break_steps"]),
+                 approach_break_fraction=float(summary["approach_break_fraction"]))
     result.update(extra)
     result.update(preset=args.preset, seed=seed, pursuer=not args.no_pursuer,
                   policy=cfg.policy, n_pursuers=int(cfg.n_pursuers), n=int(info["n"]),

@@ -18,8 +18,15 @@ scenarios (the policy state too), so results do not depend on the batch a scenar
 
 Keys: ``policy.init`` gets the run key, ``policy.plan`` at block b ``fold_in(key, b)``,
 ``policy.act`` / ``policy.after`` at period j of block b ``fold_in(fold_in(key, b), 2 j + 1)``
-/ ``2 j + 2``; keys a policy does not use cost nothing (dead code). Keys 2**31 - 3 and below
-(``fold_in(key, 2**31 - 3 - i)``) are free for the world's own noise (issue 14's ``observe``).
+/ ``2 j + 2``; keys a policy does not use cost nothing (dead code). ``fold_in(key, 2**31 - 3)``
+is the tracker's (``jaxflock.herding.tracker``: measurement g draws from its fold_in with g);
+2**31 - 4 and below are free.
+
+Issue 14: the policy plans with ``Scenario.belief`` (``ctx.p``; the flock flies
+``Scenario.flock``) and, with ``Scenario.obs`` or ``cfg.obs_latency > 0``, sees the birds
+through the tracker (noise, dropped birds, latency); the safety filter then acts on the
+tracker's report, the metrics on the true state (``approach_break_steps``,
+``approach_break_fraction``: steps whose true distance broke R_min - APPROACH_TOL).
 
 The flock is advanced with ``jaxflock.integrate.step_T`` on the birds-last (3, n) layout; with
 k > 1 pursuers eq. (5) is summed over them (``dynamics.evasion_T`` on (k, 3)).

@@ -16,6 +16,7 @@ from jaxflock.report.herding import section_herding, section_ratios
 from jaxflock.report.identification import section_identification
 from jaxflock.report.page import SECTIONS, TITLES, Missing, Section, log
 from jaxflock.report.paper_sections import section_bounds, section_table1
+from jaxflock.report.robustness import section_robustness
 from jaxflock.report.stability import section_stability
 
 __all__ = ["BUILDERS", "build_report"]
@@ -24,7 +25,7 @@ BUILDERS: dict[str, Callable] = dict(
     table1=section_table1, bounds=section_bounds, herding=section_herding,
     ratios=section_ratios, dpmin=section_dpmin,
     theorem2=section_theorem2, stability=section_stability,
-    identification=section_identification)
+    identification=section_identification, robustness=section_robustness)
 
 
 def _render(sections: list[Section], out: str, meta: dict) -> str:
@@ -69,7 +70,8 @@ def _render(sections: list[Section], out: str, meta: dict) -> str:
 def build_report(out: str, quick: bool = False, dpmin_results: str | None = None,
                  theorem2_results: str | None = None, only: list[str] | None = None,
                  bootstrap: int | None = None, progress: bool = True,
-                 command: str = "jaxflock report") -> dict[str, Any]:
+                 command: str = "jaxflock report",
+                 robustness_results: str | None = None) -> dict[str, Any]:
     """Build the page into ``out``; returns {index, figures, tables, sections, ...}.
 
     Args:
@@ -81,6 +83,8 @@ def build_report(out: str, quick: bool = False, dpmin_results: str | None = None
         'missing (not requested)'.
       bootstrap: resamples of the intervals (default 400 quick, 2000 full).
       progress: sweep progress bars on stderr.
+      robustness_results: the folder of the issue-14 robustness study's sweep outputs (the
+        section is 'missing' without it: the report does not run the study).
     """
     only = list(SECTIONS) if not only else list(only)
     bad = [k for k in only if k not in SECTIONS]
@@ -91,6 +95,7 @@ def build_report(out: str, quick: bool = False, dpmin_results: str | None = None
     os.makedirs(os.path.join(out, "tables"), exist_ok=True)
     ctx = dict(out=out, quick=quick, dpmin_results=dpmin_results,
                theorem2_results=theorem2_results, cache={}, progress=progress,
+               robustness_results=robustness_results,
                bootstrap=int(bootstrap if bootstrap is not None else (400 if quick else 2000)))
     t_all = time.monotonic()
     sections = []

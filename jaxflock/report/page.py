@@ -22,7 +22,8 @@ TITLES = dict(table1="Table I: the flocking parameters",
               dpmin="D_p,min(n): the fitted law and Remark 1",
               theorem2="Theorem 2: eq. (20) against the simulated D_p,min",
               stability="Section III: stability of a relaxed 16-bird flock",
-              identification="Section VII-A: identifying k_g and k_p from a step response")
+              identification="Section VII-A: identifying k_g and k_p from a step response",
+              robustness="Issue 14: the policies against model error, noise and wind")
 SECTIONS = tuple(TITLES)
 
 

@@ -196,6 +196,22 @@ class HerdingKind:
         else:
             check_number(key, value)
 
+    def expand_spec(self, config: dict, base: dict) -> tuple[dict, dict]:
+        """``[config] policy = "DIR"``, a trained policy's folder (its policy.json): the
+        registered policy it names, its ``theta`` into [base] as ``policy.theta`` (a spec that
+        sets policy.theta itself keeps its own)."""
+        from jaxflock.optimise.store import resolve_policy
+
+        if "policy" not in config:
+            return config, base
+        name, over = resolve_policy(config["policy"])
+        if not over:
+            return config, base
+        base = dict(base)
+        for k, v in over.items():
+            base.setdefault(presets.POLICY_PREFIX + k, v)
+        return dict(config, policy=name), base
+
     def check_config(self, config: dict) -> dict:
         allowed = {f.name for f in dataclasses.fields(h.HerdConfig)} - _CONFIG_SKIP
         allowed |= {"t_max"} | set(presets.CONFIG_ALIASES)

@@ -1,0 +1,244 @@
+"""The robustness study of issue 14: success rates (Wilson 95 % intervals) of each pursuer
+policy against the flock's response model, the herder's belief of k_p, the tracker's position
+noise and the wind, one axis at a time around a nominal point.
+
+Input: a folder of sweep outputs (``jaxflock sweep sweeps/robustness/NAME.toml --out
+DIR/NAME``), each with ``manifest.json`` (its spec: the policy and the response model are
+[config] keys) and ``results.parquet``. A row's axis is read from its values: a response model
+other than ``paper`` -> ``response``; ``belief.k_p`` other than the truth ``k_p`` -> ``belief``;
+``obs.sigma`` > 0 -> ``sigma``; ``wind.speed`` > 0 -> ``wind``; else ``nominal``.
+
+Outputs (``write``): ``robustness.csv`` / ``.md`` (one row per policy and point: successes,
+runs, rate, Wilson interval, the true approach-bound breaks, the median herding distance),
+``robustness.json`` (the table, the grace ranking, where each policy breaks) and one figure per
+axis (``robustness_{response,belief,sigma,wind}.png``).
+
+*Grace* of a policy: the mean over the four axes of its worst success rate on that axis
+(nominal included), divided by its nominal rate: 1 means no point of any axis hurts it; the
+policy with the largest grace "degrades most gracefully". A policy *breaks* at a point where
+its rate's Wilson upper bound falls below 0.5.
+"""
+from __future__ import annotations
+
+import glob
+import json
+import math
+import os
+from typing import Any
+
+import numpy as np
+
+from jaxflock.analysis.common import AnalysisError, read_table, save_figure
+from jaxflock.optimise.evaluate import wilson
+
+__all__ = ["load", "summarise", "grace", "write", "AXES", "wilson"]
+
+AXES = ("response", "belief", "sigma", "wind")
+#: the truth's k_p (Table I) when a results table has no k_p column
+_K_P = 10.0
+
+
+def _label(config: dict, base: dict) -> str:
+    pol = str(config.get("policy", "mwaypoint"))
+    if pol in ("param", "mlp") and "policy.theta" in base:
+        return f"{pol} (trained)"
+    return pol
+
+
+def load(folder: str):
+    """Every sweep output under ``folder`` as one DataFrame with ``policy``, ``response``,
+    ``axis`` and ``value`` columns added."""
+    import pandas as pd
+
+    parts = []
+    for man in sorted(glob.glob(os.path.join(folder, "*", "manifest.json"))):
+        d = os.path.dirname(man)
+        res = os.path.join(d, "results.parquet")
+        if not os.path.exists(res):
+            continue
+        with open(man) as fh:
+            spec = json.load(fh).get("spec", {})
+        config, base = spec.get("config", {}), spec.get("base", {})
+        df = read_table(res)
+        df["policy"] = _label(config, base)
+        df["response"] = str(config.get("response", "paper"))
+        df["source"] = os.path.basename(d)
+        parts.append(df)
+    if not parts:
+        raise AnalysisError(f"{folder}: no sweep output (*/manifest.json + results.parquet)")
+    df = pd.concat(parts, ignore_index=True)
+    for col, default in (("belief.k_p", np.nan), ("obs.sigma", 0.0), ("wind.speed", 0.0),
+                         ("wind.heading_deg", 0.0), ("k_p", _K_P)):
+        if col not in df.columns:
+            df[col] = default
+        df[col] = df[col].astype(float).fillna(default if not np.isnan(default) else _K_P)
+    for col in ("approach_break_fraction", "approach_violation_m", "herding_distance_m"):
+        if col not in df.columns:
+            df[col] = np.nan
+    resp = df["response"].to_numpy()
+    kb = df["belief.k_p"].to_numpy(float)
+    kp = df["k_p"].to_numpy(float)
+    sg = df["obs.sigma"].to_numpy(float)
+    ws = df["wind.speed"].to_numpy(float)
+    wh = df["wind.heading_deg"].to_numpy(float)
+    ax = np.where(resp != "paper", "response",
+                  np.where(~np.isclose(kb, kp), "belief",
+                           np.where(sg > 0, "sigma", np.where(ws > 0, "wind", "nominal"))))
+    val = []
+    for a, r, b, k, s, w, h in zip(ax, resp, kb, kp, sg, ws, wh):
+        val.append(r if a == "response" else f"x{b / k:.2f}" if a == "belief" else
+                   f"{s:g} m" if a == "sigma" else f"{w:g} m/s to {h:g} deg" if a == "wind"
+                   else "nominal")
+    df["axis"] = ax
+    df["value"] = val
+    df["x"] = np.select([ax == "belief", ax == "sigma", ax == "wind"], [kb / kp, sg, ws], 0.0)
+    return df
+
+
+def summarise(df) -> list[dict[str, Any]]:
+    """One dict per (policy, axis, value): runs, successes, rate, Wilson interval, the true
+    approach-bound breaks (mean fraction of steps, largest violation), median herding distance."""
+    rows = []
+    for (pol, axis, value), g in df.groupby(["policy", "axis", "value"], sort=False):
+        n = int(len(g))
+        k = int(np.sum(g["success"].astype(bool)))
+        lo, hi = wilson(k, n)
+        hd = g["herding_distance_m"].to_numpy(float)
+        rows.append(dict(policy=pol, axis=axis, value=value, x=float(g["x"].iloc[0]),
+                         heading_deg=float(g["wind.heading_deg"].iloc[0]), runs=n,
+                         successes=k, rate=k / n, lo=lo, hi=hi,
+                         break_fraction=float(np.nanmean(g["approach_break_fraction"])),
+                         max_violation_m=float(np.nanmax(g["approach_violation_m"])),
+                         herding_m=float(np.nanmedian(hd)) if np.any(np.isfinite(hd))
+                         else float("nan")))
+    order = {a: i for i, a in enumerate(("nominal",) + AXES)}
+    rows.sort(key=lambda r: (r["policy"], order[r["axis"]], r["x"], r["heading_deg"],
+                             r["value"]))
+    return rows
+
+
+def grace(rows) -> dict[str, dict[str, Any]]:
+    """Per policy: nominal rate, the worst rate per axis (and where), grace (module docstring),
+    the points where it breaks (Wilson upper bound < 0.5)."""
+    out = {}
+    for pol in sorted({r["policy"] for r in rows}):
+        mine = [r for r in rows if r["policy"] == pol]
+        nom = [r for r in mine if r["axis"] == "nominal"]
+        nominal = nom[0]["rate"] if nom else float("nan")
+        worst = {}
+        for a in AXES:
+            pts = [r for r in mine if r["axis"] == a] + nom
+            if len(pts) > len(nom):
+                w = min(pts, key=lambda r: r["rate"])
+                worst[a] = dict(rate=w["rate"], at=w["value"])
+        g = (float(np.mean([w["rate"] for w in worst.values()])) / nominal
+             if worst and nominal > 0 else float("nan"))
+        out[pol] = dict(nominal=nominal, worst=worst, grace=g,
+                        breaks=[f"{r['axis']}: {r['value']}" for r in mine if r["hi"] < 0.5])
+    return out
+
+
+def _plot_axis(rows, axis: str, path: str) -> str | None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    pols = sorted({r["policy"] for r in rows})
+    pts = [r for r in rows if r["axis"] == axis]
+    if not pts:
+        return None
+    nom = {r["policy"]: r for r in rows if r["axis"] == "nominal"}
+    if axis == "wind":
+        heads = sorted({r["heading_deg"] for r in pts})
+        fig, axs = plt.subplots(1, len(heads), figsize=(3.6 * len(heads), 3.4), sharey=True)
+        axs = np.atleast_1d(axs)
+        for a, h in zip(axs, heads):
+            for j, pol in enumerate(pols):
+                rs = ([nom[pol]] if pol in nom else []) + sorted(
+                    [r for r in pts if r["policy"] == pol and r["heading_deg"] == h],
+                    key=lambda r: r["x"])
+                x = np.array([r["x"] for r in rs]) + 0.04 * (j - len(pols) / 2)
+                y = np.array([r["rate"] for r in rs])
+                err = np.array([[r["rate"] - r["lo"] for r in rs], [r["hi"] - r["rate"]
+                                                                   for r in rs]])
+                a.errorbar(x, y, yerr=err, marker="o", capsize=3, label=pol)
+            a.set_title(f"wind towards {h:g} deg (flock flies to 0)")
+            a.set_xlabel("wind speed (m/s)")
+        axs[0].set_ylabel("success rate (Wilson 95 %)")
+        axs[-1].legend(fontsize=8)
+    else:
+        fig, a = plt.subplots(figsize=(6.4, 4.0))
+        if axis == "response":
+            names = ["paper"] + sorted({r["value"] for r in pts})
+            for j, pol in enumerate(pols):
+                rs = ([nom[pol]] if pol in nom else []) + [
+                    next(r for r in pts if r["policy"] == pol and r["value"] == v)
+                    for v in names[1:] if any(r["policy"] == pol and r["value"] == v
+                                              for r in pts)]
+                xs = np.arange(len(rs)) + 0.08 * (j - len(pols) / 2)
+                err = np.array([[r["rate"] - r["lo"] for r in rs],
+                                [r["hi"] - r["rate"] for r in rs]])
+                a.errorbar(xs, [r["rate"] for r in rs], yerr=err, marker="o", ls="none",
+                           capsize=3, label=pol)
+            a.set_xticks(range(len(names)), names)
+            a.set_xlabel("the flock's response model (nominal: paper, eq. 5)")
+        else:
+            for j, pol in enumerate(pols):
+                rs = sorted(([nom[pol]] if pol in nom else [])
+                            + [r for r in pts if r["policy"] == pol], key=lambda r: r["x"])
+                x = np.array([r["x"] if axis != "belief" or r["axis"] != "nominal" else 1.0
+                              for r in rs])
+                err = np.array([[r["rate"] - r["lo"] for r in rs],
+                                [r["hi"] - r["rate"] for r in rs]])
+                a.errorbar(x * (1 + 0.01 * (j - len(pols) / 2)), [r["rate"] for r in rs],
+                           yerr=err, marker="o", capsize=3, label=pol)
+            if axis == "belief":
+                a.set_xscale("log", base=2)
+                a.set_xlabel("herder's belief of k_p / true k_p")
+            else:
+                a.set_xlabel("tracker position noise sigma (m, per axis)")
+        a.set_ylabel("success rate (Wilson 95 %)")
+        a.set_ylim(-0.05, 1.05)
+        a.legend(fontsize=8)
+    return save_figure(fig, path, title=f"issue 14 robustness: {axis}")
+
+
+def write(folder: str, out: str) -> dict[str, Any]:
+    """Load, summarise, rank and write the table, the JSON and the four figures into ``out``."""
+    from jaxflock.fsio import atomic_write_text, write_json
+
+    df = load(folder)
+    rows = summarise(df)
+    g = grace(rows)
+    os.makedirs(out, exist_ok=True)
+    import pandas as pd
+
+    csv = os.path.join(out, "robustness.csv")
+    pd.DataFrame(rows).to_csv(csv, index=False)
+    md = os.path.join(out, "robustness.md")
+    atomic_write_text(md, markdown(rows) + "\n")
+    figs = {}
+    for a in AXES:
+        p = _plot_axis(rows, a, os.path.join(out, f"robustness_{a}.png"))
+        if p:
+            figs[a] = p
+    best = max((p for p in g if math.isfinite(g[p]["grace"])), key=lambda p: g[p]["grace"],
+               default=None)
+    result = dict(rollouts=int(len(df)), points=len(rows), grace=g, most_graceful=best,
+                  rows=rows, files=dict(csv=csv, md=md, figures=figs))
+    write_json(os.path.join(out, "robustness.json"), result)
+    result["files"]["json"] = os.path.join(out, "robustness.json")
+    return result
+
+
+def markdown(rows) -> str:
+    head = ("| policy | axis | point | success | rate [Wilson 95 %] | true breaks (mean % of "
+            "steps) | largest true violation (m) | median herding distance (m) |")
+    lines = [head, "|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        hd = "n/a" if not math.isfinite(r["herding_m"]) else f"{r['herding_m']:.0f}"
+        lines.append(f"| {r['policy']} | {r['axis']} | {r['value']} | {r['successes']}/"
+                     f"{r['runs']} | {r['rate']:.2f} [{r['lo']:.2f}, {r['hi']:.2f}] | "
+                     f"{100 * r['break_fraction']:.2f} | {r['max_violation_m']:.2f} | {hd} |")
+    return "\n".join(lines)

@@ -1,0 +1,122 @@
+"""The robustness study (issue 14 item 5): its specs cover the brief, its analysis counts and
+bounds success rates correctly, and a tiny version runs end to end through `jaxflock sweep` and
+`jaxflock analyse robustness` (slow)."""
+import glob
+import json
+import math
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from jaxflock.analysis import robustness
+from jaxflock.optimise.store import load as load_policy
+from jaxflock.sweep.spec import load_spec, scenario_table
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+SPECS = sorted(glob.glob(os.path.join(ROOT, "sweeps", "robustness", "*.toml")))
+
+
+def test_specs_cover_the_brief():
+    os.chdir(ROOT)  # the param specs name the policy folder relative to the repository
+    total, seen = 0, {}
+    theta = load_policy("policies/param-fig17")["theta"]
+    for f in SPECS:
+        spec = load_spec(f)
+        table = scenario_table(spec)
+        total += len(table)
+        pol, resp = spec.config["policy"], spec.config.get("response", "paper")
+        seen.setdefault(pol, set()).add(resp)
+        assert set(table["n"]) == {16} and set(table["start_distance"]) == {200.0}
+        assert spec.mode == "simulate"
+        if pol == "param":  # the trained folder's theta, read from the folder
+            assert all(list(t) == theta for t in table["policy.theta"])
+        if resp == "paper":
+            kb = sorted(set(np.round(table["belief.k_p"] / 10.0, 2)))
+            assert kb == [0.5, 0.71, 1.0, 1.41, 2.0]
+            assert sorted(set(table["obs.sigma"])) == [0.0, 0.5, 1.0, 2.0]
+            assert sorted(set(table["wind.speed"])) == [0.0, 1.0, 2.0, 3.0]
+            assert len(set(table["wind.heading_deg"])) >= 3
+    assert set(seen) == {"mwaypoint", "hold", "drive", "param"}
+    for pol, resps in seen.items():
+        assert resps == {"paper", "saturated", "delayed", "smooth", "heterogeneous"}, pol
+    assert total >= 5000
+
+
+def _fake(tmp, name, policy, response, success, extra=None):
+    d = tmp / name
+    d.mkdir()
+    spec = {"config": {"policy": policy, **({"response": response} if response else {})},
+            "base": {}}
+    (d / "manifest.json").write_text(json.dumps({"spec": spec}))
+    n = len(success)
+    df = pd.DataFrame({"success": success, "k_p": 10.0, "approach_break_fraction": 0.0,
+                       "approach_violation_m": 0.0, "herding_distance_m": 100.0,
+                       **(extra or {})}, index=range(n))
+    df.to_parquet(d / "results.parquet")
+
+
+def test_analysis_counts_axes_and_wilson(tmp_path):
+    # 10 nominal runs (7 succeed), 10 at belief x2 (1 succeeds), 10 at sigma 2 m (0 succeed)
+    succ = [True] * 7 + [False] * 3 + [True] * 1 + [False] * 9 + [False] * 10
+    extra = {"belief.k_p": [10.0] * 10 + [20.0] * 10 + [10.0] * 10,
+             "obs.sigma": [0.0] * 20 + [2.0] * 10, "wind.speed": 0.0, "wind.heading_deg": 0.0}
+    _fake(tmp_path, "a", "hold", None, succ, extra)
+    _fake(tmp_path, "b", "hold", "smooth", [True] * 5 + [False] * 5)
+    rows = robustness.summarise(robustness.load(str(tmp_path)))
+    by = {(r["axis"], r["value"]): r for r in rows}
+    assert by[("nominal", "nominal")]["successes"] == 7 and by[("nominal", "nominal")]["runs"] == 10
+    assert by[("belief", "x2.00")]["rate"] == 0.1
+    assert by[("sigma", "2 m")]["rate"] == 0.0 and by[("response", "smooth")]["rate"] == 0.5
+    # Wilson 95 % of 7/10: [0.3968, 0.8922] (Wilson 1927; the textbook value)
+    r = by[("nominal", "nominal")]
+    assert r["lo"] == pytest.approx(0.3968, abs=1e-4) and r["hi"] == pytest.approx(0.8922, abs=1e-4)
+    g = robustness.grace(rows)["hold"]
+    # worst per axis: belief 0.1, sigma 0.0, response 0.5 -> mean 0.2 / nominal 0.7; breaks:
+    # Wilson upper bound < 0.5 (1/10: 0.40; 0/10: 0.28; 5/10: 0.76 does not)
+    assert g["grace"] == pytest.approx((0.1 + 0.0 + 0.5) / 3 / 0.7)
+    assert "sigma: 2 m" in g["breaks"] and "belief: x2.00" in g["breaks"]
+    assert not any(b.startswith("response") for b in g["breaks"])
+
+
+@pytest.mark.slow
+def test_tiny_study_runs_end_to_end(tmp_path):
+    """Two policies x (nominal, belief x 2, sigma 1 m, wind 2 m/s) and one response model, 2
+    seeds each, through the CLI; the analysis reads what the sweeps wrote."""
+    os.chdir(ROOT)
+    jx = [sys.executable, "-m", "jaxflock"]
+    specs = []
+    for name in ("mwaypoint", "hold_saturated"):
+        txt = open(os.path.join(ROOT, "sweeps", "robustness", f"{name}.toml")).read()
+        txt = txt.replace("repeats = 64", "repeats = 2").replace("chunk_size = 64",
+                                                                 "chunk_size = 8")
+        txt = txt.replace("lanes = 16", "lanes = 4")
+        if "[zip]" in txt:
+            txt = txt[:txt.index("[zip]")] + (
+                '[zip]\n"belief.k_p" = [10.0, 20.0, 10.0, 10.0]\n'
+                '"obs.sigma" = [0.0, 0.0, 1.0, 0.0]\n"wind.speed" = [0.0, 0.0, 0.0, 2.0]\n'
+                '"wind.heading_deg" = [0.0, 0.0, 0.0, 90.0]\n')
+        p = tmp_path / f"{name}.toml"
+        p.write_text(txt)
+        specs.append((name, p))
+    for name, p in specs:
+        r = subprocess.run(jx + ["sweep", str(p), "--out", str(tmp_path / "res" / name),
+                                 "--no-progress"], capture_output=True, text=True)
+        assert r.returncode == 0, r.stderr[-2000:]
+    r = subprocess.run(jx + ["analyse", "robustness", str(tmp_path / "res"), "--json"],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr[-2000:]
+    out = json.loads(r.stdout)
+    assert out["rollouts"] == 4 * 2 + 2 and out["points"] == 5
+    assert set(out["grace"]) == {"mwaypoint", "hold"}
+    for f in out["files"]["figures"].values():
+        assert os.path.getsize(f) > 1000
+    df = robustness.load(str(tmp_path / "res"))
+    assert set(df["axis"]) == {"nominal", "belief", "sigma", "wind", "response"}
+    # the tracker's new fields are there, and no run has a negative or >1 break fraction
+    assert np.all((df["approach_break_fraction"].fillna(0) >= 0)
+                  & (df["approach_break_fraction"].fillna(0) <= 1))
+    assert not math.isnan(df["success"].astype(float).mean())
