@@ -30,7 +30,7 @@ def test_specs_cover_the_brief():
         total += len(table)
         pol, resp = spec.config["policy"], spec.config.get("response", "paper")
         seen.setdefault(pol, set()).add(resp)
-        assert set(table["n"]) == {16} and set(table["start_distance"]) == {200.0}
+        assert set(table["n"]) == {16} and set(table["start_distance"]) == {230.0}
         assert spec.mode == "simulate"
         if pol == "param":  # the trained folder's theta, read from the folder
             assert all(list(t) == theta for t in table["policy.theta"])
@@ -55,6 +55,7 @@ def _fake(tmp, name, policy, response, success, extra=None):
     n = len(success)
     df = pd.DataFrame({"success": success, "k_p": 10.0, "approach_break_fraction": 0.0,
                        "approach_violation_m": 0.0, "herding_distance_m": 100.0,
+                       "min_pursuer_distance_m": 6.0,
                        **(extra or {})}, index=range(n))
     df.to_parquet(d / "results.parquet")
 

@@ -9,7 +9,10 @@ other than ``paper`` -> ``response``; ``belief.k_p`` other than the truth ``k_p`
 ``obs.sigma`` > 0 -> ``sigma``; ``wind.speed`` > 0 -> ``wind``; else ``nominal``.
 
 Outputs (``write``): ``robustness.csv`` / ``.md`` (one row per policy and point: successes,
-runs, rate, Wilson interval, the true approach-bound breaks, the median herding distance),
+runs, rate, Wilson interval, the true breaks of the herder's approach bound (the mean fraction
+of steps, the largest shortfall), the fraction of runs whose pursuer came inside the bound the
+*true* gains give (the spec's ``R_min`` reading with the truth: a belief that underestimates k_p
+plans a closer bound), the median herding distance),
 ``robustness.json`` (the table, the grace ranking, where each policy breaks) and one figure per
 axis (``robustness_{response,belief,sigma,wind}.png``).
 
@@ -28,6 +31,7 @@ from typing import Any
 
 import numpy as np
 
+from jaxflock import presets
 from jaxflock.analysis.common import AnalysisError, read_table, save_figure
 from jaxflock.optimise.evaluate import wilson
 
@@ -36,6 +40,8 @@ __all__ = ["load", "summarise", "grace", "write", "AXES", "wilson"]
 AXES = ("response", "belief", "sigma", "wind")
 #: the truth's k_p (Table I) when a results table has no k_p column
 _K_P = 10.0
+#: the world's tolerance on the approach bound (success needs it kept within this), m
+APPROACH_TOL = 0.01
 
 
 def _label(config: dict, base: dict) -> str:
@@ -60,6 +66,12 @@ def load(folder: str):
             spec = json.load(fh).get("spec", {})
         config, base = spec.get("config", {}), spec.get("base", {})
         df = read_table(res)
+        # the approach bound eq. (13) reading with the *true* gains (the herder's own bound, the
+        # row's R_min, comes from its belief): how often the pursuer came inside it
+        reading = base.get("R_min")
+        truth = {k: base[k] for k in ("k_p", "k_s", "R_safe", "R_com", "R_agg") if k in base}
+        df["true_R_min_m"] = (presets.approach_bound(reading, truth) if isinstance(reading, str)
+                              else float(reading) if reading is not None else np.nan)
         df["policy"] = _label(config, base)
         df["response"] = str(config.get("response", "paper"))
         df["source"] = os.path.basename(d)
@@ -72,7 +84,8 @@ def load(folder: str):
         if col not in df.columns:
             df[col] = default
         df[col] = df[col].astype(float).fillna(default if not np.isnan(default) else _K_P)
-    for col in ("approach_break_fraction", "approach_violation_m", "herding_distance_m"):
+    for col in ("approach_break_fraction", "approach_violation_m", "herding_distance_m",
+                "min_pursuer_distance_m"):
         if col not in df.columns:
             df[col] = np.nan
     resp = df["response"].to_numpy()
@@ -104,11 +117,14 @@ def summarise(df) -> list[dict[str, Any]]:
         k = int(np.sum(g["success"].astype(bool)))
         lo, hi = wilson(k, n)
         hd = g["herding_distance_m"].to_numpy(float)
+        inside = g["min_pursuer_distance_m"].to_numpy(float) < g["true_R_min_m"].to_numpy(
+            float) - APPROACH_TOL
         rows.append(dict(policy=pol, axis=axis, value=value, x=float(g["x"].iloc[0]),
                          heading_deg=float(g["wind.heading_deg"].iloc[0]), runs=n,
                          successes=k, rate=k / n, lo=lo, hi=hi,
                          break_fraction=float(np.nanmean(g["approach_break_fraction"])),
                          max_violation_m=float(np.nanmax(g["approach_violation_m"])),
+                         inside_true_bound=float(np.mean(inside)),
                          herding_m=float(np.nanmedian(hd)) if np.any(np.isfinite(hd))
                          else float("nan")))
     order = {a: i for i, a in enumerate(("nominal",) + AXES)}
@@ -233,12 +249,14 @@ def write(folder: str, out: str) -> dict[str, Any]:
 
 
 def markdown(rows) -> str:
-    head = ("| policy | axis | point | success | rate [Wilson 95 %] | true breaks (mean % of "
-            "steps) | largest true violation (m) | median herding distance (m) |")
-    lines = [head, "|---|---|---|---|---|---|---|---|"]
+    head = ("| policy | axis | point | success | rate [Wilson 95 %] | true breaks of the "
+            "herder's bound (mean % of steps) | largest true violation (m) | runs inside the "
+            "true eq.-13 bound | median herding distance (m) |")
+    lines = [head, "|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         hd = "n/a" if not math.isfinite(r["herding_m"]) else f"{r['herding_m']:.0f}"
         lines.append(f"| {r['policy']} | {r['axis']} | {r['value']} | {r['successes']}/"
                      f"{r['runs']} | {r['rate']:.2f} [{r['lo']:.2f}, {r['hi']:.2f}] | "
-                     f"{100 * r['break_fraction']:.2f} | {r['max_violation_m']:.2f} | {hd} |")
+                     f"{100 * r['break_fraction']:.2f} | {r['max_violation_m']:.2f} | "
+                     f"{r['inside_true_bound']:.2f} | {hd} |")
     return "\n".join(lines)
