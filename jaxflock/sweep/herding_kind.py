@@ -54,6 +54,7 @@ from jaxflock.params import ParameterError, DEFAULT_V_D, PAPER_TABLE_I
 from jaxflock.validate import check_heading, check_number
 from jaxflock.herding.scenario import SWITCHES, switch_code
 from jaxflock.sweep.kinds import FLOCK_FIELDS, check_flock_value, flock_params_from_row
+from jaxflock.optimise.store import resolve_policy
 
 __all__ = ["HerdingKind", "resolve"]
 
@@ -196,21 +197,23 @@ class HerdingKind:
         else:
             check_number(key, value)
 
-    def expand_spec(self, config: dict, base: dict) -> tuple[dict, dict]:
-        """``[config] policy = "DIR"``, a trained policy's folder (its policy.json): the
-        registered policy it names, its ``theta`` into [base] as ``policy.theta`` (a spec that
-        sets policy.theta itself keeps its own)."""
-        from jaxflock.optimise.store import resolve_policy
-
+    def expand_spec(self, data: dict, err) -> dict:
+        """A spec (dict of sections) with ``[config] policy = "DIR"``, a trained policy's folder
+        (its policy.json), as the registered policy it names and its ``theta`` in [base] as
+        ``policy.theta`` (a spec that sets policy.theta itself keeps its own). ``err(msg)``:
+        the exception to raise for a folder that is not one."""
+        config, base = dict(data.get("config", {})), dict(data.get("base", {}))
         if "policy" not in config:
-            return config, base
-        name, over = resolve_policy(config["policy"])
+            return data
+        try:
+            name, over = resolve_policy(config["policy"])
+        except (ParameterError, OSError) as exc:
+            raise err(exc.args[0] if exc.args else str(exc)) from None
         if not over:
-            return config, base
-        base = dict(base)
+            return data
         for k, v in over.items():
             base.setdefault(presets.POLICY_PREFIX + k, v)
-        return dict(config, policy=name), base
+        return dict(data, config=dict(config, policy=name), base=base)
 
     def check_config(self, config: dict) -> dict:
         allowed = {f.name for f in dataclasses.fields(h.HerdConfig)} - _CONFIG_SKIP

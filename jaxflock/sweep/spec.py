@@ -249,14 +249,8 @@ def parse_spec(data: Mapping[str, Any], source: str = "<spec>",
             msg = exc.args[0] if exc.args else str(exc)
             raise _err(src, f"[{section}] {key}", f"invalid value {value!r}: {msg}") from None
 
-    if hasattr(kind, "expand_spec"):  # e.g. herding: [config] policy = "DIR" (a trained one)
-        try:
-            cfg_x, base_x = kind.expand_spec(dict(data.get("config", {})),
-                                             dict(data.get("base", {})))
-        except (ParameterError, ValueError, TypeError, OSError) as exc:
-            msg = exc.args[0] if exc.args else str(exc)
-            raise _err(src, "[config] policy", msg) from None
-        data = dict(data, config=cfg_x, base=base_x)
+    if hasattr(kind, "expand_spec"):  # herding: [config] policy = "DIR", a trained policy
+        data = kind.expand_spec(data, lambda msg: _err(src, "[config] policy", msg))
     base = dict(data.get("base", {}))
     for key, value in base.items():
         check_key("base", key)
