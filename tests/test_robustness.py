@@ -76,9 +76,11 @@ def test_analysis_counts_axes_and_wilson(tmp_path):
     r = by[("nominal", "nominal")]
     assert r["lo"] == pytest.approx(0.3968, abs=1e-4) and r["hi"] == pytest.approx(0.8922, abs=1e-4)
     g = robustness.grace(rows)["hold"]
-    # worst per axis: belief 0.1, sigma 0.0, response 0.5 -> mean 0.2 / nominal 0.7; breaks:
-    # Wilson upper bound < 0.5 (1/10: 0.40; 0/10: 0.28; 5/10: 0.76 does not)
-    assert g["grace"] == pytest.approx((0.1 + 0.0 + 0.5) / 3 / 0.7)
+    # mean rate per axis with the nominal 0.7: belief 0.4, sigma 0.35, response 0.6 -> mean
+    # 0.45 / nominal 0.7; worst: belief 0.1 at x2; breaks: Wilson upper bound < 0.5 (1/10:
+    # 0.40; 0/10: 0.28; 5/10: 0.76 does not)
+    assert g["grace"] == pytest.approx((0.4 + 0.35 + 0.6) / 3 / 0.7)
+    assert g["worst"]["belief"] == dict(rate=0.1, at="x2.00")
     assert "sigma: 2 m" in g["breaks"] and "belief: x2.00" in g["breaks"]
     assert not any(b.startswith("response") for b in g["breaks"])
 

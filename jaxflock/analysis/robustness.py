@@ -16,10 +16,11 @@ plans a closer bound), the median herding distance),
 ``robustness.json`` (the table, the grace ranking, where each policy breaks) and one figure per
 axis (``robustness_{response,belief,sigma,wind}.png``).
 
-*Grace* of a policy: the mean over the four axes of its worst success rate on that axis
-(nominal included), divided by its nominal rate: 1 means no point of any axis hurts it; the
-policy with the largest grace "degrades most gracefully". A policy *breaks* at a point where
-its rate's Wilson upper bound falls below 0.5.
+*Grace* of a policy: the mean over the four axes of its mean success rate over that axis'
+points (the nominal point included: the area under its degradation curve), divided by its
+nominal rate: 1 means no point of any axis hurts it; the policy with the largest grace
+"degrades most gracefully". Its worst point per axis is reported beside it. A policy *breaks* at
+a point where its rate's Wilson upper bound falls below 0.5.
 """
 from __future__ import annotations
 
@@ -141,15 +142,16 @@ def grace(rows) -> dict[str, dict[str, Any]]:
         mine = [r for r in rows if r["policy"] == pol]
         nom = [r for r in mine if r["axis"] == "nominal"]
         nominal = nom[0]["rate"] if nom else float("nan")
-        worst = {}
+        worst, means = {}, {}
         for a in AXES:
             pts = [r for r in mine if r["axis"] == a] + nom
             if len(pts) > len(nom):
                 w = min(pts, key=lambda r: r["rate"])
                 worst[a] = dict(rate=w["rate"], at=w["value"])
-        g = (float(np.mean([w["rate"] for w in worst.values()])) / nominal
-             if worst and nominal > 0 else float("nan"))
-        out[pol] = dict(nominal=nominal, worst=worst, grace=g,
+                means[a] = float(np.mean([r["rate"] for r in pts]))
+        g = (float(np.mean(list(means.values()))) / nominal
+             if means and nominal > 0 else float("nan"))
+        out[pol] = dict(nominal=nominal, worst=worst, mean_rate=means, grace=g,
                         breaks=[f"{r['axis']}: {r['value']}" for r in mine if r["hi"] < 0.5])
     return out
 

@@ -35,7 +35,8 @@ def section_robustness(ctx) -> Section:
         lines.append(f"| {pol} | {g['nominal']:.2f} | {worst} | {g['grace']:.2f} | "
                      f"{'; '.join(g['breaks']) or 'none'} |")
     s.body.append("\n".join(lines))
-    s.body.append(f"Most graceful (largest mean worst-axis rate / nominal rate): "
+    s.body.append(f"Most graceful (largest grace: the mean over the axes of the mean rate "
+                  f"over each axis' points, divided by the nominal rate): "
                   f"**{res['most_graceful']}**.")
     for a, path in res["files"]["figures"].items():
         s.figures.append(dict(path=path, caption=f"success rate against the {a} axis",
