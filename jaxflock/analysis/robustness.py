@@ -19,7 +19,9 @@ axis (``robustness_{response,belief,sigma,wind}.png``).
 *Grace* of a policy: the mean over the four axes of its mean success rate over that axis'
 points (the nominal point included: the area under its degradation curve), divided by its
 nominal rate: 1 means no point of any axis hurts it; the policy with the largest grace
-"degrades most gracefully". Its worst point per axis is reported beside it. A policy *breaks* at
+"degrades most gracefully" (ranked among the policies whose nominal rate is at least 0.5: one
+that fails at the nominal point has nothing to lose). Its worst point per axis is reported
+beside it, and its mean rate over the axes (``robust``: absolute, not relative). A policy *breaks* at
 a point where its rate's Wilson upper bound falls below 0.5.
 """
 from __future__ import annotations
@@ -36,7 +38,8 @@ from jaxflock import presets
 from jaxflock.analysis.common import AnalysisError, read_table, save_figure
 from jaxflock.optimise.evaluate import wilson
 
-__all__ = ["load", "summarise", "grace", "write", "AXES", "wilson"]
+__all__ = ["load", "summarise", "grace", "write", "AXES", "wilson", "dpmin_summary",
+           "markdown", "dpmin_markdown"]
 
 AXES = ("response", "belief", "sigma", "wind")
 #: the truth's k_p (Table I) when a results table has no k_p column
@@ -52,9 +55,9 @@ def _label(config: dict, base: dict) -> str:
     return pol
 
 
-def load(folder: str):
-    """Every sweep output under ``folder`` as one DataFrame with ``policy``, ``response``,
-    ``axis`` and ``value`` columns added."""
+def load(folder: str, mode: str = "simulate"):
+    """Every sweep output of ``mode`` (simulate | dpmin) under ``folder`` as one DataFrame with
+    ``policy``, ``response``, ``axis`` and ``value`` columns added."""
     import pandas as pd
 
     parts = []
@@ -65,6 +68,8 @@ def load(folder: str):
             continue
         with open(man) as fh:
             spec = json.load(fh).get("spec", {})
+        if spec.get("sweep", {}).get("mode", "simulate") != mode:
+            continue
         config, base = spec.get("config", {}), spec.get("base", {})
         df = read_table(res)
         # the approach bound eq. (13) reading with the *true* gains (the herder's own bound, the
@@ -78,7 +83,8 @@ def load(folder: str):
         df["source"] = os.path.basename(d)
         parts.append(df)
     if not parts:
-        raise AnalysisError(f"{folder}: no sweep output (*/manifest.json + results.parquet)")
+        raise AnalysisError(f"{folder}: no {mode} sweep output (*/manifest.json + "
+                            f"results.parquet)")
     df = pd.concat(parts, ignore_index=True)
     for col, default in (("belief.k_p", np.nan), ("obs.sigma", 0.0), ("wind.speed", 0.0),
                          ("wind.heading_deg", 0.0), ("k_p", _K_P)):
@@ -134,6 +140,20 @@ def summarise(df) -> list[dict[str, Any]]:
     return rows
 
 
+def dpmin_summary(df) -> list[dict[str, Any]]:
+    """One dict per (policy, axis, value) of a dpmin-mode study: the median D_p,min over seeds,
+    the per-seed values and how many searches ended above ``hi`` (herding failed from every
+    candidate: reported as inf in the median)."""
+    rows = []
+    for (pol, axis, value), g in df.groupby(["policy", "axis", "value"], sort=False):
+        st = g["dpmin_status"].astype(str).to_numpy()
+        d = np.where(st == "above_hi", np.inf, g["dpmin_m"].to_numpy(float))
+        rows.append(dict(policy=pol, axis=axis, value=value, seeds=int(len(g)),
+                         dpmin_median_m=float(np.median(d)), dpmin_m=[float(v) for v in d],
+                         above_hi=int(np.sum(st == "above_hi"))))
+    return rows
+
+
 def grace(rows) -> dict[str, dict[str, Any]]:
     """Per policy: nominal rate, the worst rate per axis (and where), grace (module docstring),
     the points where it breaks (Wilson upper bound < 0.5)."""
@@ -151,7 +171,8 @@ def grace(rows) -> dict[str, dict[str, Any]]:
                 means[a] = float(np.mean([r["rate"] for r in pts]))
         g = (float(np.mean(list(means.values()))) / nominal
              if means and nominal > 0 else float("nan"))
-        out[pol] = dict(nominal=nominal, worst=worst, mean_rate=means, grace=g,
+        robust = float(np.mean(list(means.values()))) if means else float("nan")
+        out[pol] = dict(nominal=nominal, worst=worst, mean_rate=means, grace=g, robust=robust,
                         breaks=[f"{r['axis']}: {r['value']}" for r in mine if r["hi"] < 0.5])
     return out
 
@@ -222,8 +243,9 @@ def _plot_axis(rows, axis: str, path: str) -> str | None:
     return save_figure(fig, path, title=f"issue 14 robustness: {axis}")
 
 
-def write(folder: str, out: str) -> dict[str, Any]:
-    """Load, summarise, rank and write the table, the JSON and the four figures into ``out``."""
+def write(folder: str, out: str, dpmin_folder: str | None = None) -> dict[str, Any]:
+    """Load, summarise, rank and write the table, the JSON and the four figures into ``out``;
+    with ``dpmin_folder`` (dpmin-mode sweep outputs) also the D_p,min table."""
     from jaxflock.fsio import atomic_write_text, write_json
 
     df = load(folder)
@@ -241,10 +263,18 @@ def write(folder: str, out: str) -> dict[str, Any]:
         p = _plot_axis(rows, a, os.path.join(out, f"robustness_{a}.png"))
         if p:
             figs[a] = p
-    best = max((p for p in g if math.isfinite(g[p]["grace"])), key=lambda p: g[p]["grace"],
+    best = max((p for p in g if math.isfinite(g[p]["grace"]) and g[p]["nominal"] >= 0.5),
+               key=lambda p: g[p]["grace"], default=None)
+    most = max((p for p in g if math.isfinite(g[p]["robust"])), key=lambda p: g[p]["robust"],
                default=None)
     result = dict(rollouts=int(len(df)), points=len(rows), grace=g, most_graceful=best,
+                  most_robust=most,
                   rows=rows, files=dict(csv=csv, md=md, figures=figs))
+    if dpmin_folder:
+        dp = dpmin_summary(load(dpmin_folder, "dpmin"))
+        result["dpmin"] = dp
+        result["files"]["dpmin_md"] = os.path.join(out, "robustness_dpmin.md")
+        atomic_write_text(result["files"]["dpmin_md"], dpmin_markdown(dp) + "\n")
     write_json(os.path.join(out, "robustness.json"), result)
     result["files"]["json"] = os.path.join(out, "robustness.json")
     return result
@@ -261,4 +291,15 @@ def markdown(rows) -> str:
                      f"{r['runs']} | {r['rate']:.2f} [{r['lo']:.2f}, {r['hi']:.2f}] | "
                      f"{100 * r['break_fraction']:.2f} | {r['max_violation_m']:.2f} | "
                      f"{r['inside_true_bound']:.2f} | {hd} |")
+    return "\n".join(lines)
+
+
+def dpmin_markdown(rows) -> str:
+    lines = ["| policy | axis | point | D_p,min median (m) | per seed (m) | above hi |",
+             "|---|---|---|---|---|---|"]
+    for r in rows:
+        per = ", ".join("> hi" if math.isinf(v) else f"{v:.0f}" for v in r["dpmin_m"])
+        med = "> hi" if math.isinf(r["dpmin_median_m"]) else f"{r['dpmin_median_m']:.0f}"
+        lines.append(f"| {r['policy']} | {r['axis']} | {r['value']} | {med} | {per} | "
+                     f"{r['above_hi']}/{r['seeds']} |")
     return "\n".join(lines)

@@ -96,6 +96,8 @@ def register(sub, parents):
     a.add_argument("--out", default=None,
                    help="folder for robustness.csv/.md/.json and one figure per axis "
                         "(default: RESULTS)")
+    a.add_argument("--dpmin", default=None, metavar="DIR",
+                   help="folder of the study's dpmin sweep outputs (sweeps/robustness_dpmin/)")
     a.set_defaults(func=run_robustness)
 
 
@@ -237,14 +239,20 @@ def run_robustness(args):
         raise FileNotFoundError(2, "no such folder", args.results)
     out_dir = args.out or args.results
     check_out_dir(out_dir, "--out")
-    out = robustness.write(args.results, out_dir)
+    if args.dpmin is not None and not os.path.isdir(args.dpmin):
+        raise FileNotFoundError(2, "no such folder", args.dpmin)
+    out = robustness.write(args.results, out_dir, args.dpmin)
     if args.json:
         emit({k: v for k, v in out.items() if k != "rows"}, args)
         return 0
     print(robustness.markdown(out["rows"]))
     for pol, g in out["grace"].items():
         worst = ", ".join(f"{a} {w['rate']:.2f} at {w['at']}" for a, w in g["worst"].items())
-        print(f"{pol}: nominal {g['nominal']:.2f}, grace {g['grace']:.2f} (worst: {worst}); "
+        print(f"{pol}: nominal {g['nominal']:.2f}, grace {g['grace']:.2f}, mean rate "
+              f"{g['robust']:.2f} (worst: {worst}); "
               f"breaks at: {'; '.join(g['breaks']) or 'none'}")
-    print(f"most graceful: {out['most_graceful']} ({out['rollouts']} rollouts)")
+    print(f"most graceful: {out['most_graceful']}, most robust: {out['most_robust']} "
+          f"({out['rollouts']} rollouts)")
+    if "dpmin" in out:
+        print(robustness.dpmin_markdown(out["dpmin"]))
     return 0

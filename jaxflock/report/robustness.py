@@ -28,16 +28,18 @@ def section_robustness(ctx) -> Section:
                   f"`{folder}`; study: `{RUN}`; analysis: `jaxflock analyse robustness "
                   f"{folder}`.")
     s.body.append(robustness.markdown(res["rows"]))
-    lines = ["| policy | nominal | worst per axis | grace | breaks (Wilson upper < 0.5) |",
-             "|---|---|---|---|---|"]
+    lines = ["| policy | nominal | worst per axis | grace | mean rate | breaks (Wilson upper "
+             "< 0.5) |", "|---|---|---|---|---|---|"]
     for pol, g in res["grace"].items():
         worst = "; ".join(f"{a} {w['rate']:.2f} ({w['at']})" for a, w in g["worst"].items())
         lines.append(f"| {pol} | {g['nominal']:.2f} | {worst} | {g['grace']:.2f} | "
+                     f"{g['robust']:.2f} | "
                      f"{'; '.join(g['breaks']) or 'none'} |")
     s.body.append("\n".join(lines))
     s.body.append(f"Most graceful (largest grace: the mean over the axes of the mean rate "
                   f"over each axis' points, divided by the nominal rate): "
-                  f"**{res['most_graceful']}**.")
+                  f"**{res['most_graceful']}** (among policies with a nominal rate >= 0.5); "
+                  f"largest mean rate over the axes: **{res['most_robust']}**.")
     for a, path in res["files"]["figures"].items():
         s.figures.append(dict(path=path, caption=f"success rate against the {a} axis",
                               command=f"jaxflock analyse robustness {folder} --out {out}"))
