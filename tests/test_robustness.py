@@ -20,8 +20,8 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SPECS = sorted(glob.glob(os.path.join(ROOT, "sweeps", "robustness", "*.toml")))
 
 
-def test_specs_cover_the_brief():
-    os.chdir(ROOT)  # the param specs name the policy folder relative to the repository
+def test_specs_cover_the_brief(monkeypatch):
+    monkeypatch.chdir(ROOT)  # the param specs name the policy folder relative to the repository
     total, seen = 0, {}
     theta = load_policy("policies/param-fig17")["theta"]
     for f in SPECS:
@@ -86,10 +86,10 @@ def test_analysis_counts_axes_and_wilson(tmp_path):
 
 
 @pytest.mark.slow
-def test_tiny_study_runs_end_to_end(tmp_path):
+def test_tiny_study_runs_end_to_end(tmp_path, monkeypatch):
     """Two policies x (nominal, belief x 2, sigma 1 m, wind 2 m/s) and one response model, 2
     seeds each, through the CLI; the analysis reads what the sweeps wrote."""
-    os.chdir(ROOT)
+    monkeypatch.chdir(ROOT)
     jx = [sys.executable, "-m", "jaxflock"]
     specs = []
     for name in ("mwaypoint", "hold_saturated"):
