@@ -21,7 +21,8 @@ points (the nominal point included: the area under its degradation curve), divid
 nominal rate: 1 means no point of any axis hurts it; the policy with the largest grace
 "degrades most gracefully" (ranked among the policies whose nominal rate is at least 0.5: one
 that fails at the nominal point has nothing to lose). Its worst point per axis is reported
-beside it, and its mean rate over the axes (``robust``: absolute, not relative). A policy *breaks* at
+beside it, and its mean rate over the axes (``robust``: absolute, not relative). A policy
+*breaks* at
 a point where its rate's Wilson upper bound falls below 0.5.
 """
 from __future__ import annotations

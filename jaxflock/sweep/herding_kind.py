@@ -86,8 +86,9 @@ def _policy_keys() -> list[str]:
 
 def resolve(row: dict) -> dict[str, Any]:
     """The full settings of a row: its preset's values, then the row's own (non-None) values;
-    ``R_min = "R_agg" | "eq11" | "eq12"`` becomes the number (presets.approach_bound). Includes ``seed``. The scenario table does this
-    once per row (``HerdingKind.resolve_row``); the kind's other methods take resolved rows."""
+    ``R_min = "R_agg" | "eq11" | "eq12"`` becomes the number (presets.approach_bound).
+    Includes ``seed``. The scenario table does this once per row (``HerdingKind.resolve_row``);
+    the kind's other methods take resolved rows."""
     name = row.get("preset") or DEFAULT_PRESET
     vals = dict(presets.SCENARIO_DEFAULTS)
     vals.update(presets.get(name))
