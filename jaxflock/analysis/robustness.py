@@ -10,7 +10,9 @@ other than ``paper`` -> ``response``; ``belief.k_p`` other than the truth ``k_p`
 
 Outputs (``write``): ``robustness.csv`` / ``.md`` (one row per policy and point: successes,
 runs, rate, Wilson interval, the true breaks of the herder's approach bound (the mean fraction
-of steps, the largest shortfall), the fraction of runs whose pursuer came inside the bound the
+of steps, the largest shortfall), the fraction of runs that diverted the flock (reached the line,
+no bird in the PZ, no fragmentation: success without the approach-bound condition), the
+fraction of runs whose pursuer came inside the bound the
 *true* gains give (the spec's ``R_min`` reading with the truth: a belief that underestimates k_p
 plans a closer bound), the median herding distance),
 ``robustness.json`` (the table, the grace ranking, where each policy breaks) and one figure per
@@ -125,11 +127,16 @@ def summarise(df) -> list[dict[str, Any]]:
         k = int(np.sum(g["success"].astype(bool)))
         lo, hi = wilson(k, n)
         hd = g["herding_distance_m"].to_numpy(float)
+        # diverted: the flock reached the line, no bird in the PZ, not fragmented (success
+        # without the approach-bound condition: what a noisy tracker costs beyond the bound)
+        div = (g["reached_line"].astype(bool) & ~g["entered_pz"].astype(bool)
+               & ~g["fragmented"].astype(bool)) if "reached_line" in g else g["success"]
         inside = g["min_pursuer_distance_m"].to_numpy(float) < g["true_R_min_m"].to_numpy(
             float) - APPROACH_TOL
         rows.append(dict(policy=pol, axis=axis, value=value, x=float(g["x"].iloc[0]),
                          heading_deg=float(g["wind.heading_deg"].iloc[0]), runs=n,
                          successes=k, rate=k / n, lo=lo, hi=hi,
+                         diverted=float(np.mean(div.astype(bool))),
                          break_fraction=float(np.nanmean(g["approach_break_fraction"])),
                          max_violation_m=float(np.nanmax(g["approach_violation_m"])),
                          inside_true_bound=float(np.mean(inside)),
@@ -284,14 +291,14 @@ def write(folder: str, out: str, dpmin_folder: str | None = None) -> dict[str, A
 def markdown(rows) -> str:
     head = ("| policy | axis | point | success | rate [Wilson 95 %] | true breaks of the "
             "herder's bound (mean % of steps) | largest true violation (m) | runs inside the "
-            "true eq.-13 bound | median herding distance (m) |")
-    lines = [head, "|---|---|---|---|---|---|---|---|---|"]
+            "true eq.-13 bound | diverted (bound aside) | median herding distance (m) |")
+    lines = [head, "|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         hd = "n/a" if not math.isfinite(r["herding_m"]) else f"{r['herding_m']:.0f}"
         lines.append(f"| {r['policy']} | {r['axis']} | {r['value']} | {r['successes']}/"
                      f"{r['runs']} | {r['rate']:.2f} [{r['lo']:.2f}, {r['hi']:.2f}] | "
                      f"{100 * r['break_fraction']:.2f} | {r['max_violation_m']:.2f} | "
-                     f"{r['inside_true_bound']:.2f} | {hd} |")
+                     f"{r['inside_true_bound']:.2f} | {r['diverted']:.2f} | {hd} |")
     return "\n".join(lines)
 
 
