@@ -42,7 +42,7 @@ from jaxflock.analysis.common import AnalysisError, read_table, save_figure
 from jaxflock.optimise.evaluate import wilson
 
 __all__ = ["load", "summarise", "grace", "write", "AXES", "wilson", "dpmin_summary",
-           "markdown", "dpmin_markdown"]
+           "markdown", "dpmin_markdown", "pivot_markdown"]
 
 AXES = ("response", "belief", "sigma", "wind")
 #: the truth's k_p (Table I) when a results table has no k_p column
@@ -266,6 +266,7 @@ def write(folder: str, out: str, dpmin_folder: str | None = None) -> dict[str, A
     pd.DataFrame(rows).to_csv(csv, index=False)
     md = os.path.join(out, "robustness.md")
     atomic_write_text(md, markdown(rows) + "\n")
+    atomic_write_text(os.path.join(out, "robustness_pivot.md"), pivot_markdown(rows) + "\n")
     figs = {}
     for a in AXES:
         p = _plot_axis(rows, a, os.path.join(out, f"robustness_{a}.png"))
@@ -310,4 +311,36 @@ def dpmin_markdown(rows) -> str:
         med = "> hi" if math.isinf(r["dpmin_median_m"]) else f"{r['dpmin_median_m']:.0f}"
         lines.append(f"| {r['policy']} | {r['axis']} | {r['value']} | {med} | {per} | "
                      f"{r['above_hi']}/{r['seeds']} |")
+    return "\n".join(lines)
+
+
+def pivot_markdown(rows) -> str:
+    """The compact table of docs/results.md: one row per point, one column per policy (rate
+    [Wilson 95 %]); wind rows per speed, the rates towards each heading in one cell."""
+    pols = sorted({r["policy"] for r in rows})
+    by = {(r["policy"], r["axis"], r["value"]): r for r in rows}
+    pts = []
+    for r in rows:
+        key = (r["axis"], r["value"] if r["axis"] != "wind" else f"{r['x']:g} m/s")
+        if key not in pts:
+            pts.append(key)
+    order = {a: i for i, a in enumerate(("nominal",) + AXES)}
+    pts.sort(key=lambda k: order[k[0]])  # (stable: within an axis, the rows' own order)
+    heads = sorted({r["heading_deg"] for r in rows if r["axis"] == "wind"})
+    lines = ["| axis | point | " + " | ".join(pols) + " |", "|---|---|" + "---|" * len(pols)]
+    for axis, value in pts:
+        cells = []
+        for pol in pols:
+            if axis == "wind":
+                rs = [next((r for r in rows if r["policy"] == pol and r["axis"] == "wind"
+                            and f"{r['x']:g} m/s" == value and r["heading_deg"] == h), None)
+                      for h in heads]
+                cells.append(" / ".join("-" if r is None else f"{r['rate']:.2f}" for r in rs))
+            else:
+                r = by.get((pol, axis, value))
+                cells.append("-" if r is None else
+                             f"{r['rate']:.2f} [{r['lo']:.2f}, {r['hi']:.2f}]")
+        label = value if axis != "wind" else (f"{value} towards "
+                                              + " / ".join(f"{h:g}" for h in heads) + " deg")
+        lines.append(f"| {axis} | {label} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
