@@ -71,7 +71,7 @@ def load(folder: str, mode: str = "simulate"):
             continue
         with open(man) as fh:
             spec = json.load(fh).get("spec", {})
-        if spec.get("sweep", {}).get("mode", "simulate") != mode:
+        if spec.get("mode", "simulate") != mode:
             continue
         config, base = spec.get("config", {}), spec.get("base", {})
         df = read_table(res)
