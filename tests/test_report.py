@@ -31,7 +31,12 @@ def test_quick_report_has_every_figure_and_the_paper_numbers(tmp_path):
     r = _report(["--quick", "--out", str(out), "--json", "--no-progress"], timeout=600)
     assert r.returncode == 0, r.stderr[-3000:]
     res = json.loads(r.stdout)
-    assert set(res["sections"].values()) == {"ok"}, res["errors"]
+    # every section but the robustness study's, which the report reads, never runs (missing
+    # without --robustness-results: it names the command that makes the results)
+    assert {k: v for k, v in res["sections"].items() if k != "robustness"} == {
+        k: "ok" for k in res["sections"] if k != "robustness"}, res["errors"]
+    assert res["sections"]["robustness"] == "missing"
+    assert "--robustness-results" in res["errors"]["robustness"]
     assert {os.path.basename(p) for p in res["figures"]} == EXPECTED_FIGURES
     for p in res["figures"] + res["tables"]:
         assert os.path.getsize(p) > 0, p
