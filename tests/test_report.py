@@ -32,7 +32,12 @@ def test_quick_report_has_every_figure_and_the_paper_numbers(tmp_path):
     r = _report(["--quick", "--out", str(out), "--json", "--no-progress"], timeout=600)
     assert r.returncode == 0, r.stderr[-3000:]
     res = json.loads(r.stdout)
-    assert set(res["sections"].values()) == {"ok"}, res["errors"]
+    # every section but the robustness study's, which the report reads, never runs (missing
+    # without --robustness-results: it names the command that makes the results)
+    assert {k: v for k, v in res["sections"].items() if k != "robustness"} == {
+        k: "ok" for k in res["sections"] if k != "robustness"}, res["errors"]
+    assert res["sections"]["robustness"] == "missing"
+    assert "--robustness-results" in res["errors"]["robustness"]
     assert {os.path.basename(p) for p in res["figures"]} == EXPECTED_FIGURES
     for p in res["figures"] + res["tables"]:
         assert os.path.getsize(p) > 0, p
@@ -96,11 +101,12 @@ def test_missing_and_failed_sections_are_reported_on_the_page(tmp_path):
     assert res["sections"]["table1"] == "ok" and res["sections"]["bounds"] == "ok"
     assert res["sections"]["theorem2"] == "failed"
     assert "dpmin_theorem2_m" in res["errors"]["theorem2"]
-    for key in ("herding", "ratios", "dpmin", "stability", "identification", "policies"):
+    for key in ("herding", "ratios", "dpmin", "stability", "identification", "policies",
+                "robustness"):
         assert res["sections"][key] == "missing"
     page = (out / "index.md").read_text()
     assert "**FAILED**" in page and "dpmin_theorem2_m" in page
-    assert page.count("**missing**") == 6 and "not requested" in page
+    assert page.count("**missing**") == 7 and "not requested" in page
     assert "5.345" in page and "6.379" in page
     assert "failed: theorem2" in r.stderr
 
