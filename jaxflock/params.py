@@ -29,6 +29,26 @@ class ParameterError(ValueError):
     """An invalid or inconsistent user-supplied parameter (the CLI exits 2 on it)."""
 
 
+def numeric_overrides(prefix: str, values: dict, overrides: dict,
+                      known: str | None = None) -> dict:
+    """``values`` (the defaults of a ``PREFIX.KEY`` parameter group: response, wind, obs) updated
+    with ``overrides``, each a plain number (float); ParameterError names an unknown key (and
+    the ``known`` ones: by default every key of ``values``) or a value that is not a number."""
+    unknown = set(overrides) - set(values)
+    if unknown:
+        known = known or ", ".join(f"{prefix}.{k}" for k in values)
+        raise ParameterError(f"unknown {PREFIX_NAMES.get(prefix, prefix)} parameter(s): "
+                             f"{', '.join(f'{prefix}.{k}' for k in sorted(unknown))} "
+                             f"(known: {known})")
+    for k, v in overrides.items():
+        if isinstance(v, (bool, str)) or not isinstance(v, (int, float)):
+            raise ParameterError(f"{prefix}.{k} must be a number, got {v!r}")
+    return dict(values, **{k: float(v) for k, v in overrides.items()})
+
+
+PREFIX_NAMES = {"obs": "observation"}
+
+
 @struct.dataclass
 class FlockParams:
     """Gains and radii of the flock model, eqs. (4)-(5). All leaves are floats (m, s, m/s).

@@ -47,7 +47,7 @@ import numpy as np
 
 from jaxflock import struct
 from jaxflock.dynamics import DISTANCE_FLOOR, evasion_T
-from jaxflock.params import ParameterError
+from jaxflock.params import ParameterError, numeric_overrides
 
 __all__ = ["KINDS", "ResponseParams", "Response", "make", "evasive_acceleration_T", "draw_birds",
            "buffer_length", "delay_steps", "buffer_init", "buffer_push_read", "BIRD_KEY"]
@@ -80,15 +80,7 @@ class ResponseParams:
     @classmethod
     def defaults(cls, **overrides: float) -> "ResponseParams":
         values = dict(a_max=2.0, tau_r=0.5, width=1.0, rate_width=0.1, spread=0.5, spread_R=0.2)
-        unknown = set(overrides) - set(values)
-        if unknown:
-            raise ParameterError(f"unknown response parameter(s): "
-                                 f"{', '.join('response.' + k for k in sorted(unknown))} "
-                                 f"(known: {', '.join('response.' + k for k in values)})")
-        for k, v in overrides.items():
-            if isinstance(v, (bool, str)) or not isinstance(v, (int, float)):
-                raise ParameterError(f"response.{k} must be a number, got {v!r}")
-        values.update({k: float(v) for k, v in overrides.items()})
+        values = numeric_overrides("response", values, overrides)
         rp = cls(**values)
         rp.validate()
         return rp

@@ -23,7 +23,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxflock import struct
-from jaxflock.params import ParameterError
+from jaxflock.params import ParameterError, numeric_overrides
 
 __all__ = ["WindParams", "velocity"]
 
@@ -39,15 +39,7 @@ class WindParams:
     @classmethod
     def calm(cls, **overrides: float) -> "WindParams":
         values = dict(speed=0.0, heading_deg=0.0)
-        unknown = set(overrides) - set(values)
-        if unknown:
-            raise ParameterError(f"unknown wind parameter(s): "
-                                 f"{', '.join('wind.' + k for k in sorted(unknown))} "
-                                 f"(known: wind.speed, wind.heading_deg)")
-        for k, v in overrides.items():
-            if isinstance(v, (bool, str)) or not isinstance(v, (int, float)):
-                raise ParameterError(f"wind.{k} must be a number, got {v!r}")
-        values.update({k: float(v) for k, v in overrides.items()})
+        values = numeric_overrides("wind", values, overrides)
         w = cls(**values)
         w.validate()
         return w

@@ -42,7 +42,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxflock import struct
-from jaxflock.params import ParameterError
+from jaxflock.params import ParameterError, numeric_overrides
 
 __all__ = ["ObsParams", "OBS_KEY", "measurement_error", "latency_steps", "buffer_init",
            "buffer_push", "buffer_read"]
@@ -68,15 +68,8 @@ class ObsParams:
     @classmethod
     def defaults(cls, **overrides: float) -> "ObsParams":
         values = dict(sigma=0.0, sigma_v=0.0, drop=0.0)
-        unknown = set(overrides) - set(values)
-        if unknown:
-            raise ParameterError(f"unknown observation parameter(s): "
-                                 f"{', '.join('obs.' + k for k in sorted(unknown))} "
-                                 f"(known: obs.sigma, obs.sigma_v, obs.drop, obs.latency)")
-        for k, v in overrides.items():
-            if isinstance(v, (bool, str)) or not isinstance(v, (int, float)):
-                raise ParameterError(f"obs.{k} must be a number, got {v!r}")
-        values.update({k: float(v) for k, v in overrides.items()})
+        values = numeric_overrides("obs", values, overrides,
+                                   known="obs.sigma, obs.sigma_v, obs.drop, obs.latency")
         op = cls(**values)
         op.validate()
         return op
