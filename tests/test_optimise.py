@@ -91,6 +91,21 @@ def test_es_climbs_a_quadratic():
 def test_centered_ranks():
     r = es.centered_ranks([5.0, -1.0, 2.0])
     np.testing.assert_array_equal(r, [0.5, -0.5, 0.0])
+    # ties: by index (the shipped policy's rule) or shared (their mean rank)
+    np.testing.assert_array_equal(es.centered_ranks([1.0, 1.0, 0.0]), [0.0, 0.5, -0.5])
+    np.testing.assert_array_equal(es.centered_ranks([1.0, 1.0, 0.0], "average"),
+                                  [0.25, 0.25, -0.5])
+    with pytest.raises(ValueError):
+        es.centered_ranks([1.0], "random")
+
+
+def test_es_takes_no_step_on_a_tied_generation_with_average_ties():
+    st = es.init(np.zeros(3))
+    eps, pop = es.ask(st, 0, 0, 8, 0.3)
+    tied = np.ones(8)
+    np.testing.assert_array_equal(es.tell(st, eps, tied, 0.3, 0.1, ties="average").mean, 0.0)
+    # the index rule moves the mean on a tie: the defect "average" removes
+    assert np.abs(es.tell(st, eps, tied, 0.3, 0.1).mean).max() > 0.05
 
 
 # ------------------------------------------------------------------------------------ PZ rule

@@ -1,5 +1,6 @@
 """``jaxflock analyse law|theorem2|remark1|ratios|region|policies|robustness RESULTS``: the analyses of
-``jaxflock.analysis`` on a sweep's results, the same numbers ``jaxflock report`` prints.
+``jaxflock.analysis`` on a sweep's results, the same numbers ``jaxflock report`` prints;
+``jaxflock analyse behaviour POLICY...``: what each pursuer policy does (its own runs).
 
 Each prints one JSON object with --json (the CLI's encoder), else readable lines; bad input
 (a missing file or column, NaN data, a bad option) is one line on stderr and exit code 2.
@@ -12,7 +13,8 @@ import sys
 
 import jax
 
-from jaxflock.analysis import common, law, policies, ratios, region, remark1, robustness, theorem2
+from jaxflock.analysis import (behaviour, common, law, policies, ratios, region, remark1,
+                               robustness, theorem2)
 from jaxflock.cli import UsageError, emit
 from jaxflock.fsio import write_json
 from jaxflock.validate import check_out_dir
@@ -114,6 +116,22 @@ def register(sub, parents):
     a.add_argument("--dpmin", default=None, metavar="DIR",
                    help="folder of the study's dpmin sweep outputs (sweeps/robustness_dpmin/)")
     a.set_defaults(func=run_robustness)
+
+    a = kinds.add_parser("behaviour", parents=parents,
+                         help="what policies do: where they push from, how long, how often",
+                         description=behaviour.__doc__.split("\n\n")[0])
+    a.add_argument("policies", nargs="+", metavar="POLICY",
+                   help="registered policy names (mwaypoint, hold, drive) or trained policy "
+                        "folders, run on the same scenarios")
+    a.add_argument("--preset", default="paper-fig17")
+    a.add_argument("--start", type=float, required=True, help="start distance, m")
+    a.add_argument("--n", type=int, default=None, help="number of birds (default: the preset's)")
+    a.add_argument("--seeds", type=int, default=4, help="number of seeds K")
+    a.add_argument("--seed0", type=int, default=1000, help="first seed S")
+    a.add_argument("--stride", type=int, default=40,
+                   help="steps between records (a multiple of the block, 40)")
+    a.add_argument("--out", default=None, help="folder for behaviour.json/.md/.png")
+    a.set_defaults(func=run_behaviour)
 
 
 def _check(args) -> None:
@@ -323,4 +341,47 @@ def run_robustness(args):
           f"({out['rollouts']} rollouts)")
     if "dpmin" in out:
         print(robustness.dpmin_markdown(out["dpmin"]))
+    return 0
+
+
+def run_behaviour(args):
+    from jaxflock import presets
+    from jaxflock.cli import parse_sets
+
+    if getattr(args, "bootstrap", 0) < 0:
+        raise UsageError(f"--bootstrap must be >= 0, got {args.bootstrap}")
+    if args.preset not in presets.names():
+        raise UsageError(f"unknown preset {args.preset!r}; choose from {', '.join(presets.names())}")
+    if not args.start > 0:
+        raise UsageError(f"--start must be > 0 m, got {args.start}")
+    if args.seeds < 1 or (args.n is not None and args.n < 2) or args.stride < 1:
+        raise UsageError("need --seeds >= 1, --n >= 2, --stride >= 1")
+    if args.out:
+        check_out_dir(args.out, "--out")
+    sets = parse_sets(args.sets)
+    for k in ("seed", "start_distance", "policy", "stride"):
+        if k in sets:
+            raise UsageError(f"--set {k}: behaviour sets it itself (use --seed0, --start, POLICY, "
+                             "--stride)")
+    res = behaviour.run(args.policies, args.preset, args.start, args.seeds, args.seed0, args.n,
+                        args.stride, sets,
+                        progress=lambda p, s: print(f"analyse behaviour: {p} seed {s} done",
+                                                    file=sys.stderr))
+    body = {p: dict(median=r["median"], runs=r["runs"], R_min=r["R_min"]) for p, r in res.items()}
+    body = dict(preset=args.preset, start_distance_m=args.start, n=args.n, seeds=args.seeds,
+                seed0=args.seed0, policies=body)
+    if args.out:
+        from jaxflock.fsio import atomic_write_text
+
+        os.makedirs(args.out, exist_ok=True)
+        write_json(os.path.join(args.out, "behaviour.json"), body, indent=1)
+        atomic_write_text(os.path.join(args.out, "behaviour.md"), behaviour.markdown(res) + "\n")
+        behaviour.figure(res, os.path.join(args.out, "behaviour.png"),
+                         title=f"{args.preset}, start {args.start:g} m, seed {args.seed0}")
+    if args.json:
+        emit(body, args)
+        return 0
+    print(behaviour.markdown(res))
+    if args.out:
+        print(f"wrote {args.out}/behaviour.json, behaviour.md, behaviour.png")
     return 0

@@ -40,19 +40,27 @@ def ask(state: ESState, seed: int, gen: int, pop: int, sigma: float):
     return eps, np.concatenate([state.mean + sigma * eps, state.mean - sigma * eps])
 
 
-def centered_ranks(f) -> np.ndarray:
-    """Ranks of f mapped to [-0.5, 0.5] (ties broken by index: deterministic)."""
+def centered_ranks(f, ties: str = "index") -> np.ndarray:
+    """Ranks of f mapped to [-0.5, 0.5]. ``ties="index"``: ties broken by index (the first
+    trainings' rule, kept so that their runs reproduce; with antithetic pairs it turns a tied
+    generation -- every member succeeding -- into a random step along -sum(eps));
+    ``ties="average"``: tied members share their mean rank, so a tie gives no step."""
     f = np.asarray(f)
     r = np.empty(f.size)
     r[np.argsort(f, kind="stable")] = np.arange(f.size)
+    if ties == "average":
+        _, inv = np.unique(f, return_inverse=True)
+        r = (np.bincount(inv, weights=r) / np.bincount(inv))[inv]
+    elif ties != "index":
+        raise ValueError(f"ties must be 'index' or 'average', got {ties!r}")
     return r / max(f.size - 1, 1) - 0.5
 
 
 def tell(state: ESState, eps, fitness, sigma: float, lr: float, b1=0.9, b2=0.999,
-         weight_decay: float = 0.0) -> ESState:
+         weight_decay: float = 0.0, ties: str = "index") -> ESState:
     """One Adam ascent step on the ES gradient estimate of the (rank-shaped) fitness."""
     h = eps.shape[0]
-    r = centered_ranks(fitness)
+    r = centered_ranks(fitness, ties)
     g = (r[:h] - r[h:]) @ eps / (2 * h * sigma) - weight_decay * state.mean
     t = state.step + 1
     m = b1 * state.m + (1 - b1) * g

@@ -23,7 +23,10 @@ holder; the OS lets go of it when the holder ends, killed or not.
 Spec (TOML)::
 
     [policy]   name = "param" | "mlp"; init_seed = 0
-    [es]       population = 16; generations = 20; sigma = 0.3; lr = 0.1; seed = 0
+    [es]       population = 16; generations = 20; sigma = 0.3; lr = 0.1; seed = 0;
+               ties = "index" | "average" (es.centered_ranks: "average" gives a generation
+               whose members tie, e.g. all succeed, no step; "index", the default, is the rule
+               the shipped param-fig17 was trained with)
     [scenarios] preset = "paper-fig17"; n = [8, 16]; flock_seeds = [100, 101];
                per_generation = 8; start_distance = [80.0, 180.0]; lateral_offset = [-20.0, 20.0];
                t_max = 60.0
@@ -53,7 +56,8 @@ TRACE_COUNT = {"train": 0}
 
 DEFAULTS = {
     "policy": {"name": "param", "init_seed": 0},
-    "es": {"population": 16, "generations": 20, "sigma": 0.3, "lr": 0.1, "seed": 0},
+    "es": {"population": 16, "generations": 20, "sigma": 0.3, "lr": 0.1, "seed": 0,
+           "ties": "index"},
     "scenarios": {"preset": "paper-fig17", "n": [16], "flock_seeds": [100, 101],
                   "per_generation": 8, "start_distance": [80.0, 180.0],
                   "lateral_offset": [-20.0, 20.0], "t_max": 60.0},
@@ -97,6 +101,8 @@ def check_spec(data: dict) -> dict:
         raise ParameterError(f"es.population must be an even integer >= 2, got {e['population']}")
     if not (isinstance(e["generations"], int) and e["generations"] >= 1):
         raise ParameterError(f"es.generations must be an integer >= 1, got {e['generations']}")
+    if e["ties"] not in ("index", "average"):
+        raise ParameterError(f"es.ties must be 'index' or 'average', got {e['ties']!r}")
     for k in ("sigma", "lr"):
         if not float(e[k]) > 0:
             raise ParameterError(f"es.{k} must be > 0, got {e[k]}")
@@ -313,7 +319,7 @@ def _train(spec: dict, out: Path, progress: bool, stop_after: int | None) -> dic
             best_f, best_theta = fm, state.mean.copy()
         hist.append([g, float(f[:P].max()), float(f[:P].mean()), fm, float(succ[-1]),
                      (hist[-1][5] if hist else 0.0) + dt])
-        state = es.tell(state, eps, f[:P], float(e["sigma"]), float(e["lr"]))
+        state = es.tell(state, eps, f[:P], float(e["sigma"]), float(e["lr"]), ties=e["ties"])
         _write_policy(out, spec, best_theta, best_f, g + 1, hist)
         _save_ckpt(out, state, g + 1, best_theta, best_f, hist, h)
         done += 1
