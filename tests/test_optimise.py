@@ -223,6 +223,12 @@ def test_train_resume_after_sigkill_is_bitwise(tmp_path, monkeypatch):
     # the one program, traced once: no retrace per generation or per call
     assert train_mod.TRACE_COUNT["train"] - tr0 == 1
     assert world.TRACE_COUNT["herd"] - h0 == 1
+    # es.select = "final": the same ES run, policy.json holds its final mean
+    fin = tmp_path / "fin"
+    train(dict(spec, es=dict(spec["es"], select="final")), fin, progress=False)
+    np.testing.assert_array_equal(np.load(fin / "ckpt.npz")["mean"], b["mean"])
+    rec = json.loads((fin / "policy.json").read_text())
+    assert rec["select"] == "final" and rec["theta"] == [float(t) for t in b["mean"]]
 
 
 def test_train_folder_locked_exit_2(tmp_path, capsys):
@@ -259,6 +265,10 @@ def test_train_rejects_other_spec_in_folder(tmp_path):
         check_spec({"es": {"population": 3}})
     with pytest.raises(ParameterError, match="unknown key"):
         check_spec({"es": {"popsize": 4}})
+    with pytest.raises(ParameterError, match="es.ties"):
+        check_spec({"es": {"ties": "random"}})
+    with pytest.raises(ParameterError, match="es.select"):
+        check_spec({"es": {"select": "last"}})
 
 
 def test_policy_folder_through_set(tmp_path):

@@ -116,6 +116,23 @@ def test_policy_study_statistics_on_known_numbers(tmp_path):
     assert (out / "policies.png").stat().st_size > 0
 
 
+def test_a_shipped_policy_is_labelled_by_its_folder(tmp_path):
+    from jaxflock.analysis import policies
+
+    theta = json.load(open("policies/param-fig17/policy.json"))["theta"]
+    assert policies.policy_label("param", theta) == "param-fig17"
+    assert policies.policy_label("param", [0.0, 0.0, 0.0, 0.0]) == "param"
+    assert policies.policy_label("mlp", theta) == "mlp"
+    assert policies.policy_label("mwaypoint") == "mwaypoint"
+    # through a study folder: the folder's theta in [base] names the row
+    d = _write_folder(tmp_path, "p1", "param", 1, [dict(n=16, seed=1000, dpmin_m=100.0)],
+                      kind="herding-strict")
+    man = json.loads(open(f"{d}/manifest.json").read())
+    man["spec"]["base"]["policy.theta"] = theta
+    open(f"{d}/manifest.json", "w").write(json.dumps(man))
+    assert set(policies.collect([d])["policy"]) == {"param-fig17"}
+
+
 def test_analyse_policies_bad_folder_is_one_line(tmp_path, capsys):
     from jaxflock.cli import main
 

@@ -43,7 +43,7 @@ import numpy as np
 
 from jaxflock.analysis import common
 
-__all__ = ["collect", "summarise", "pursuer_value", "versus", "theorem2_by_k", "plot",
+__all__ = ["collect", "policy_label", "summarise", "pursuer_value", "versus", "theorem2_by_k", "plot",
            "analyse", "success_vs_start", "STUDY_COLUMNS"]
 
 #: the columns ``collect`` keeps (those present)
@@ -54,6 +54,31 @@ STUDY_COLUMNS = ("study", "policy", "n_pursuers", "strict", "R_min", "n", "seed"
                  "min_pursuer_pz_clearance_m", "min_pursuer_separation_m", "fragmented",
                  "entered_pz", "success", "lo", "hi", "candidates", "tol")
 _KEY = ["policy", "n_pursuers", "strict", "R_min", "n"]
+
+
+#: the shipped trained policies (``policies/NAME/policy.json`` of the source checkout)
+SHIPPED = os.path.join(os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(
+    __file__)))), "policies")
+
+
+def policy_label(name: str, theta=None, root: str | None = None) -> str:
+    """A study row's policy: ``name``, or for a trained policy's theta (``[base]
+    policy.theta``, put there by ``[config] policy = DIR``) the name of the shipped folder
+    under ``root`` (default ``SHIPPED``) whose policy.json has that policy and theta, so that
+    two trained policies of one kind are told apart (``param-fig17``, ``param-fig16``);
+    ``name`` when none matches."""
+    if theta is None:
+        return name
+    th = [float(t) for t in (theta if isinstance(theta, (list, tuple)) else [theta])]
+    for f in sorted(glob.glob(os.path.join(root or SHIPPED, "*", "policy.json"))):
+        try:
+            with open(f) as fh:
+                rec = json.load(fh)
+        except (OSError, ValueError):
+            continue
+        if rec.get("policy") == name and [float(t) for t in rec.get("theta", [])] == th:
+            return os.path.basename(os.path.dirname(f))
+    return name
 
 
 def _folder_rows(folder: str):
@@ -81,7 +106,8 @@ def _folder_rows(folder: str):
     cfg, base = spec.get("config", {}), spec.get("base", {})
     df = df.copy()
     df["study"] = os.path.basename(os.path.normpath(folder))
-    df["policy"] = str(cfg.get("policy", "mwaypoint"))
+    df["policy"] = policy_label(str(cfg.get("policy", "mwaypoint")),
+                                base.get("policy.theta"))
     df["n_pursuers"] = int(cfg.get("n_pursuers", 1))
     df["strict"] = spec.get("kind") == "herding-strict"
     if "R_min" not in df.columns:

@@ -12,7 +12,8 @@ strict success (the world's ``success`` and the pursuer never inside the PZ) +
 initial, clipped to [0, 1], at the end of the run, which stops when a bird enters the PZ; 0 if the
 flock fragmented or the pursuer entered the PZ) -- the shaping where success is rare. The ES takes one step (``es.tell``); the checkpoint ``DIR/ckpt.npz`` (ES
 state, best mean so far, the history) is written atomically; ``DIR/policy.json`` holds the best
-mean theta so far (by its own fitness on that generation's scenarios).
+mean theta so far (by its own fitness on that generation's scenarios), or with ``es.select =
+"final"`` the ES mean after the latest generation (``best_fitness`` is still the best mean's).
 
 Resume: a rerun with the same spec loads the checkpoint and continues at the next generation.
 Every generation is a pure function of (ES state, g), so the result equals the uninterrupted
@@ -26,7 +27,11 @@ Spec (TOML)::
     [es]       population = 16; generations = 20; sigma = 0.3; lr = 0.1; seed = 0;
                ties = "index" | "average" (es.centered_ranks: "average" gives a generation
                whose members tie, e.g. all succeed, no step; "index", the default, is the rule
-               the shipped param-fig17 was trained with)
+               the shipped param-fig17 was trained with); select = "best" | "final"
+               (policy.json: "best", the default, the ES mean with the highest fitness on its
+               own generation's scenarios -- which differ every generation, so this favours
+               the generation whose scenarios were easy; "final": the ES mean after the last
+               generation so far)
     [scenarios] preset = "paper-fig17"; n = [8, 16]; flock_seeds = [100, 101];
                per_generation = 8; start_distance = [80.0, 180.0]; lateral_offset = [-20.0, 20.0];
                t_max = 60.0
@@ -57,7 +62,7 @@ TRACE_COUNT = {"train": 0}
 DEFAULTS = {
     "policy": {"name": "param", "init_seed": 0},
     "es": {"population": 16, "generations": 20, "sigma": 0.3, "lr": 0.1, "seed": 0,
-           "ties": "index"},
+           "ties": "index", "select": "best"},
     "scenarios": {"preset": "paper-fig17", "n": [16], "flock_seeds": [100, 101],
                   "per_generation": 8, "start_distance": [80.0, 180.0],
                   "lateral_offset": [-20.0, 20.0], "t_max": 60.0},
@@ -101,6 +106,8 @@ def check_spec(data: dict) -> dict:
         raise ParameterError(f"es.population must be an even integer >= 2, got {e['population']}")
     if not (isinstance(e["generations"], int) and e["generations"] >= 1):
         raise ParameterError(f"es.generations must be an integer >= 1, got {e['generations']}")
+    if e["select"] not in ("best", "final"):
+        raise ParameterError(f"es.select must be 'best' or 'final', got {e['select']!r}")
     if e["ties"] not in ("index", "average"):
         raise ParameterError(f"es.ties must be 'index' or 'average', got {e['ties']!r}")
     for k in ("sigma", "lr"):
@@ -238,7 +245,8 @@ def _load_ckpt(out: Path, h: str):
 
 def _write_policy(out: Path, spec, theta, best_f, gen, hist):
     rec = dict(policy=spec["policy"]["name"], theta=[float(t) for t in theta],
-               best_fitness=float(best_f), generations=int(gen), spec=spec)
+               best_fitness=float(best_f), generations=int(gen), select=spec["es"]["select"],
+               spec=spec)
     atomic_write_text(out / POLICY_FILE, json.dumps(rec, indent=1) + "\n")
     lines = ["generation,best_member_fitness,mean_member_fitness,mean_theta_fitness,"
              "mean_theta_success,wall_s"]
@@ -320,6 +328,8 @@ def _train(spec: dict, out: Path, progress: bool, stop_after: int | None) -> dic
         hist.append([g, float(f[:P].max()), float(f[:P].mean()), fm, float(succ[-1]),
                      (hist[-1][5] if hist else 0.0) + dt])
         state = es.tell(state, eps, f[:P], float(e["sigma"]), float(e["lr"]), ties=e["ties"])
+        if e["select"] == "final":
+            best_theta = state.mean.copy()
         _write_policy(out, spec, best_theta, best_f, g + 1, hist)
         _save_ckpt(out, state, g + 1, best_theta, best_f, hist, h)
         done += 1
