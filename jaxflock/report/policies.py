@@ -5,9 +5,12 @@ cores, so the report reads its recorded rows (quick and full mode alike) rather 
 it; the commands that made them are on the page."""
 from __future__ import annotations
 
+import glob
+import json
 import os
+import shutil
 
-from jaxflock.analysis import policies
+from jaxflock.analysis import behaviour, policies
 from jaxflock.analysis.common import fmt_ci, read_table
 from jaxflock.report.page import TITLES, Missing, Section, md_table, write_table
 
@@ -15,6 +18,8 @@ __all__ = ["section_policies", "RECORD"]
 
 #: the recorded study rows, relative to the source checkout
 RECORD = os.path.join("docs", "records", "policies", "policy_study.csv")
+#: recorded ``jaxflock analyse behaviour --out`` folders (behaviour.json, .md, .png)
+BEHAVIOUR = os.path.join("docs", "records", "policies", "behaviour")
 
 
 def _repo_root() -> str:
@@ -71,4 +76,33 @@ def section_policies(ctx) -> Section:
         s.body.append(md_table(header, rows))
     s.data = {k: v for k, v in res.items() if k != "figure"}
     s.data["results"] = path
+    s.data["behaviour"] = _behaviour(s, out)
     return s
+
+
+def _behaviour(s: Section, out: str) -> dict:
+    """The recorded behaviour runs (``BEHAVIOUR/*/``): their table, and their figure copied."""
+    got = {}
+    for f in sorted(glob.glob(os.path.join(_repo_root(), BEHAVIOUR, "*", "behaviour.json"))):
+        name = os.path.basename(os.path.dirname(f))
+        with open(f) as fh:
+            body = json.load(fh)
+        got[name] = body
+        seeds = f"{body['seed0']}..{body['seed0'] + body['seeds'] - 1}"
+        pols = " ".join(body["policies"])
+        cmd = (f"jaxflock analyse behaviour {pols} --preset {body['preset']} --start "
+               f"{body['start_distance_m']:g} --seeds {body['seeds']} --seed0 {body['seed0']}"
+               f" --out DIR")
+        s.body.append(f"What the policies do ({body['preset']}, start {body['start_distance_m']:g}"
+                      f" m, seeds {seeds}; recorded in {BEHAVIOUR}/{name}; `{cmd}`):")
+        s.body.append(behaviour.markdown(body["policies"]))
+        png = os.path.join(os.path.dirname(f), "behaviour.png")
+        if os.path.isfile(png):
+            dst = os.path.join(out, "fig", f"behaviour_{name}.png")
+            os.makedirs(os.path.dirname(dst), exist_ok=True)
+            shutil.copyfile(png, dst)
+            s.figures.append(dict(path=dst, command=cmd, caption=(
+                "Where each policy pushes from (top: the pursuer relative to the CG in the "
+                "flight frame, coloured by the flock-mean lateral push of eq. 5) and its push "
+                f"against time (bottom), seed {body['seed0']}")))
+    return got
