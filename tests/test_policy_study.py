@@ -144,7 +144,11 @@ def test_analyse_policies_bad_folder_is_one_line(tmp_path, capsys):
 def test_shipped_policy_specs_hold_out_the_training_seeds():
     from jaxflock.sweep.spec import load_spec
 
-    train = json.load(open("policies/param-fig17/policy.json"))["spec"]["scenarios"]
+    import glob
+
+    train = {"flock_seeds": sorted({s for f in glob.glob("policies/*/policy.json")
+                                    for s in json.load(open(f))["spec"]["scenarios"]["flock_seeds"]})}
+    assert train["flock_seeds"]
     for name, R, ns in (("n16_5m", 5.0, {16}), ("n16_8m", 8.0, {16}),
                         ("n_5m", 5.0, {2, 4, 8, 32, 64}), ("n_8m", 8.0, {2, 4, 8, 32, 64})):
         spec = load_spec(f"sweeps/policies/{name}.toml")
@@ -156,6 +160,23 @@ def test_shipped_policy_specs_hold_out_the_training_seeds():
         from jaxflock.optimise.store import load
 
         load("sweeps/policies")
+
+
+@pytest.mark.parametrize("name", ["param-fig17", "param-fig16", "mlp-fig17"])
+def test_shipped_policy_is_what_its_spec_trains(name):
+    """policies/NAME: policy.json's spec is spec.toml's (merged over the defaults the training
+    saw), its theta has the policy's length and is finite."""
+    from jaxflock.herding.policies.learned import param_dim
+    from jaxflock.optimise.train import DEFAULTS, load_spec
+
+    rec = json.load(open(f"policies/{name}/policy.json"))
+    spec = load_spec(f"policies/{name}/spec.toml")
+    # keys added to DEFAULTS after a policy was trained take their defaults, which are the
+    # rules it was trained with (es.ties = "index", es.select = "best")
+    old = {t: dict({k: DEFAULTS[t][k] for k in DEFAULTS[t]}, **v) for t, v in rec["spec"].items()}
+    assert old == spec
+    assert len(rec["theta"]) == param_dim(rec["policy"]) and np.all(np.isfinite(rec["theta"]))
+    assert rec["policy"] == spec["policy"]["name"]
 
 
 def test_success_vs_start_finds_a_second_failure_window(tmp_path):
