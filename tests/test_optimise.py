@@ -390,3 +390,45 @@ def test_policy_eval_sets_reach_the_config(tmp_path, monkeypatch, capsys):
         rc = main(["policy", "eval", str(d), "--set", bad])
         assert rc == 2
         assert f"--set {bad.split('=')[0]} is not allowed" in capsys.readouterr().err
+
+
+def test_policy_eval_when_the_policy_never_succeeds(monkeypatch):
+    """A policy whose every search is above --hi: D_p,min is +inf (ranked above every measured
+    one, as analysis.policies ranks it), not a crash and not a median of the others; the
+    constraint figures come from its runs at m-waypoint's D_p,min. m-waypoint above --hi on
+    most seeds is a ParameterError (raise --hi)."""
+    import jaxflock.sweep.batch as batch_mod
+    import jaxflock.sweep.dpmin as dpmin_mod
+    from jaxflock.optimise.evaluate import evaluate_policy
+    from jaxflock.params import ParameterError
+
+    S = 3
+    mw_status = {"value": ["ok"] * S}
+
+    def fake_search(kind, cfg, rows, *a, **kw):
+        if cfg.policy == "mwaypoint":
+            st = np.asarray(mw_status["value"])
+            return dict(dpmin_m=np.where(st == "ok", 100.0, np.nan), dpmin_status=st,
+                        min_pursuer_distance_m=np.full(S, 5.2),
+                        approach_violation_m=np.zeros(S),
+                        min_pursuer_pz_clearance_m=np.full(S, 3.0), theta_rad=np.full(S, 0.2))
+        # never succeeds: no run at D_p,min, so no metric columns
+        return dict(dpmin_m=np.full(S, np.nan), dpmin_status=np.asarray(["above_hi"] * S))
+
+    def fake_eval(kind, cfg, inputs, *a, **kw):
+        return dict(success=np.zeros(len(inputs), bool), fragmented=np.zeros(len(inputs), bool),
+                    min_pursuer_distance_m=np.full(len(inputs), 6.0),
+                    approach_violation_m=np.zeros(len(inputs)),
+                    min_pursuer_pz_clearance_m=np.full(len(inputs), 1.5))
+
+    monkeypatch.setattr(dpmin_mod, "dpmin_search", fake_search)
+    monkeypatch.setattr(batch_mod, "evaluate", fake_eval)
+    rec = {"policy": "param", "theta": [0.0] * 4}
+    r = evaluate_policy(rec, "paper-fig17", 3, S, 1000)
+    assert r["dpmin_m"] == np.inf and r["dpmin_above_hi"] == S and r["dpmin_ratio"] == np.inf
+    assert r["dpmin_mwaypoint_m"] == 100.0
+    assert r["min_pursuer_distance_m"] == 6.0 and r["min_pursuer_pz_clearance_m"] == 1.5
+    assert r["success_rate"] == 0.0
+    mw_status["value"] = ["above_hi", "above_hi", "ok"]
+    with pytest.raises(ParameterError, match="raise --hi"):
+        evaluate_policy(rec, "paper-fig17", 3, S, 1000)

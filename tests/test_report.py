@@ -14,7 +14,9 @@ import pytest
 
 EXPECTED_FIGURES = {"fig16.png", "fig17.png", "fig18.png", "dpmin_law.png", "remark1.png",
                     "theorem2.png", "spectrum.png", "identification.png", "preset_ratios.png",
-                    "policies.png"}
+                    "policies.png"} | {
+    f"behaviour_{os.path.basename(os.path.dirname(p))}.png"  # the recorded behaviour runs
+    for p in __import__("glob").glob("docs/records/policies/behaviour/*/behaviour.png")}
 
 
 def _report(args, timeout):

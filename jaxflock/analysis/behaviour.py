@@ -178,7 +178,7 @@ _COLUMNS = [("success", "success", "{}"), ("herding_distance_m", "herding distan
 
 
 def _fmt(spec, v):
-    if isinstance(v, float) and not math.isfinite(v):
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):  # None: NaN through JSON
         return "n/a"
     if spec.startswith("x1000:"):
         return spec[6:].format(1000.0 * v)

@@ -77,6 +77,7 @@ def evaluate_policy(rec: dict, preset: str, n: int | None, seeds: int, seed0: in
                     lo: float = 25.0, hi: float = 600.0, candidates: int = 8, tol: float = 5.0,
                     lanes: int = 4, sets: dict | None = None) -> dict:
     """The eval result (see the module docstring). ``rec``: a policy folder's record."""
+    from jaxflock.params import ParameterError
     from jaxflock.sweep.batch import evaluate
     from jaxflock.sweep.dpmin import dpmin_search
     from jaxflock.sweep.herding_kind import DEFAULT_V_D, StrictHerding
@@ -107,8 +108,14 @@ def evaluate_policy(rec: dict, preset: str, n: int | None, seeds: int, seed0: in
                            lanes=lanes)
         out[who] = res
         rows_of[who] = (rows, cfg)
-    d_pol, d_mw = out["policy"]["dpmin_m"], out["mwaypoint"]["dpmin_m"]
+    # a search whose largest start failed (above_hi, NaN) ranks above every measured D_p,min
+    # (as analysis.policies does): +inf in the medians, never dropped
+    d_pol, d_mw = (np.where(np.asarray(out[w]["dpmin_status"]) == "above_hi", np.inf,
+                            np.asarray(out[w]["dpmin_m"], float)) for w in ("policy", "mwaypoint"))
     med_pol, med_mw = float(np.nanmedian(d_pol)), float(np.nanmedian(d_mw))
+    if not math.isfinite(med_mw):
+        raise ParameterError(f"policy eval: m-waypoint's D_p,min is above --hi {hi:g} m on most "
+                             "seeds; raise --hi")
     # success at m-waypoint's median D_p,min, both policies, same scenarios and keys
     succ, runs = {}, {}
     for who in ("policy", "mwaypoint"):
@@ -118,7 +125,8 @@ def evaluate_policy(rec: dict, preset: str, n: int | None, seeds: int, seed0: in
         r = evaluate(k_, cfg, inputs, seeds_, 0, max(candidates, lanes), None, lanes)
         succ[who] = np.asarray(r["success"], bool)
         runs[who] = r
-    pol_runs = [out["policy"], runs["policy"]]
+    # the policy's runs at its D_p,min (none where no search succeeded) and at m-waypoint's
+    pol_runs = [x for x in (out["policy"], runs["policy"]) if "min_pursuer_distance_m" in x]
     min_pd = float(np.nanmin(np.concatenate([np.asarray(x["min_pursuer_distance_m"], float)
                                              for x in pol_runs])))
     viol = float(np.nanmax(np.concatenate([np.asarray(x["approach_violation_m"], float)
@@ -140,6 +148,7 @@ def evaluate_policy(rec: dict, preset: str, n: int | None, seeds: int, seed0: in
         policy=name, preset=preset, n=int(rows_of["policy"][0][0]["n"]), seeds=seeds,
         seed0=seed0, dpmin_m=med_pol, dpmin_mwaypoint_m=med_mw,
         dpmin_ratio=med_pol / med_mw if med_mw > 0 else float("nan"),
+        dpmin_above_hi=int(np.sum(np.isinf(d_pol))),
         dpmin_m_ci=bootstrap_median(d_pol), dpmin_mwaypoint_m_ci=bootstrap_median(d_mw),
         dpmin_ratio_ci=bootstrap_median(d_pol, d_mw),
         dpmin_per_seed_m=[float(x) for x in d_pol],
