@@ -22,6 +22,9 @@ S..S+K-1 of the preset, the same start distance D and keys) with the trajectory 
   policy mode was ENGAGE (m-waypoint's own state; learned / station policies report ENGAGE
   throughout).
 
+With k > 1 pursuers only pursuer 0 is measured (the push, the station and the episodes are
+its own); the learned policies compared here are one-pursuer policies.
+
 The figure: per policy, the station cloud in the flight frame coloured by the lateral push,
 and the lateral push against time for the first seed.
 """

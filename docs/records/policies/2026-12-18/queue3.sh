@@ -1,0 +1,7 @@
+#!/bin/bash
+. /work/runs/q/lib.sh
+run evalmlp_fig17 $J policy eval policies/mlp-fig17 --preset paper-fig17 --n 16 --seeds 8 --seed0 1000 --lo 20 --hi 440 --candidates 8 --tol 5 --json
+run beh_fig17 $J analyse behaviour mwaypoint policies/param-fig17 policies/param-fig16 policies/mlp-fig17 --preset paper-fig17 --start 190 --seeds 4 --seed0 1000 --out docs/records/policies/behaviour/fig17_190m --json
+run eval16_seed1005 $J policy eval policies/param-fig16 --preset paper-fig16 --n 16 --seeds 1 --seed0 1005 --lo 40 --hi 1440 --candidates 8 --tol 5 --json
+run evalmlp_fig16 $J policy eval policies/mlp-fig17 --preset paper-fig16 --n 16 --seeds 8 --seed0 1000 --lo 40 --hi 1440 --candidates 8 --tol 5 --json
+run beh_fig16 $J analyse behaviour mwaypoint policies/param-fig17 policies/param-fig16 policies/mlp-fig17 --preset paper-fig16 --start 800 --seeds 2 --seed0 1000 --out docs/records/policies/behaviour/fig16_800m --json
