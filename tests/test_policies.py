@@ -1,11 +1,13 @@
 """The herding world + policy interface (issue 12): m-waypoint moved behind the interface
-reproduces the pre-interface rollout bit for bit (float64), the registry, hold/drive, k pursuers."""
+reproduces the pre-interface rollout bit for bit (float64; to 1e-9 on another machine:
+tests/recorded.py), the registry, hold/drive, k pursuers."""
 import json
 
 import jax
 import pytest
 
 import policy_fixture as fx
+from recorded import same
 
 
 def _rows():
@@ -18,7 +20,8 @@ def _check(i):
     got = fx.run(i)
     want = row["summary"]
     assert set(want) <= set(got)
-    diff = {k: (want[k], got[k]) for k in want if want[k] != got[k]}
+    # equal, or within recorded.RTOL on a machine other than the recording one
+    diff = {k: (want[k], got[k]) for k in want if not same(got[k], want[k])}
     assert not diff, f"scenario {i} {fx.SCENARIOS[i]}: {diff}"
 
 
