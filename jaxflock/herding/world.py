@@ -12,9 +12,16 @@ steps (``policy.plan`` at the start of each block); inside a block a scan over c
 of ``cfg.control_every`` steps (``policy.act`` once per period, its u held over the period: a
 5 Hz guidance loop by default; ``policy.after`` on the flock at the period's end); inside a
 period a scan of dynamics steps that also tracks the least PZ clearance and the least pursuer
-distance at every step. The outer loop is a ``lax.while_loop`` that stops once every scenario
-is done (``cfg.early_exit``) or a fixed-length ``lax.scan``; a ``done`` flag freezes finished
-scenarios (the policy state too), so results do not depend on the batch a scenario runs in.
+distance at every step. That innermost scan is rolled (a loop, not unrolled): unrolled, XLA CPU
+fused each step's new bird state into its consumers (the next step's safety filter and dynamics,
+the freeze at the period's end) and so recomputed the step's dynamics in several kernels;
+rolled, the state is computed once per step and read from the loop carry (issue 10: herding /
+bare throughput 0.37 -> 0.50 on 2 CPU cores). The recomputed copies were rounded differently
+(fused multiply-adds), so rolling changed results in their last bits only
+(benchmarks/RESULTS-herding.md). The outer loop is a ``lax.while_loop`` that stops once every
+scenario is done (``cfg.early_exit``) or a fixed-length ``lax.scan``; a ``done`` flag freezes
+finished scenarios (the policy state too), so results do not depend on the batch a scenario
+runs in.
 
 Keys: ``policy.init`` gets the run key, ``policy.plan`` at block b ``fold_in(key, b)``,
 ``policy.act`` / ``policy.after`` at period j of block b ``fold_in(fold_in(key, b), 2 j + 1)``
@@ -313,7 +320,7 @@ def herd(key, scenario: Scenario, cfg: HerdConfig, params=None):
          obuf, optr), _ = jax.lax.scan(
             dyn, (c.xT, c.vT, c.x_p, c.v_p, c.t, c.min_clear, c.min_pd, c.min_pclear,
                   c.min_psep, c.n_break, c.pbuf, c.pptr, c.obuf, c.optr),
-            None, length=ce, unroll=True)
+            None, length=ce)  # rolled: see the module docstring
         c1 = c.replace(xT=xT, vT=vT, x_p=x_p, v_p=v_p, t=t, n_break=n_break, pbuf=pbuf,
                        pptr=pptr, obuf=obuf, optr=optr)
         x_cg1 = _cg(xT, maskf, n)
