@@ -13,15 +13,17 @@ of ``cfg.control_every`` steps (``policy.act`` once per period, its u held over 
 5 Hz guidance loop by default; ``policy.after`` on the flock at the period's end); inside a
 period a scan of dynamics steps that also tracks the least PZ clearance and the least pursuer
 distance at every step. That innermost scan is rolled (a loop, not unrolled): unrolled, XLA CPU
-fused each step's new bird state into its consumers (the next step's safety filter and dynamics,
-the freeze at the period's end) and so recomputed the step's dynamics in several kernels;
-rolled, the state is computed once per step and read from the loop carry (issue 10: herding /
-bare throughput 0.37 -> 0.50 on 2 CPU cores). The recomputed copies were rounded differently
-(fused multiply-adds), so rolling changed results in their last bits only
-(benchmarks/RESULTS-herding.md). The outer loop is a ``lax.while_loop`` that stops once every
-scenario is done (``cfg.early_exit``) or a fixed-length ``lax.scan``; a ``done`` flag freezes
-finished scenarios (the policy state too), so results do not depend on the batch a scenario
-runs in.
+fused each step's new state into its consumers (the next step's dynamics and safety filter, the
+freeze at the period's end) and so recomputed the step's dynamics in several kernels; rolled,
+each step's state is computed once and read from the loop carry (herding / bare throughput about
+0.37 -> 0.50 on 2 CPU cores, benchmarks/RESULTS-herding.md). The recomputed copies were at times
+rounded differently from the stored state (fused multiply-adds), so rolling moved results in
+their last bits (and the chaotic runs then apart). The clock advances once per period by
+``t_period``, dt added ce times in the run's dtype: the constant XLA folded the unrolled loop's
+per-step t + dt into, so t is the unrolled loop's bit for bit. The outer loop is a
+``lax.while_loop`` that stops once every scenario is done (``cfg.early_exit``) or a fixed-length
+``lax.scan``; a ``done`` flag freezes finished scenarios (the policy state too), so results do
+not depend on the batch a scenario runs in.
 
 Keys: ``policy.init`` gets the run key, ``policy.plan`` at block b ``fold_in(key, b)``,
 ``policy.act`` / ``policy.after`` at period j of block b ``fold_in(fold_in(key, b), 2 j + 1)``
@@ -49,6 +51,7 @@ from typing import Any
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from jaxflock import metrics, struct
 from jaxflock import response as resp_mod
@@ -248,6 +251,11 @@ def herd(key, scenario: Scenario, cfg: HerdConfig, params=None):
     side = geometry.choose_side(x_cg0, v_d)
     sigma = geometry.sigma0(x_cg0, side, R_div, v_d)
     ce = cfg.control_every
+    # the clock advances once per period by dt + ... + dt (ce terms, summed in the run's dtype):
+    # the constant XLA folded the unrolled loop's per-step t + dt into (the same t bit for bit)
+    t_period = np.zeros((), np.dtype(dt_))
+    for _ in range(ce):
+        t_period = t_period + np.asarray(dt, np.dtype(dt_))
     i32 = jnp.int32
     plan = policy.plan
     after = policy.after
@@ -280,7 +288,7 @@ def herd(key, scenario: Scenario, cfg: HerdConfig, params=None):
 
         # the control period: u held (zero-order hold), eq. (4)-(5) stepped by integrate.step_T
         def dyn(d, _):
-            xT, vT, x_p, v_p, t, mc, mpd, mpc, msep, nbr, buf, ptr, obuf, optr = d
+            xT, vT, x_p, v_p, mc, mpd, mpc, msep, nbr, buf, ptr, obuf, optr = d
             # the approach bound (eq. 13) at every integration step (safety.filter_velocity),
             # on the birds the tracker reports (the true ones without a tracker)
             if track:
@@ -313,14 +321,14 @@ def herd(key, scenario: Scenario, cfg: HerdConfig, params=None):
                 msep = jnp.minimum(msep, _least_sep(x_p))
             broke = (functools.reduce(jnp.minimum, pdi) < hp.R_min - APPROACH_TOL) & (on > 0)
             nbr = nbr + broke.astype(i32)
-            return (xT, vT, x_p, u_s, t + dt, mc, mpd, mpc, msep, nbr, buf, ptr, obuf,
-                    optr), None
+            return (xT, vT, x_p, u_s, mc, mpd, mpc, msep, nbr, buf, ptr, obuf, optr), None
 
-        (xT, vT, x_p, v_p, t, min_clear, min_pd, min_pclear, min_psep, n_break, pbuf, pptr,
+        (xT, vT, x_p, v_p, min_clear, min_pd, min_pclear, min_psep, n_break, pbuf, pptr,
          obuf, optr), _ = jax.lax.scan(
-            dyn, (c.xT, c.vT, c.x_p, c.v_p, c.t, c.min_clear, c.min_pd, c.min_pclear,
+            dyn, (c.xT, c.vT, c.x_p, c.v_p, c.min_clear, c.min_pd, c.min_pclear,
                   c.min_psep, c.n_break, c.pbuf, c.pptr, c.obuf, c.optr),
             None, length=ce)  # rolled: see the module docstring
+        t = c.t + t_period
         c1 = c.replace(xT=xT, vT=vT, x_p=x_p, v_p=v_p, t=t, n_break=n_break, pbuf=pbuf,
                        pptr=pptr, obuf=obuf, optr=optr)
         x_cg1 = _cg(xT, maskf, n)
