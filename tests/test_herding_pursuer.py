@@ -80,3 +80,23 @@ def test_engage_abort_near_R_com():
     far = jnp.array([[-7.0, 9.0, 0.0], [7.0, 12.0, 0.0]])  # the second bird outside R_fear
     assert float(jnp.linalg.norm(far[1])) > R_fear
     assert not abort(far)
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 5, 16])
+def test_engage_abort_equals_the_full_pair_matrix(n):
+    """The (n // 2, n) cyclic pair table decides as the (n, n) matrix of every pair (NumPy)."""
+    rng = np.random.default_rng(n)
+    R_com, R_fear, frac = P.R_com, P.R_fear, 0.9
+    hits = 0
+    for _ in range(60):
+        x = rng.normal(size=(n, 3)) * rng.uniform(2.0, 9.0)
+        mask = rng.uniform(size=n) > 0.2
+        x_p = rng.normal(size=3) * 4.0
+        in_np = mask & (np.sum((x - x_p) ** 2, axis=-1) < R_fear**2)
+        d2 = np.sum((x[:, None] - x[None]) ** 2, axis=-1)
+        want = bool(np.any(in_np[:, None] & in_np[None] & (d2 <= R_com**2)
+                           & (d2 > (frac * R_com) ** 2)))
+        hits += want
+        assert bool(pursuer.engage_abort(jnp.asarray(x), jnp.asarray(mask), jnp.asarray(x_p),
+                                         R_fear, R_com, frac)) == want
+    assert n < 3 or hits > 0  # the draws reach the abort

@@ -19,6 +19,7 @@ while the pursuer holds station.
 from __future__ import annotations
 
 import jax.numpy as jnp
+import numpy as np
 
 __all__ = ["fly", "engage", "engage_abort", "clip_speed", "repulsion"]
 
@@ -109,12 +110,21 @@ def engage(x_p, target, x, mask, v_cg, hp):
 def engage_abort(x, mask, x_p, R_fear, R_com, abort_frac):
     """Section V-C: abort the engagement when two neighbouring birds of N_p (within R_fear of the
     pursuer) are farther apart than ``abort_frac * R_com`` (they approach the communication radius).
+
+    Each unordered pair is tested once (twice for s = n / 2): bird i against bird i - s
+    (cyclically) for s = 1 .. n // 2, an (n // 2, n) table from a static gather instead of the
+    (n, n) matrix. The per-pair arithmetic (x_i - x_j, squared, summed over the last axis) is the
+    matrix's, so the result is the same at half the cost.
     """
     r = x - x_p[None, :]
     in_np = mask & (jnp.sum(r * r, axis=-1) < R_fear * R_fear)
-    dd = x[:, None, :] - x[None, :, :]
+    n = x.shape[0]
+    if n < 2:
+        return jnp.asarray(False)
+    J = (np.arange(n)[None, :] - np.arange(1, n // 2 + 1)[:, None]) % n  # (n // 2, n)
+    dd = x[None, :, :] - x[J]
     d2 = jnp.sum(dd * dd, axis=-1)
-    pair = in_np[:, None] & in_np[None, :] & (d2 <= R_com * R_com)
+    pair = in_np[None, :] & in_np[J] & (d2 <= R_com * R_com)
     return jnp.any(pair & (d2 > (abort_frac * R_com) ** 2))
 
 
