@@ -348,8 +348,6 @@ def run_behaviour(args):
     from jaxflock import presets
     from jaxflock.cli import parse_sets
 
-    if getattr(args, "bootstrap", 0) < 0:
-        raise UsageError(f"--bootstrap must be >= 0, got {args.bootstrap}")
     if args.preset not in presets.names():
         raise UsageError(f"unknown preset {args.preset!r}; choose from {', '.join(presets.names())}")
     if not args.start > 0:
