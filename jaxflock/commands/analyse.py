@@ -15,7 +15,7 @@ import jax
 
 from jaxflock.analysis import (behaviour, common, law, policies, ratios, region, remark1,
                                robustness, theorem2)
-from jaxflock.cli import UsageError, emit
+from jaxflock.commands._shared import UsageError, emit
 from jaxflock.fsio import write_json
 from jaxflock.validate import check_out_dir
 
@@ -346,7 +346,7 @@ def run_robustness(args):
 
 def run_behaviour(args):
     from jaxflock import presets
-    from jaxflock.cli import parse_sets
+    from jaxflock.commands._shared import parse_sets
 
     if args.preset not in presets.names():
         raise UsageError(f"unknown preset {args.preset!r}; choose from {', '.join(presets.names())}")

@@ -6,7 +6,7 @@ from __future__ import annotations
 import sys
 
 from jaxflock import presets
-from jaxflock.cli import UsageError, emit, parse_sets
+from jaxflock.commands._shared import UsageError, emit, parse_sets
 from jaxflock.sweep.cluster import ensure_cpu_devices
 from jaxflock.sweep.engine import run_task, scenario_table_for, sweep_tasks
 from jaxflock.sweep.herding_kind import resolve

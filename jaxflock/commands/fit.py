@@ -16,7 +16,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxflock.cli import UsageError, emit, parse_sets
+from jaxflock.commands._shared import UsageError, emit, parse_sets
 from jaxflock.fsio import write_json
 from jaxflock.identify.lstsq import engaged_samples, fit_lstsq_arrays
 from jaxflock.identify.step_response import fit_step_response, is_egret_case, paper_egret

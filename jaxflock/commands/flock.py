@@ -7,7 +7,7 @@ import sys
 import jax
 import numpy as np
 
-from jaxflock.cli import UsageError, emit, parse_sets
+from jaxflock.commands._shared import UsageError, emit, parse_sets
 from jaxflock.fsio import write_json
 from jaxflock.integrate import rollout
 from jaxflock.params import FlockParams, SimConfig

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import sys
 
-from jaxflock.cli import UsageError, emit, parse_sets
+from jaxflock.commands._shared import UsageError, emit, parse_sets
 
 
 def register(sub, parents):

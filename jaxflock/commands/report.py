@@ -11,7 +11,7 @@ from __future__ import annotations
 import os
 import sys
 
-from jaxflock.cli import UsageError, emit
+from jaxflock.commands._shared import UsageError, emit
 from jaxflock.report import SECTIONS, build_report
 
 

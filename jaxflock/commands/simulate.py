@@ -12,7 +12,7 @@ import sys
 import jax
 import numpy as np
 
-from jaxflock.cli import UsageError, emit, parse_sets
+from jaxflock.commands._shared import UsageError, emit, parse_sets
 from jaxflock.encode import jsonable
 from jaxflock.fsio import write_json
 from jaxflock.herding import herd_jit, rollout as hr

@@ -7,7 +7,7 @@ import sys
 
 import jax
 
-from jaxflock.cli import UsageError, emit
+from jaxflock.commands._shared import UsageError, emit
 from jaxflock.commands.theory import load_flock_params, preset_flock
 from jaxflock.fsio import write_json
 from jaxflock.params import parse_graph

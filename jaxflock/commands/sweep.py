@@ -1,7 +1,7 @@
 """``jaxflock sweep SPEC.toml --out DIR``: run (or resume) a batched scenario sweep."""
 from __future__ import annotations
 
-from jaxflock.cli import UsageError, emit, parse_sets
+from jaxflock.commands._shared import UsageError, emit, parse_sets
 from jaxflock.sweep.cluster import check_scheduler, ensure_cpu_devices
 from jaxflock.validate import check_out_dir
 from jaxflock.sweep.engine import run_sweep

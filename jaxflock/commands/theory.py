@@ -11,7 +11,7 @@ import jax
 import numpy as np
 
 from jaxflock import presets, theory
-from jaxflock.cli import UsageError, emit, parse_sets
+from jaxflock.commands._shared import UsageError, emit, parse_sets
 from jaxflock.params import FlockParams
 from jaxflock.validate import finite_float
 
