@@ -32,6 +32,17 @@ per-bird multipliers). ``KINDS`` is the one registry.
   later reaction) and one with z > 0 timid: with spread = 0.5 about one bird in six reacts with
   less than 0.61 k_p and one in six with more than 1.65 k_p (log-normal, median the paper's).
   Padded birds get multiplier 1 (and are masked out anyway).
+- ``escape``: what a bird does when the pursuer comes too close (Section II-B: inside R_agg a
+  bird out-manoeuvres the pursuer by turning or climbing rapidly; Figs. 11-12: a fast, close
+  approach makes egrets dive and carry on). Wherever eq. (5) acts (within R_fear, closing), a
+  blend b = clip((R_esc_eff - ||r||) / esc_width, 0, 1) with R_esc_eff = R_esc + esc_time
+  max(0, -range rate) moves the response from the horizontal push to a vertical escape:
+  ``(1 - b) k_p H + b a_esc s e_up``, s = +1 (climb) when the bird is above the pursuer, else
+  -1 (dive). So the push weakens as the pursuer presses inside R_esc, and a fast approach
+  starts the escape earlier; once relieved, eq. (4)'s k_g term (v_d is level) and cohesion bring
+  the bird back to the flock's altitude. The defaults (R_esc = 7 m, esc_width = 3 m) put Fig.
+  17's approach bound R_min = R_agg = 5 m inside the band (b = 2/3 there: a third of eq. 5's
+  push), so a pursuer that hugs the bound pays for it in the physics.
 
 Wind is not a response model: see ``jaxflock.wind``.
 """
@@ -52,7 +63,7 @@ from jaxflock.params import ParameterError, numeric_overrides
 __all__ = ["KINDS", "ResponseParams", "Response", "make", "evasive_acceleration_T", "draw_birds",
            "buffer_length", "delay_steps", "buffer_init", "buffer_push_read", "BIRD_KEY"]
 
-KINDS = ("paper", "saturated", "delayed", "smooth", "heterogeneous")
+KINDS = ("paper", "saturated", "delayed", "smooth", "heterogeneous", "escape")
 #: fold_in constant of the heterogeneous draw (herd's other draws use 0..n_blocks and 2**31 - 1)
 BIRD_KEY = 2**31 - 2
 
@@ -68,6 +79,10 @@ class ResponseParams:
       rate_width: ``smooth``: fall-off width of the approach condition on the range rate, m/s.
       spread: ``heterogeneous``: log-standard deviation of the per-bird k_p multiplier.
       spread_R: ``heterogeneous``: log-standard deviation of the per-bird R_fear multiplier.
+      R_esc: ``escape``: radius inside which the escape takes over from the push, m.
+      esc_width: ``escape``: width of the blend from push to escape, m.
+      esc_time: ``escape``: the band widens by esc_time x the approach speed, s.
+      a_esc: ``escape``: vertical acceleration of the climb or dive, m/s^2.
     """
 
     a_max: Any
@@ -76,10 +91,15 @@ class ResponseParams:
     rate_width: Any
     spread: Any
     spread_R: Any
+    R_esc: Any = 7.0
+    esc_width: Any = 3.0
+    esc_time: Any = 1.0
+    a_esc: Any = 2.0
 
     @classmethod
     def defaults(cls, **overrides: float) -> "ResponseParams":
-        values = dict(a_max=2.0, tau_r=0.5, width=1.0, rate_width=0.1, spread=0.5, spread_R=0.2)
+        values = dict(a_max=2.0, tau_r=0.5, width=1.0, rate_width=0.1, spread=0.5, spread_R=0.2,
+                      R_esc=7.0, esc_width=3.0, esc_time=1.0, a_esc=2.0)
         values = numeric_overrides("response", values, overrides)
         rp = cls(**values)
         rp.validate()
@@ -94,7 +114,7 @@ class ResponseParams:
             v = float(np.asarray(getattr(self, f.name), dtype=float))
             if not math.isfinite(v):
                 raise ParameterError(f"response.{f.name} must be finite, got {v}")
-            positive = f.name in ("a_max", "width", "rate_width")
+            positive = f.name in ("a_max", "width", "rate_width", "R_esc", "esc_width")
             if (v <= 0) if positive else (v < 0):
                 raise ParameterError(f"response.{f.name} must be {'> 0' if positive else '>= 0'}"
                                      f", got {v}")
@@ -170,6 +190,28 @@ def _smooth_T(xT, vT, x_p, v_p, p, rp, mask):
     return h[None, :] * r
 
 
+def _escape_T(xT, vT, x_p, v_p, p, rp, mask):
+    """``escape`` (module docstring): (1 - b) k_p H + b a_esc s e_up, birds-last (3, n)."""
+    H = evasion_T(xT, vT, x_p, v_p, p, mask)
+    r = xT - x_p[:, None]
+    rdot = vT - v_p[:, None]
+    d2 = jnp.sum(r * r, axis=0)
+    floor2 = (DISTANCE_FLOOR * jnp.asarray(p.R_safe)) ** 2
+    m = jnp.maximum(d2, floor2)  # > 0: finite gradients at coincidence
+    inv = jax.lax.rsqrt(m)
+    d = m * inv
+    rr = jnp.sum(r * rdot, axis=0)
+    active = (d2 < jnp.asarray(p.R_fear) ** 2) & (rr < 0)  # where eq. (5) acts
+    if mask is not None:
+        active = active & mask
+    approach = jnp.maximum(-rr * inv, 0.0)  # closing speed, m/s
+    r_eff = rp.R_esc + rp.esc_time * approach
+    b = jnp.where(active, jnp.clip((r_eff - d) / rp.esc_width, 0.0, 1.0), 0.0)
+    up = jnp.where(r[2] > 0, 1.0, -1.0)  # climb above the pursuer, else dive
+    vertical = jnp.zeros_like(H).at[2].set(b * rp.a_esc * up)
+    return p.k_p * (1.0 - b)[None, :] * H + vertical
+
+
 def evasive_acceleration_T(kind, xT, vT, x_p, v_p, p, rp, mask=None, k_mult=None, R_mult=None):
     """The evasion term of eq. (4) under response model ``kind`` (static), birds-last (3, n).
 
@@ -184,6 +226,8 @@ def evasive_acceleration_T(kind, xT, vT, x_p, v_p, p, rp, mask=None, k_mult=None
     if kind == "heterogeneous":
         ph = p.replace(R_fear=p.R_fear * R_mult)
         return (p.k_p * k_mult)[None, :] * evasion_T(xT, vT, x_p, v_p, ph, mask)
+    if kind == "escape":
+        return _escape_T(xT, vT, x_p, v_p, p, rp, mask)
     raise ValueError(f"unknown response kind {kind!r}")
 
 

@@ -136,6 +136,24 @@ def evasion_heterogeneous(x_i, v_i, x_p, v_p, k_p, R_fear, R_safe, k_mult, R_mul
     return k_p * k_mult * evasion(x_i, v_i, x_p, v_p, R_fear * R_mult, R_safe)
 
 
+def evasion_escape(x_i, v_i, x_p, v_p, k_p, R_fear, R_safe, R_esc, esc_width, esc_time,
+                   a_esc):
+    """Where eq. (5) acts: the push k_p r/||r||^3 scaled by (1 - b) and a vertical a_esc b
+    (up when the bird is above the pursuer, else down), b = clip((R_esc + esc_time * closing
+    speed - ||r||) / esc_width, 0, 1)."""
+    r = x_i - x_p
+    rdot = v_i - v_p
+    d = np.sqrt(np.sum(r * r))
+    if not (d < R_fear and float(r @ rdot) < 0):
+        return np.zeros(3)
+    d = max(d, DISTANCE_FLOOR * R_safe)
+    closing = max(0.0, -float(r @ rdot) / d)
+    b = min(1.0, max(0.0, (R_esc + esc_time * closing - d) / esc_width))
+    a = k_p * (1.0 - b) * r / d**3
+    a[2] += b * a_esc * (1.0 if r[2] > 0 else -1.0)
+    return a
+
+
 def delayed_pursuer(history, t_index, delay_steps):
     """The pursuer state the birds see at step t_index: the one delay_steps earlier, or the
     first recorded one before the start (history[k] = state at step k; the pursuer hovered at its

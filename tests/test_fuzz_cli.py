@@ -22,7 +22,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from jaxflock import cli, presets, validate
+from jaxflock import cli, presets, settings, validate
 
 GOOD_PRESETS = list(presets.names())
 BAD_PRESETS = ["nope", "", "paper-fig99"]
@@ -31,7 +31,7 @@ VALUES = ["-1", "0", "-0", "1", "3", "0.5", "16", "1e-9", "1e9", "1e308", "-1e30
           "[1e-6,0,0]", "[0,0,1]", "[]", "[a,b]", "(1,2,3)", "true", "false", "yes",
           "100000", "-100000", "2147483648", "0x10", "1_0", "é", "\x7f", "knn:0", "knn:3",
           "sknn:x", "rk4", "euler", "R_agg", "dense", "linear", "=", "1=2"]
-SET_KEYS = sorted(presets.all_keys()) + [
+SET_KEYS = sorted(settings.KEYS) + [
     "config.dt", "config.t_max", "config.n_eval", "config.early_exit", "config.integrator",
     "config.bogus", "sweep.repeats", "sweep.lanes", "sweep.chunk_size", "sweep.seed",
     "sweep.buckets", "dpmin.candidates", "dpmin.lo", "dpmin.hi", "dpmin.tol", "base.n",

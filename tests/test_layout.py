@@ -1,6 +1,6 @@
-"""The package's shape (docs/architecture: ARCHITECTURE.md): no import circle between its
-modules, function-local imports included; no module over 500 lines; nothing loaded by file path;
-the paper's numbers in jaxflock.paper alone; every study script of analysis/ answers --help."""
+"""The package's shape (docs/architecture.md): no import circle between its modules,
+function-local imports included; no import from a lower layer to a higher one; no function over
+about 100 lines; nothing loaded by file path; every study script of analysis/ answers --help."""
 import ast
 import os
 import subprocess
@@ -10,7 +10,21 @@ import pytest
 
 ROOT = os.path.join(os.path.dirname(__file__), os.pardir)
 PKG = os.path.join(ROOT, "jaxflock")
-MAX_LINES = 500
+#: the layers, lowest first: a module imports only its own layer and the ones below it (function-
+#: local imports included); in the studies layer, optimise and analysis do not import each other
+LAYERS = [
+    ("core", ["jaxflock.struct", "jaxflock.paper", "jaxflock.params", "jaxflock.stats",
+              "jaxflock.encode", "jaxflock.fsio", "jaxflock.validate", "jaxflock.dynamics",
+              "jaxflock.response", "jaxflock.wind", "jaxflock.integrate", "jaxflock.metrics",
+              "jaxflock.flocks", "jaxflock.theory", "jaxflock.stability", "jaxflock.identify"]),
+    ("world", ["jaxflock.herding", "jaxflock.settings", "jaxflock.presets"]),
+    ("sweep", ["jaxflock.sweep"]),
+    ("studies", ["jaxflock.optimise", "jaxflock.analysis"]),
+    ("output", ["jaxflock.report", "jaxflock.plot"]),
+    ("cli", ["jaxflock.commands", "jaxflock.cli", "jaxflock.__main__"]),
+]
+#: the longest function in jaxflock/ ("about 100 lines"; decorators and docstring included)
+MAX_FUNCTION_LINES = 110
 
 
 def _modules() -> dict[str, str]:
@@ -116,9 +130,73 @@ def test_the_module_import_graph_is_acyclic():
     assert cycle is None, " -> ".join(cycle)
 
 
-def test_no_module_is_over_500_lines():
-    long = {m: n for m, p in _modules().items() if (n := len(open(p).readlines())) > MAX_LINES}
-    assert not long, long
+def _layer(module: str):
+    """(rank, package) of a module in LAYERS, or (None, None)."""
+    for rank, (_, packages) in enumerate(LAYERS):
+        for p in packages:
+            if module == p or module.startswith(p + "."):
+                return rank, p
+    return None, None
+
+
+def _layer_violations(graph) -> list[str]:
+    bad = []
+    for m, deps in sorted(graph.items()):
+        if m == "jaxflock":  # the package's facade re-exports every layer
+            continue
+        rm, pm = _layer(m)
+        if rm is None:
+            bad.append(f"{m} is in no layer (add it to LAYERS)")
+            continue
+        for d in sorted(deps - {"jaxflock"}):
+            rd, pd = _layer(d)
+            if rd is None:
+                continue  # reported as the module itself
+            if rd > rm or (rd == rm and LAYERS[rm][0] == "studies" and pd != pm):
+                bad.append(f"{m} ({LAYERS[rm][0]}) imports {d} ({LAYERS[rd][0]})")
+    return bad
+
+
+def test_the_layer_check_finds_an_upward_import():
+    graph = {"jaxflock.presets": {"jaxflock.optimise.store"}, "jaxflock.optimise.store": set(),
+             "jaxflock.analysis.x": {"jaxflock.optimise.es"}, "jaxflock.optimise.es": set()}
+    bad = _layer_violations(graph)
+    assert any("presets (world) imports jaxflock.optimise.store" in b for b in bad), bad
+    assert any("analysis.x (studies) imports jaxflock.optimise.es" in b for b in bad), bad
+
+
+def test_no_import_goes_up_a_layer():
+    bad = _layer_violations(_graph())
+    assert not bad, "\n".join(bad)
+
+
+def _long_functions(limit: int) -> dict[str, int]:
+    out = {}
+    for m, p in _modules().items():
+        tree = ast.parse(open(p).read(), p)
+        for node in ast.walk(tree):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                start = min([d.lineno for d in node.decorator_list] + [node.lineno])
+                n = node.end_lineno - start + 1
+                if n > limit:
+                    out[f"{m}.{node.name}"] = n
+    return out
+
+
+def test_the_function_length_check_measures_lines():
+    longest = _long_functions(0)
+    assert longest and max(longest.values()) > 20
+
+
+#: functions still over the limit, each to be split into named steps (the list only shrinks)
+LONG_FUNCTIONS_TO_SPLIT = {"jaxflock.herding.world.herd", "jaxflock.sweep.spec.parse_spec",
+                           "jaxflock.identify.lstsq.fit_lstsq_arrays"}
+
+
+def test_no_function_is_over_about_100_lines():
+    long = _long_functions(MAX_FUNCTION_LINES)
+    assert set(long) <= LONG_FUNCTIONS_TO_SPLIT, {k: v for k, v in long.items()
+                                                  if k not in LONG_FUNCTIONS_TO_SPLIT}
 
 
 def test_nothing_is_loaded_by_file_path():

@@ -19,7 +19,7 @@ from jaxflock import presets
 from jaxflock.herding import world
 from jaxflock.herding.policies import learned
 from jaxflock.optimise import es
-from jaxflock.optimise.evaluate import bootstrap_median, wilson
+from jaxflock.stats import bootstrap_median, wilson
 
 TINY = """
 [policy]
@@ -234,7 +234,7 @@ def test_train_resume_after_sigkill_is_bitwise(tmp_path, monkeypatch):
 def test_train_folder_locked_exit_2(tmp_path, capsys):
     """A second ``policy train`` on a folder another run holds exits 2 naming the holder,
     before writing anything; once the holder lets go, the folder is free again."""
-    from jaxflock.commands._shared import main
+    from jaxflock.cli import main
     from jaxflock.sweep.store import lock_folder
 
     out = tmp_path / "o"
@@ -284,7 +284,7 @@ def test_policy_folder_through_set(tmp_path):
 @pytest.mark.slow
 def test_policy_eval_cli_fields(tmp_path):
     """The eval's CONTRACT fields on a tiny problem (n = 3, two seeds, a coarse search)."""
-    from jaxflock.commands._shared import main
+    from jaxflock.cli import main
 
     d = tmp_path / "pol"
     d.mkdir()
@@ -341,7 +341,7 @@ def test_policy_eval_cli_fields(tmp_path):
 
 
 def test_policy_eval_bad_folder_exit_2(tmp_path, capsys):
-    from jaxflock.commands._shared import main
+    from jaxflock.cli import main
 
     rc = main(["policy", "eval", str(tmp_path), "--preset", "paper-fig17"])
     assert rc == 2
@@ -356,7 +356,7 @@ def test_policy_eval_sets_reach_the_config(tmp_path, monkeypatch, capsys):
     """``--set`` HerdConfig keys (response, dt, n_pursuers, graph, m) reach the eval's config
     for both policies, scenario keys its rows; keys the eval fixes itself exit 2 naming them."""
     import jaxflock.sweep.dpmin as dpmin_mod
-    from jaxflock.commands._shared import main
+    from jaxflock.cli import main
 
     seen = []
 

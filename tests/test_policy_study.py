@@ -157,7 +157,7 @@ def test_shipped_policy_specs_hold_out_the_training_seeds():
         assert t.groupby("n")["seed"].nunique().min() >= 8
         assert not set(t["seed"]) & set(train["flock_seeds"])
     with pytest.raises(ParameterError):
-        from jaxflock.optimise.store import load
+        from jaxflock.herding.policies.store import load
 
         load("sweeps/policies")
 

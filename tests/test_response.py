@@ -267,3 +267,89 @@ def test_unknown_kind_and_bad_params_are_parameter_errors():
         rsp.ResponseParams.defaults(a_max=0.0)
     with pytest.raises(ParameterError):
         rsp.ResponseParams.defaults(colour=1.0)
+
+
+# --- escape: the push fades into a climb or dive as the pursuer presses close -----------------
+
+RP_ESC = rsp.ResponseParams.defaults()
+
+
+def _escape_reference(x, v, x_p, v_p, rp=RP_ESC):
+    return np.array([ref.evasion_escape(np.asarray(x[i], float), np.asarray(v[i], float),
+                                        np.asarray(x_p, float), np.asarray(v_p, float), 10.0,
+                                        10.0, 5.0, float(rp.R_esc), float(rp.esc_width),
+                                        float(rp.esc_time), float(rp.a_esc))
+                     for i in range(len(x))])
+
+
+@pytest.mark.parametrize("dtype,tol", [(np.float64, 1e-10), (np.float32, 1e-4)])
+def test_escape_matches_reference_on_random_states(dtype, tol):
+    worst, blended = 0.0, 0
+    for x, v, x_p, v_p in CASES:
+        x, v, x_p, v_p = (np.asarray(a, dtype) for a in (x, v, x_p, v_p))
+        got = _model("escape", x, v, x_p, v_p, rp=RP_ESC)
+        want = _escape_reference(x, v, x_p, v_p)
+        assert got.dtype == dtype
+        if np.any(want):
+            worst = max(worst, relerr(got, want))
+        else:
+            assert np.all(got == 0)
+        blended += int(np.any(np.abs(want[:, 2]) > 0))
+    assert worst <= tol, worst
+    assert blended >= 5  # the cases reach the escape band, not only the push
+
+
+def _pass_state(d, closing=1.0, z=0.0):
+    """One bird at distance d east of a pursuer approaching it at ``closing`` m/s."""
+    x = np.array([[0.0, d, z]])
+    v = np.zeros((1, 3))
+    return x, v, np.zeros(3), np.array([0.0, closing, 0.0])
+
+
+def test_escape_push_weakens_as_the_pursuer_presses_inside_R_esc():
+    """Pressing from R_esc towards R_agg = 5 m gives less horizontal push, not more (eq. 5
+    alone grows as 1/d^2), and the vertical escape grows; beyond the band it is eq. 5."""
+    slow = 1e-3  # barely closing: the band is not widened
+    push = {d: np.abs(_model("escape", *_pass_state(d, slow))[0, 1]) for d in (4.0, 5.0, 6.0)}
+    eq5 = {d: np.abs(_model("paper", *_pass_state(d, slow))[0, 1]) for d in (5.0, 9.0)}
+    assert push[4.0] < push[5.0] < push[6.0]
+    assert eq5[5.0] > push[6.0]
+    np.testing.assert_allclose(_model("escape", *_pass_state(9.0, slow)),
+                               _model("paper", *_pass_state(9.0, slow)), rtol=1e-12)
+    up = _model("escape", *_pass_state(5.0, slow, z=0.5))[0, 2]
+    down = _model("escape", *_pass_state(5.0, slow, z=-0.5))[0, 2]
+    assert up > 0 > down  # climb above the pursuer, dive below (and at its level)
+    assert _model("escape", *_pass_state(5.0, slow))[0, 2] < 0
+
+
+def test_escape_band_widens_with_the_approach_speed():
+    """Fig. 12: a fast, close approach makes the bird escape earlier (at 8 m)."""
+    slow = _model("escape", *_pass_state(8.0, 0.1))
+    fast = _model("escape", *_pass_state(8.0, 3.0))
+    assert slow[0, 2] == 0 and fast[0, 2] < 0 and abs(fast[0, 1]) < abs(slow[0, 1])
+
+
+def test_escape_gradients_finite_at_coincidence():
+    x = jnp.zeros((4, 3)).at[1].set(jnp.array([1.0, 0.0, 0.0]))
+
+    def f(x, x_p):
+        a = rsp.evasive_acceleration_T("escape", x.T, jnp.ones_like(x).T, x_p, jnp.zeros(3), P,
+                                       RP_ESC, jnp.ones(4, bool))
+        return jnp.sum(a ** 2)
+
+    g = jax.grad(f, argnums=(0, 1))(x, jnp.zeros(3))
+    assert all(np.all(np.isfinite(np.asarray(t))) for t in g)
+
+
+def test_close_pass_escape_dives_and_pushes_less_than_eq5():
+    """The close-pass study: under ``escape`` the birds nearest the pass dive and the flock is
+    pushed sideways less than under eq. (5); under eq. (5) nothing leaves the plane."""
+    from jaxflock.analysis import close_pass
+
+    r = close_pass.run(n=7, t=24.0, record_every=20)
+    xp, xe = r["paper"]["x"], r["escape"]["x"]
+    d = np.linalg.norm(xe - r["x_p"][:, None, :], axis=2).min()
+    assert 3.0 < d < 7.0  # the pass reaches the escape band
+    assert np.all(xp[:, :, 2] == 0) and xe[:, :, 2].min() < -1.0
+    lateral = lambda x: float(np.abs(x[-1, :, 1] - x[0, :, 1]).mean())  # noqa: E731
+    assert lateral(xe) < lateral(xp)

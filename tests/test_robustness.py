@@ -13,7 +13,7 @@ import pandas as pd
 import pytest
 
 from jaxflock.analysis import robustness
-from jaxflock.optimise.store import load as load_policy
+from jaxflock.herding.policies.store import load as load_policy
 from jaxflock.sweep.spec import load_spec, scenario_table
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))

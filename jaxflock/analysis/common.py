@@ -1,5 +1,5 @@
-"""Shared helpers of the analyses: the one error type, table loading, bootstrap intervals,
-number formatting (also the report's) and the figure-save tail."""
+"""Shared helpers of the analyses: the one error type, table loading (bootstrap intervals:
+``jaxflock.stats``), number formatting (also the report's) and the figure-save tail."""
 from __future__ import annotations
 
 import math
@@ -9,6 +9,7 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 from jaxflock.params import ParameterError
+from jaxflock.stats import bootstrap_ci
 
 __all__ = ["AnalysisError", "read_table", "require_columns", "bootstrap_ci", "quantiles",
            "fmt", "fmt_ci", "save_figure", "md_table"]
@@ -40,48 +41,6 @@ def require_columns(df, cols: Sequence[str], path: str = "table") -> None:
         if c not in df.columns:
             raise AnalysisError(f"{path} has no column {c!r} (columns: "
                                 f"{', '.join(map(str, df.columns))})")
-
-
-def bootstrap_ci(stat: Callable[[np.ndarray], np.ndarray], x: np.ndarray, B: int = 2000,
-                 seed: int = 0, level: float = 0.95, strata: np.ndarray | None = None):
-    """Percentile bootstrap interval of ``stat`` over the rows of ``x``.
-
-    Args:
-      stat: maps a (B, N, ...) array of resamples to (B,) statistics (vectorised), or, when
-        ``strata`` is given, is called once per resample on an (N, ...) array.
-      x: (N, ...) data.
-      B: resamples (0: no interval, returns None).
-      seed: seed of the resampling (numpy default_rng).
-      level: interval level in (0, 1).
-      strata: (N,) labels; resample within each label (a stratified bootstrap: every stratum
-        keeps its size), e.g. the flock size of a designed sweep.
-
-    Returns:
-      [lo, hi] or None when B == 0.
-    """
-    if not 0 < level < 1:
-        raise AnalysisError(f"level must be in (0, 1), got {level}")
-    if B < 0:
-        raise AnalysisError(f"bootstrap count must be >= 0, got {B}")
-    if B == 0:
-        return None
-    x = np.asarray(x)
-    rng = np.random.default_rng(seed)
-    if strata is None:
-        idx = rng.integers(0, len(x), (int(B), len(x)))
-        vals = np.asarray(stat(x[idx]), float)
-    else:
-        strata = np.asarray(strata)
-        groups = [np.flatnonzero(strata == s) for s in np.unique(strata)]
-        vals = np.empty(int(B))
-        for b in range(int(B)):
-            idx = np.concatenate([g[rng.integers(0, g.size, g.size)] for g in groups])
-            vals[b] = float(stat(x[idx]))
-    vals = vals[np.isfinite(vals)]
-    if vals.size == 0:
-        return None
-    q = [(1 - level) / 2 * 100, (1 + level) / 2 * 100]
-    return [float(v) for v in np.percentile(vals, q)]
 
 
 def quantiles(x: np.ndarray) -> dict[str, float]:

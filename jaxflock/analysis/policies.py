@@ -240,7 +240,7 @@ def pursuer_value(df, B: int = 2000, seed: int = 0) -> list[dict[str, Any]]:
 def versus(df, reference: str = "mwaypoint", B: int = 2000, seed: int = 0) -> list[dict]:
     """median(D_policy) / median(D_reference) at k = 1 on the paired seeds of each (R_min, n),
     with the bootstrap interval of the quotient of medians (``jaxflock policy eval``'s)."""
-    from jaxflock.optimise.evaluate import bootstrap_median
+    from jaxflock.stats import bootstrap_median
 
     out = []
     one = df[df["n_pursuers"] == 1]

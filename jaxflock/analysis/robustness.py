@@ -39,7 +39,7 @@ import numpy as np
 
 from jaxflock import presets
 from jaxflock.analysis.common import AnalysisError, read_table, save_figure
-from jaxflock.optimise.evaluate import wilson
+from jaxflock.stats import wilson
 
 __all__ = ["load", "summarise", "grace", "write", "AXES", "wilson", "dpmin_summary",
            "markdown", "dpmin_markdown", "pivot_markdown"]

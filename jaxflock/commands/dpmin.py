@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import sys
 
-from jaxflock import presets
+from jaxflock import presets, settings
 from jaxflock.commands._shared import UsageError, emit, parse_sets
 from jaxflock.sweep.cluster import ensure_cpu_devices
 from jaxflock.sweep.engine import run_task, scenario_table_for, sweep_tasks
@@ -40,19 +40,14 @@ def dpmin_spec(preset: str, seed: int, sets: dict, lo: float, hi: float, candida
                tol: float, lanes: int = 4) -> dict:
     """The one-scenario dpmin-mode sweep spec (a dict) of a preset with overrides."""
     presets.get(preset)
-    base: dict = {"preset": preset}
-    config: dict = {}
-    for k, v in sets.items():
-        if k == "seed":
-            raise UsageError("use --seed, not --set seed=...")
-        if k in ("start_distance",):
-            raise UsageError("start_distance is what dpmin searches; use --lo/--hi")
-        if k in presets.CONFIG_KEYS or k == "t_max":
-            if k in ("n_max", "stride"):
-                continue  # fixed by the engine: one bucket of size n, nothing recorded
-            config[k] = v
-        else:
-            base[k] = v
+    params, config = settings.split(sets)
+    if "seed" in params:
+        raise UsageError("use --seed, not --set seed=...")
+    if "start_distance" in params:
+        raise UsageError("start_distance is what dpmin searches; use --lo/--hi")
+    for k in ("n_max", "stride"):  # fixed by the engine: one bucket of size n, nothing recorded
+        config.pop(k, None)
+    base: dict = {"preset": preset, **params}
     n = resolve(base)["n"]
     if isinstance(n, bool) or not isinstance(n, int) or n < 1:
         raise UsageError(f"n must be an integer >= 1, got {n!r}")

@@ -7,6 +7,7 @@ import sys
 import jax
 import numpy as np
 
+from jaxflock import settings
 from jaxflock.commands._shared import UsageError, emit, parse_sets
 from jaxflock.fsio import write_json
 from jaxflock.integrate import rollout
@@ -50,10 +51,15 @@ def run(args):
         raise UsageError(f"--n must be >= 1, got {n}")
     if args.out is not None:
         check_out_dir(args.out)
-    sets = parse_sets(args.sets)
-    wind_sets = {k[len("wind."):]: sets.pop(k) for k in list(sets) if k.startswith("wind.")}
+    sets = {settings.normalise(k): v for k, v in parse_sets(args.sets).items()}
+    for k, v in sets.items():
+        if settings.lookup(k).group not in ("flock", "wind"):
+            raise UsageError(f"--set {k}: this command takes the flock's and the wind's keys "
+                             "only (`jaxflock keys flock`, `jaxflock keys wind`)")
+        sets[k] = settings.check(k, v)
+    wind_sets = settings.fields_of(sets, "WindParams")
     w = WindParams.calm(**wind_sets)
-    p = FlockParams.paper(**sets)
+    p = FlockParams.paper(**settings.fields_of(sets, "FlockParams"))
     check_run("flock", steps=args.t / args.dt, bytes_=estimate_run_bytes(n, records=201))
     x0, mask = flocks.dense(n, p.R_safe) if shape == "dense" else flocks.linear(n, 8.0)
     x0 = flocks.perturb(jax.random.PRNGKey(args.seed), x0, mask, sigma=0.5)

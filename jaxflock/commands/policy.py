@@ -47,7 +47,7 @@ def run_train(args):
 def run_eval(args):
     from jaxflock import presets
     from jaxflock.optimise.evaluate import evaluate_policy
-    from jaxflock.optimise.store import load
+    from jaxflock.herding.policies.store import load
 
     if args.preset not in presets.names():
         raise UsageError(f"unknown preset {args.preset!r}; choose from {', '.join(presets.names())}")

@@ -1,6 +1,7 @@
 """``jaxflock sweep SPEC.toml --out DIR``: run (or resume) a batched scenario sweep."""
 from __future__ import annotations
 
+from jaxflock import settings
 from jaxflock.commands._shared import UsageError, emit, parse_sets
 from jaxflock.sweep.cluster import check_scheduler, ensure_cpu_devices
 from jaxflock.validate import check_out_dir
@@ -29,23 +30,31 @@ def register(sub, parents):
     p.set_defaults(func=run)
 
 
-#: sections a ``--set SECTION.KEY=VALUE`` may name; any other dotted key (response.a_max,
-#: wind.speed, policy.radius) is a parameter of [base]
-SET_SECTIONS = ("base", "config", "sweep", "dpmin")
+#: spec sections a ``--set SECTION.KEY=VALUE`` names by its first dot; every other key is a
+#: parameter key of the key table, placed by it (``settings.split``): static keys in [config],
+#: the rest in [base] (``config.dt`` and ``dt`` alike)
+SET_SECTIONS = ("sweep", "dpmin")
 
 
 def apply_sets(data: dict, sets: dict) -> dict:
-    """--set KEY=VALUE into [base]; config.KEY / sweep.KEY / dpmin.KEY into those sections.
-
-    Only the first dot can name a section: ``config.response.tau_max`` is [config]'s
-    ``response.tau_max``, ``response.a_max`` is [base]'s ``response.a_max``."""
+    """--set KEY=VALUE into the spec: sweep.KEY / dpmin.KEY into those sections, a parameter
+    key where the key table puts it ([config] for a static key, else [base])."""
     data = {k: dict(v) if isinstance(v, dict) else v for k, v in data.items()}
+    placed = []
+    params = {}
     for key, value in sets.items():
         head, _, rest = key.partition(".")
-        section, name = (head, rest) if head in SET_SECTIONS and rest else ("base", key)
+        if head in SET_SECTIONS and rest:
+            placed.append((head, rest, value))
+        else:
+            params[key] = value
+    rows, config = settings.split(params)
+    placed += [("base", k, v) for k, v in rows.items()]
+    placed += [("config", k, v) for k, v in config.items()]
+    for section, name, value in placed:
         table = data.setdefault(section, {})
         if not isinstance(table, dict):
-            raise UsageError(f"--set {key}: [{section}] must be a table")
+            raise UsageError(f"--set {section}.{name}: [{section}] must be a table")
         table[name] = value
     return data
 

@@ -11,6 +11,7 @@ import jax
 import numpy as np
 
 from jaxflock import presets, theory
+from jaxflock import settings
 from jaxflock.commands._shared import UsageError, emit, parse_sets
 from jaxflock.params import FlockParams
 from jaxflock.validate import finite_float
@@ -38,10 +39,12 @@ def load_flock_params(preset: str, sets):
         raise UsageError(f"unknown preset {preset!r}; choose from {', '.join(table)}")
     fields = set(FlockParams.field_names())
     values = {k: v for k, v in table[preset].items() if k in fields}
-    overrides = parse_sets(sets)
+    overrides = {settings.normalise(k): v for k, v in parse_sets(sets).items()}
     for key, value in overrides.items():
-        if key != "v_d" and isinstance(value, (list, str, bool)):
-            raise UsageError(f"--set {key} expects a number, got {value!r}")
+        if settings.lookup(key).group != "flock":
+            raise UsageError(f"--set {key}: this command takes the flock's keys only "
+                             f"({', '.join(settings.names('flock'))})")
+        overrides[key] = settings.check(key, value)
     values.update(overrides)
     return FlockParams.paper(**values)
 

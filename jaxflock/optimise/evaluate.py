@@ -14,7 +14,9 @@ from types import SimpleNamespace
 
 import numpy as np
 
-__all__ = ["wilson", "bootstrap_median", "evaluate_policy", "split_sets"]
+from jaxflock.stats import bootstrap_median, wilson
+
+__all__ = ["evaluate_policy", "split_sets"]
 
 #: --set keys the eval fixes itself (refused with one line, never silently dropped)
 _FIXED = {"seed": "the seeds are --seed0/--seeds", "start_distance": "it is what the search varies",
@@ -23,53 +25,19 @@ _FIXED = {"seed": "the seeds are --seed0/--seeds", "start_distance": "it is what
           "stride": "fixed by the engine (no trajectories)"}
 
 
-def wilson(k: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:
-    """Wilson score interval of a binomial proportion k / n (95 % by default)."""
-    if n <= 0:
-        return float("nan"), float("nan")
-    p = k / n
-    den = 1 + z * z / n
-    c = (p + z * z / (2 * n)) / den
-    h = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
-    return max(0.0, c - h), min(1.0, c + h)
-
-
-def bootstrap_median(a, b=None, reps: int = 2000, seed: int = 0, level: float = 0.95):
-    """Percentile bootstrap (resampling seeds; ``analysis.common.bootstrap_ci``) of median(a),
-    or of median(a) / median(b) with a, b paired by seed. NaNs are ignored in the medians.
-    Returns (lo, hi), (nan, nan) when no resample gives a finite statistic."""
-    import warnings
-
-    from jaxflock.analysis.common import bootstrap_ci
-
-    a = np.asarray(a, float)
-    x = a if b is None else np.stack([a, np.asarray(b, float)], axis=1)
-
-    def stat(r):  # r: (reps, N) or (reps, N, 2) resamples
-        with np.errstate(all="ignore"), warnings.catch_warnings():
-            warnings.simplefilter("ignore")  # an all-NaN resample: nan, dropped
-            if b is None:
-                return np.nanmedian(r, axis=1)
-            return np.nanmedian(r[..., 0], axis=1) / np.nanmedian(r[..., 1], axis=1)
-
-    ci = bootstrap_ci(stat, x, B=reps, seed=seed, level=level)
-    return (float("nan"), float("nan")) if ci is None else (ci[0], ci[1])
-
-
 def split_sets(sets: dict | None) -> tuple[dict, dict]:
-    """``--set`` overrides split as ``jaxflock dpmin`` does: HerdConfig keys
-    (``presets.CONFIG_KEYS``) to the config, the rest to the scenario rows. Keys the eval fixes
-    itself (seed, start_distance, policy, policy.*, t_max, n_max, stride) raise ParameterError."""
-    from jaxflock import presets
+    """``--set`` overrides split by the key table's one rule (``settings.split``: static keys
+    to the config, the rest to the scenario rows). Keys the eval fixes itself (seed,
+    start_distance, policy, policy.*, t_max, n_max, stride) raise ParameterError."""
+    from jaxflock import settings
     from jaxflock.params import ParameterError
 
-    rows, config = {}, {}
-    for k, v in (sets or {}).items():
+    rows, config = settings.split(sets or {})
+    for k in list(rows) + list(config):
         why = _FIXED.get(k) or ("the policy's parameters are the folder's theta"
-                                if k.startswith(presets.POLICY_PREFIX) else None)
+                                if k.startswith(settings.POLICY_PREFIX) else None)
         if why:
             raise ParameterError(f"policy eval: --set {k} is not allowed ({why})")
-        (config if k in presets.CONFIG_KEYS else rows)[k] = v
     return rows, config
 
 

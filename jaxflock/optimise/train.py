@@ -52,7 +52,7 @@ import numpy as np
 from jaxflock.fsio import atomic_write_bytes, atomic_write_text
 from jaxflock.params import ParameterError
 from jaxflock.optimise import es
-from jaxflock.optimise.store import POLICY_FILE
+from jaxflock.herding.policies.store import POLICY_FILE
 
 __all__ = ["load_spec", "train", "DEFAULTS", "TRACE_COUNT"]
 

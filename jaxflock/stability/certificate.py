@@ -150,7 +150,51 @@ def analyse(x, p: FlockParams, graph: str = "undirected",
     edges = int(adj.sum())
     compressed = int(np.sum(adj & (dist < R_safe)))
 
-    # Assumption 1
+    a1 = _assumption1(x, A, graph, components, strong, equilibrium, messages)
+    a2 = _assumption2(G, a1["NA"], a1["nullA"], zero, nonzero, tol, n, messages)
+    internal = _internal_spectrum(G, ev, tol, scale, k_g, n)
+    slowest, ratio = internal["slowest_rate"], internal["timescale_ratio"]
+
+    # spacing and plane
+    d_pairs = dist[iu]
+    planar, collinear, vt = _plane(x, R_safe)
+    in_plane = out_of_plane = None
+    if planar and not collinear:
+        in_plane, out_of_plane = _plane_blocks(G, vt, n, tol, compressed, edges, messages)
+    nz_abs = np.abs(nonzero)
+    gap = float(nz_abs.min() / tol) if nz_abs.size else float("inf")
+    if gap < 100:
+        messages.append(f"small spectral gap: the least non-zero |eigenvalue| is only {gap:.3g} "
+                        f"times the zero tolerance")
+    assumption1, assumption2 = a1["assumption1"], a2["assumption2"]
+    if equilibrium is not None and not _equilibrium_messages(equilibrium, messages):
+        assumption1 = assumption2 = False
+    if a2["stable"] and not ratio > 1:
+        messages.append(f"no time-scale separation: the slowest internal mode decays at "
+                        f"{slowest:.3g} 1/s, {ratio:.3g} times k_g = {k_g:g} 1/s")
+
+    return StabilityReport(
+        n=n, graph=graph, k_g=k_g, zero_eigenvalues=int(zero.sum()),
+        max_real_nonzero=float(nonzero.real.max()) if nonzero.size else float("nan"),
+        slowest_rate=slowest, assumption1=assumption1, assumption2=assumption2,
+        zero_eigenvalues_A=a1["zA"], rigid_rank=a1["rigid_rank"],
+        null_space_rigid=a1["null_space_rigid"], semisimple=a2["semisimple"],
+        null_space_form=a2["null_space_form"], stable=a2["stable"],
+        cg_modes=internal["cg_modes"], modes_slower_than_k_g=internal["slower"],
+        timescale_ratio=float(ratio), timescale_separated=bool(ratio > 1),
+        components=components, strongly_connected=strong, planar=planar, collinear=collinear,
+        zero_tol=float(tol), spectral_gap=gap, edges=edges, edges_compressed=compressed,
+        min_spacing=float(d_pairs.min()), max_spacing=float(d_pairs.max()),
+        in_plane=in_plane, out_of_plane=out_of_plane, messages=messages, eigenvalues=ev,
+        equilibrium=equilibrium,
+    )
+
+
+def _assumption1(x, A, graph: str, components: int, strong: bool, equilibrium,
+                 messages: list[str]) -> dict:
+    """Assumption 1: A has exactly six zero eigenvalues and N(A) is N_u, Lemma 1's rigid
+    motions. Appends the reasons of a failure to ``messages``; returns the facts."""
+    n = x.shape[0]
     evA = np.linalg.eigvals(A)
     tolA = ZERO_RTOL * max(float(np.abs(evA).max()), 1e-300)
     zA = int(np.sum(np.abs(evA) <= tolA))
@@ -185,8 +229,14 @@ def analyse(x, p: FlockParams, graph: str = "undirected",
         messages.append(f"the steady state drifts at {np.linalg.norm(equilibrium.drift):.3g} m/s "
                         f"relative to v_d (every bird feels the same net force, f(x, v) != 0 in "
                         f"eq. 14): not an equilibrium of eq. (7) in the strict sense")
+    return dict(zA=zA, rigid_rank=rigid_rank, nullA=nullA, NA=NA,
+                null_space_rigid=null_space_rigid, assumption1=assumption1)
 
-    # Assumption 2
+
+def _assumption2(G, NA, nullA: int, zero, nonzero, tol: float, n: int,
+                 messages: list[str]) -> dict:
+    """Assumption 2: (1) every eigenvalue of G has real part <= tol; (2) the zero eigenvalue is
+    semisimple; (3) N(G) = {[n; 0] : n in N(A)}. Appends failures to ``messages``."""
     stable = bool(nonzero.size == 0 or nonzero.real.max() <= tol)
     null_G, NG = _nullity(G, ZERO_RTOL)
     null_GT, MG = _nullity(G.T, ZERO_RTOL)
@@ -217,8 +267,13 @@ def analyse(x, p: FlockParams, graph: str = "undirected",
     if not semisimple:
         messages.append(f"the zero eigenvalue is not semisimple (algebraic {int(zero.sum())}, "
                         f"geometric {null_G}, least left/right null-space cosine {pairing:.3g})")
+    return dict(stable=stable, semisimple=semisimple, null_space_form=null_space_form,
+                assumption2=assumption2)
 
-    # CG subspace and the internal (quotient) spectrum
+
+def _internal_spectrum(G, ev, tol: float, scale: float, k_g: float, n: int) -> dict:
+    """The CG subspace (translations of x~ and of v~: eigenvalues 0 x3 and -k_g x3) and the
+    internal spectrum, G on the quotient: its slowest decay rate and the time-scale ratio."""
     T = np.zeros((6 * n, 6))
     for c in range(3):
         T[c * n:(c + 1) * n, c] = 1.0
@@ -231,68 +286,54 @@ def analyse(x, p: FlockParams, graph: str = "undirected",
     slowest = float((-int_nz.real).min()) if int_nz.size else float("nan")
     slower = int(np.sum(-int_nz.real < k_g))
     cg_modes = int(np.sum(np.abs(ev + k_g) <= 1e-6 * max(k_g, scale * 1e-8)))
-    ratio = slowest / k_g
+    return dict(slowest_rate=slowest, slower=slower, cg_modes=cg_modes,
+                timescale_ratio=slowest / k_g)
 
-    # spacing and plane
-    d_pairs = dist[iu]
-    planar, collinear, vt = _plane(x, R_safe)
-    in_plane = out_of_plane = None
-    if planar and not collinear:
-        Rm = vt  # rows: in-plane 1, in-plane 2, normal
-        T3 = np.kron(Rm, np.eye(n))
-        T6 = np.kron(np.eye(2), T3)
-        Gr = T6 @ G @ T6.T
-        idx_in = np.concatenate([np.arange(0, 2 * n), 3 * n + np.arange(0, 2 * n)])
-        idx_out = np.concatenate([np.arange(2 * n, 3 * n), 3 * n + np.arange(2 * n, 3 * n)])
-        coupling = max(np.abs(Gr[np.ix_(idx_in, idx_out)]).max(),
-                       np.abs(Gr[np.ix_(idx_out, idx_in)]).max())
-        in_plane = _block_summary(Gr[np.ix_(idx_in, idx_in)], tol)
-        out_of_plane = _block_summary(Gr[np.ix_(idx_out, idx_out)], tol)
-        out_of_plane["coupling_to_in_plane"] = float(coupling)
-        if out_of_plane["unstable"]:
-            messages.append(
-                f"planar equilibrium: stable in its plane ({in_plane['unstable']} unstable "
-                f"in-plane modes) but {out_of_plane['unstable']} out-of-plane mode(s) grow "
-                f"(largest rate {out_of_plane['max_real_nonzero']:.3g} 1/s): compressed edges "
-                f"({compressed} of {edges} directed edges shorter than R_safe) buckle the "
-                f"sheet; see docs/theory.md")
-    nz_abs = np.abs(nonzero)
-    gap = float(nz_abs.min() / tol) if nz_abs.size else float("inf")
-    if gap < 100:
-        messages.append(f"small spectral gap: the least non-zero |eigenvalue| is only {gap:.3g} "
-                        f"times the zero tolerance")
-    if equilibrium is not None and equilibrium.motion.get("omega_rad_s", 0.0) > 1e-7:
+
+def _plane_blocks(G, vt, n: int, tol: float, compressed: int, edges: int,
+                  messages: list[str]):
+    """A planar equilibrium: G rotated to (in-plane 1, in-plane 2, normal) coordinates, where
+    it is block diagonal -> (in-plane summary, out-of-plane summary)."""
+    Rm = vt  # rows: in-plane 1, in-plane 2, normal
+    T3 = np.kron(Rm, np.eye(n))
+    T6 = np.kron(np.eye(2), T3)
+    Gr = T6 @ G @ T6.T
+    idx_in = np.concatenate([np.arange(0, 2 * n), 3 * n + np.arange(0, 2 * n)])
+    idx_out = np.concatenate([np.arange(2 * n, 3 * n), 3 * n + np.arange(2 * n, 3 * n)])
+    coupling = max(np.abs(Gr[np.ix_(idx_in, idx_out)]).max(),
+                   np.abs(Gr[np.ix_(idx_out, idx_in)]).max())
+    in_plane = _block_summary(Gr[np.ix_(idx_in, idx_in)], tol)
+    out_of_plane = _block_summary(Gr[np.ix_(idx_out, idx_out)], tol)
+    out_of_plane["coupling_to_in_plane"] = float(coupling)
+    if out_of_plane["unstable"]:
+        messages.append(
+            f"planar equilibrium: stable in its plane ({in_plane['unstable']} unstable "
+            f"in-plane modes) but {out_of_plane['unstable']} out-of-plane mode(s) grow "
+            f"(largest rate {out_of_plane['max_real_nonzero']:.3g} 1/s): compressed edges "
+            f"({compressed} of {edges} directed edges shorter than R_safe) buckle the "
+            f"sheet; see docs/theory.md")
+    return in_plane, out_of_plane
+
+
+def _equilibrium_messages(equilibrium, messages: list[str]) -> bool:
+    """What the equilibrium search says about the spectrum (rigid motion, divergence,
+    non-convergence) into ``messages``; False when it did not converge (Assumptions 1-2 are
+    statements about an equilibrium and are then reported false)."""
+    if equilibrium.motion.get("omega_rad_s", 0.0) > 1e-7:
         mo = equilibrium.motion
         messages.append(f"after relaxation the flock moves rigidly: it rotates at "
                         f"{mo['omega_rad_s']:.3g} rad/s and drifts at {mo['cg_drift_m_s']:.3g} m/s "
                         f"relative to v_d (non-rigid part {mo['nonrigid_m_s']:.2g} m/s)")
-    if equilibrium is not None and equilibrium.diverged:
+    if equilibrium.diverged:
         messages.append("the relaxation diverged (dt too large for semi-implicit Euler on this "
                         "flock): no equilibrium was found; lower --dt")
-    if equilibrium is not None and not equilibrium.converged:
+    if not equilibrium.converged:
         messages.append(f"the equilibrium search did not converge (residual "
                         f"{equilibrium.residual:.3g} m/s^2): the spectrum is of a near-equilibrium "
                         f"and Assumptions 1-2, which are statements about an equilibrium, are "
                         f"reported false")
-        assumption1 = assumption2 = False
-    if stable and not ratio > 1:
-        messages.append(f"no time-scale separation: the slowest internal mode decays at "
-                        f"{slowest:.3g} 1/s, {ratio:.3g} times k_g = {k_g:g} 1/s")
-
-    return StabilityReport(
-        n=n, graph=graph, k_g=k_g, zero_eigenvalues=int(zero.sum()),
-        max_real_nonzero=float(nonzero.real.max()) if nonzero.size else float("nan"),
-        slowest_rate=slowest, assumption1=assumption1, assumption2=assumption2,
-        zero_eigenvalues_A=zA, rigid_rank=rigid_rank, null_space_rigid=null_space_rigid,
-        semisimple=semisimple, null_space_form=null_space_form, stable=stable, cg_modes=cg_modes,
-        modes_slower_than_k_g=slower,
-        timescale_ratio=float(ratio), timescale_separated=bool(ratio > 1),
-        components=components, strongly_connected=strong, planar=planar, collinear=collinear,
-        zero_tol=float(tol), spectral_gap=gap, edges=edges, edges_compressed=compressed,
-        min_spacing=float(d_pairs.min()), max_spacing=float(d_pairs.max()),
-        in_plane=in_plane, out_of_plane=out_of_plane, messages=messages, eigenvalues=ev,
-        equilibrium=equilibrium,
-    )
+        return False
+    return True
 
 
 @_float64

@@ -39,7 +39,6 @@ scenario, not one per candidate.
 """
 from __future__ import annotations
 
-import dataclasses
 import functools
 import math
 from typing import Any
@@ -49,12 +48,12 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxflock import herding as h
-from jaxflock import presets
-from jaxflock.params import ParameterError, DEFAULT_V_D, PAPER_TABLE_I
+from jaxflock import presets, settings
+from jaxflock.herding.policies.store import resolve_policy
+from jaxflock.herding.scenario import SWITCHES
+from jaxflock.params import ParameterError, DEFAULT_V_D
+from jaxflock.sweep.kinds import FLOCK_FIELDS, flock_params_from_row
 from jaxflock.validate import check_heading, check_number
-from jaxflock.herding.scenario import SWITCHES, switch_code
-from jaxflock.sweep.kinds import FLOCK_FIELDS, check_flock_value, flock_params_from_row
-from jaxflock.optimise.store import resolve_policy
 
 __all__ = ["HerdingKind", "StrictHerding", "resolve"]
 
@@ -67,21 +66,14 @@ _CONFIG_SKIP = {"n_max", "stride", "steps", "progress"}
 
 
 def _row_keys() -> tuple[str, ...]:
-    """Keys a herding row may set: preset, FlockParams, HerdParams, scenario (not seed/t_max)."""
+    """Keys a herding row may set: preset and every traced key of the key table (the flock,
+    the world, m-waypoint's floats, the response's, the wind, the belief, the tracker), the
+    initial condition (not seed/t_max/steps) and the policies' ``policy.KEY``."""
+    scenario = [k for k in presets.scenario_defaults() if k not in ("seed", "t_max")]
+    traced = [k for k in settings.names(static=False) if settings.KEYS[k].group != "scenario"]
     keys = ["preset"] + list(FLOCK_FIELDS) + ["v_d"] + list(h.HerdParams.field_names())
-    keys += [k for k in presets.SCENARIO_KEYS if k not in ("seed", "t_max")]
-    keys += list(presets.RESPONSE_KEYS) + list(presets.WIND_KEYS)
-    keys += list(presets.BELIEF_KEYS) + list(presets.OBS_KEYS)
-    keys += _policy_keys()
+    keys += scenario + traced + list(settings.policy_keys())
     return tuple(dict.fromkeys(keys))
-
-
-def _policy_keys() -> list[str]:
-    """``policy.KEY`` of every registered policy (the policy itself is a [config] key)."""
-    from jaxflock.herding import policies
-
-    return [presets.POLICY_PREFIX + k for name in policies.names()
-            for k in policies.get(name).keys]
 
 
 def resolve(row: dict) -> dict[str, Any]:
@@ -90,7 +82,7 @@ def resolve(row: dict) -> dict[str, Any]:
     Includes ``seed``. The scenario table does this once per row (``HerdingKind.resolve_row``);
     the kind's other methods take resolved rows."""
     name = row.get("preset") or DEFAULT_PRESET
-    vals = dict(presets.SCENARIO_DEFAULTS)
+    vals = presets.scenario_defaults()
     vals.update(presets.get(name))
     for k, v in row.items():
         if v is not None and k not in ("scenario_id", "bucket", "preset"):
@@ -115,7 +107,7 @@ def _base_scenario(frozen: tuple, n_max: int, graph: str = "undirected",
     vals = {k: (list(v) if isinstance(v, tuple) else v) for k, v in frozen}
     name = vals.pop("preset")
     over = {k: v for k, v in vals.items()
-            if presets.is_key(k) and k not in presets.CONFIG_KEYS and v is not None}
+            if settings.is_key(k) and k not in _static_keys() and v is not None}
     over.update(start_distance=_D_REF, t_max=1.0, n_max=int(n_max), stride=0, graph=str(graph),
                 policy=str(policy), n_pursuers=int(n_pursuers))
     scen, _, _ = presets.build(name, over)
@@ -140,19 +132,14 @@ class HerdingKind:
     supports_dpmin = True
 
     def parameters(self) -> dict[str, str]:
-        herd_fields = set(h.HerdParams.field_names())
         out = {}
         for k in _row_keys():
-            out[k] = ("named preset (jaxflock.presets)" if k == "preset" else
-                      f"FlockParams.{k}" if k in FLOCK_FIELDS or k == "v_d" else
-                      f"HerdParams.{k}" if k in herd_fields else
-                      f"ResponseParams.{k[9:]}" if k in presets.RESPONSE_KEYS else
-                      f"WindParams.{k[5:]}" if k in presets.WIND_KEYS else
-                      f"the herder's belief of FlockParams.{k[7:]} (unset: the truth)"
-                      if k in presets.BELIEF_KEYS else
-                      f"ObsParams.{k[4:]} (the tracker)" if k in presets.OBS_KEYS else
-                      "pursuer policy parameter" if k.startswith(presets.POLICY_PREFIX) else
-                      "initial condition")
+            if k == "preset":
+                out[k] = "named preset (jaxflock.presets)"
+                continue
+            key = settings.lookup(k)
+            out[k] = f"{key.doc} ({key.target})" if key.group != "policy" else \
+                "pursuer policy parameter"
         return out
 
     def defaults(self) -> dict[str, Any]:
@@ -174,36 +161,16 @@ class HerdingKind:
                 raise ParameterError("preset must be a name")
             presets.get(value)  # unknown name: ParameterError listing the presets
             return
-        if check_flock_value(key, value):
-            return
-        if key == "R_min" and value in presets.R_MIN_READINGS:
-            return
-        if key.startswith(presets.POLICY_PREFIX):  # checked by the policy's make_params
-            vals = value if isinstance(value, list) else [value]
-            for v in vals:
-                check_number(key, v)
-            return
-        if key in SWITCHES:  # Alg. 1-2 readings: a name (greedy | paper, ...) or 0/1
-            switch_code(key, value)
-            return
-        if key == "n":
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise ParameterError("n must be an integer >= 1")
-        elif key == "shape":
-            if value not in h.SHAPES:
-                raise ParameterError(f"shape must be one of {', '.join(h.SHAPES)}")
-        elif key == "start_distance":
-            if check_number(key, value) <= 0:
-                raise ParameterError("start_distance must be > 0 (m)")
-        else:
-            check_number(key, value)
+        settings.check(key, value)
 
     def check_config(self, config: dict) -> dict:
-        allowed = {f.name for f in dataclasses.fields(h.HerdConfig)} - _CONFIG_SKIP
-        allowed |= {"t_max"} | set(presets.CONFIG_ALIASES)
+        allowed = (set(_static_keys()) | {"t_max"}) - _CONFIG_SKIP
         for k in config:
             if k not in allowed:
-                raise ParameterError(f"unknown key {k!r} (known: {', '.join(sorted(allowed))})")
+                raise ParameterError(f"unknown [config] key {k!r}"
+                                     f"{settings.suggest(k, allowed)} (known: "
+                                     f"{', '.join(sorted(allowed))})")
+            settings.check(k, config[k])
         # HerdConfig's checks, dt and t_max (> 0 s) among them
         self.make_config(dict(config, t_max=config.get("t_max", 1.0)), 8)
         return dict(config)
@@ -228,22 +195,18 @@ class HerdingKind:
         check_heading(p.v_d)
         h.HerdParams.calibrated(**{k: (r[k] if k in SWITCHES else float(r[k]))
                                    for k in h.HerdParams.field_names() if k in r})
-        presets.ResponseParams.defaults(
-            **{k[9:]: float(r[k]) for k in presets.RESPONSE_KEYS if r.get(k) is not None})
-        presets.WindParams.calm(
-            **{k[5:]: float(r[k]) for k in presets.WIND_KEYS if r.get(k) is not None})
-        presets.belief_params(p, {k: float(r[k]) for k in presets.BELIEF_KEYS
-                                  if r.get(k) is not None})
-        presets.ObsParams.defaults(
-            **{k[4:]: float(r[k]) for k in presets.OBS_KEYS if r.get(k) is not None})
+        presets.ResponseParams.defaults(**_floats(settings.fields_of(r, "ResponseParams")))
+        presets.WindParams.calm(**_floats(settings.fields_of(r, "WindParams")))
+        presets.belief_params(p, {k: float(v) for k, v in r.items()
+                                  if k.startswith("belief.") and settings.is_key(k)
+                                  and v is not None and not settings.KEYS[k].static})
+        presets.ObsParams.defaults(**_floats(settings.fields_of(r, "ObsParams")))
 
     def make_config(self, config: dict, n_max: int):
         common = {k: v for k, v in presets.PRESETS[DEFAULT_PRESET].items()
-                  if k in presets.CONFIG_KEYS and k not in _CONFIG_SKIP}
-
-        kw = dict(common)
-        kw.update({presets.CONFIG_ALIASES.get(k, k): v for k, v in config.items()
-                   if k != "t_max"})
+                  if k in _static_keys() and k not in _CONFIG_SKIP}
+        kw = settings.fields_of(dict(common, **{k: v for k, v in config.items()
+                                                if k != "t_max"}), "HerdConfig")
         dt = check_number("dt", kw.get("dt", h.HerdConfig().dt), lo=0, lo_open=True)
         check_number("t_max", config["t_max"], lo=0, lo_open=True)
         if kw.get("n_eval") == 0:
@@ -262,12 +225,13 @@ class HerdingKind:
         d = float(r.pop("start_distance"))
         # the response and wind keys do not change the initial flock: applied after the cache
         # (nor do the belief and the tracker: the herder's, not the flock's)
-        rk = {k[9:]: float(r.pop(k)) for k in presets.RESPONSE_KEYS if k in r and r[k] is not None}
-        wk = {k[5:]: float(r.pop(k)) for k in presets.WIND_KEYS if k in r and r[k] is not None}
-        bk = {k: float(r.pop(k)) for k in presets.BELIEF_KEYS if k in r and r[k] is not None}
-        ok = {k[4:]: float(r.pop(k)) for k in presets.OBS_KEYS if k in r and r[k] is not None}
-        late = set(presets.RESPONSE_KEYS) | set(presets.WIND_KEYS) | set(presets.BELIEF_KEYS) \
-            | set(presets.OBS_KEYS)
+        late = {k for k in r if k in settings.KEYS and not settings.KEYS[k].static
+                and settings.KEYS[k].group in _LATE_GROUPS}
+        rk = _floats(settings.fields_of({k: r[k] for k in late}, "ResponseParams"))
+        wk = _floats(settings.fields_of({k: r[k] for k in late}, "WindParams"))
+        bk = {k: float(r[k]) for k in late if settings.KEYS[k].group == "belief"
+              and r[k] is not None}
+        ok = _floats(settings.fields_of({k: r[k] for k in late}, "ObsParams"))
         frozen = tuple(sorted((k, _freeze(v)) for k, v in r.items() if k not in late))
         sc = _base_scenario(frozen, int(cfg.n_max), str(cfg.graph), str(cfg.policy),
                             int(cfg.n_pursuers))
@@ -292,7 +256,7 @@ class HerdingKind:
 
     def expand_spec(self, data: dict, src: str = "<spec>") -> dict:
         """A trained policy's folder as the spec's policy: ``[config] policy = "DIR"`` (DIR holds
-        ``policy.json``, ``jaxflock.optimise.store``) becomes the folder's registered policy in
+        ``policy.json``, ``jaxflock.herding.policies.store``) becomes the folder's registered policy in
         [config] and its ``theta`` as ``policy.theta`` in [base]. The policy's kind is static, so
         one folder per spec (a grid over folders of one kind: ``[grid] "policy.theta"``).
         ``data``: the spec's sections with dotted keys flattened; returns a new dict. A bad
@@ -307,7 +271,7 @@ class HerdingKind:
             raise ParameterError(f"{src}: [config] policy: {exc}") from None
         if not over:
             return data
-        key = presets.POLICY_PREFIX + "theta"
+        key = settings.POLICY_PREFIX + "theta"
         for sec in ("base", "grid", "zip", "random"):
             if key in data.get(sec, {}):
                 raise ParameterError(f"{src}: [config] policy = {pol!r} sets {key} from the "
@@ -337,6 +301,19 @@ class StrictHerding:
         out = self._base.run(key, inputs, cfg)
         out["success"] = out["success"] & ~out["pursuer_entered_pz"]
         return out
+
+
+def _static_keys() -> tuple[str, ...]:
+    """The key table's static keys (a [config] key: a field of HerdConfig)."""
+    return settings.names(static=True)
+
+
+#: the groups whose traced keys do not change the initial flock (applied after its cache)
+_LATE_GROUPS = ("response", "wind", "belief", "obs")
+
+
+def _floats(d: dict) -> dict:
+    return {k: float(v) for k, v in d.items()}
 
 
 def _distinct(table):

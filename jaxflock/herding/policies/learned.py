@@ -1,7 +1,7 @@
 """Policies for optimisation (issue 13): ``param`` (4 numbers) and ``mlp`` (a small MLP).
 
 Both take one flat parameter vector ``theta`` (``policy.theta`` = a list of numbers; a trained
-policy's folder supplies it: ``jaxflock.optimise.store``), so that an evolution strategy can
+policy's folder supplies it: ``jaxflock.herding.policies.store``), so that an evolution strategy can
 search ``theta`` directly and a population is a stacked ``theta`` (P, dim) vmapped by the world.
 
 Both choose a *station* per pursuer in the flock's frame every control period and reach it with
