@@ -17,7 +17,7 @@ import jaxflock.commands
 from jaxflock import validate
 from jaxflock.commands._shared import (Parser, UsageError, common_parent, emit,  # noqa: F401
                                        global_options, jsonable, parse_sets)
-from jaxflock.params import ParameterError
+from jaxflock.errors import ParameterError
 
 __all__ = ["main", "UsageError", "emit", "jsonable", "parse_sets", "common_parent"]
 

@@ -13,6 +13,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from jaxflock import paper, struct
+from jaxflock.errors import ParameterError
 
 __all__ = ["FlockParams", "StaticConfig", "SimConfig", "ParameterError", "PAPER_TABLE_I",
            "DEFAULT_V_D"]
@@ -23,10 +24,6 @@ PAPER_TABLE_I: dict[str, float] = paper.TABLE_I
 #: The paper never gives ||v_d|| for its simulations. We use 1 m/s due north (docs/parameters.md):
 #: it reproduces the order of magnitude of the paper's herding distances.
 DEFAULT_V_D = (1.0, 0.0, 0.0)
-
-
-class ParameterError(ValueError):
-    """An invalid or inconsistent user-supplied parameter (the CLI exits 2 on it)."""
 
 
 def numeric_overrides(prefix: str, values: dict, overrides: dict,

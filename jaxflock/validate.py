@@ -20,7 +20,7 @@ import math
 import os
 from typing import Any, Iterator
 
-from jaxflock.params import ParameterError
+from jaxflock.errors import ParameterError
 
 __all__ = ["Limits", "LIMITS", "limits", "finite_float", "check_number", "check_int",
            "check_bool", "check_out_dir", "read_text", "available_memory", "estimate_run_bytes",

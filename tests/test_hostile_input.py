@@ -224,13 +224,12 @@ OUT_COMMANDS = [
 @pytest.mark.parametrize("out", ["{d}/file.txt", "{d}/file.txt/sub", "/sys/jaxflock-x",
                                  "/proc/jaxflock-x", ""])
 def test_bad_out_paths_are_refused_before_any_run(files, cmd, out, monkeypatch):
-    # a run that got past the check would fail loudly here: nothing may be simulated
-    import jaxflock.commands.simulate as sim
+    # a run that got past the check would fail loudly here: nothing may be simulated (the
+    # commands import herding's functions when they run, so patching the package is enough)
     import jaxflock.herding as H
 
     for name in ("herd", "herd_jit"):
         monkeypatch.setattr(H, name, lambda *a, **k: pytest.fail("simulated"))
-    monkeypatch.setattr(sim, "herd_jit", lambda *a, **k: pytest.fail("simulated"))
     before = (files / "file.txt").read_text()
     refused([a.format(d=files) for a in cmd] + ["--out", out.format(d=files)], "--out")
     assert (files / "file.txt").read_text() == before

@@ -12,7 +12,16 @@ Every bad input is one ``AnalysisError`` (a ``ParameterError``: the CLI exits 2 
 command line is ``jaxflock analyse law|theorem2|remark1|ratios|region``; the scripts in the
 repository's ``analysis/`` folder are thin studies over these modules.
 """
+import importlib
+from typing import Any
+
 from jaxflock.analysis.common import AnalysisError
-from jaxflock.analysis import common, law, ratios, region, remark1, theorem2
 
 __all__ = ["AnalysisError", "common", "law", "ratios", "region", "remark1", "theorem2"]
+
+
+def __getattr__(name: str) -> Any:
+    # the submodules load on first use: ``ratios`` runs herding, so it would bring in JAX
+    if name in __all__:
+        return importlib.import_module(f"{__name__}.{name}")
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

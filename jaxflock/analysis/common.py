@@ -8,7 +8,7 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from jaxflock.params import ParameterError
+from jaxflock.errors import ParameterError
 
 __all__ = ["AnalysisError", "read_table", "require_columns", "bootstrap_ci", "quantiles",
            "fmt", "fmt_ci", "save_figure", "md_table"]

@@ -38,14 +38,10 @@ import math
 import time
 from typing import Any, Sequence
 
-import jax
 import numpy as np
 
-from jaxflock import metrics, paper, presets
+from jaxflock import paper
 from jaxflock.analysis.common import AnalysisError, save_figure
-from jaxflock.herding import herd_batch, stack_scenarios
-from jaxflock.herding.geometry import push_bound
-from jaxflock.params import parse_graph
 
 
 
@@ -78,6 +74,13 @@ def study(graphs: Sequence[str] = GRAPHS, seeds: Sequence[int] = (0, 1, 2),
     with the three herding distances (NaN for a failed run), the ratios, rho_F(5), rho_F(8) and
     their ratio, and the initial Fig. 16-17 flock's radius and nearest-neighbour spacing.
     """
+    import jax  # here, not at the top: the command line reads this module's help without JAX
+
+    from jaxflock import metrics, presets
+    from jaxflock.herding import herd_batch, stack_scenarios
+    from jaxflock.herding.geometry import push_bound
+    from jaxflock.params import parse_graph
+
     graphs = [str(g) for g in graphs]
     seeds = [int(s) for s in seeds]
     if not graphs or not seeds:

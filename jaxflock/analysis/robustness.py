@@ -37,7 +37,6 @@ from typing import Any
 
 import numpy as np
 
-from jaxflock import presets
 from jaxflock.analysis.common import AnalysisError, read_table, save_figure
 from jaxflock.optimise.evaluate import wilson
 
@@ -62,6 +61,8 @@ def load(folder: str, mode: str = "simulate"):
     """Every sweep output of ``mode`` (simulate | dpmin) under ``folder`` as one DataFrame with
     ``policy``, ``response``, ``axis`` and ``value`` columns added."""
     import pandas as pd
+
+    from jaxflock import presets
 
     parts = []
     for man in sorted(glob.glob(os.path.join(folder, "*", "manifest.json"))):

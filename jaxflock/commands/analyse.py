@@ -11,8 +11,6 @@ import json
 import os
 import sys
 
-import jax
-
 from jaxflock.analysis import (behaviour, common, law, policies, ratios, region, remark1,
                                robustness, theorem2)
 from jaxflock.commands._shared import UsageError, emit
@@ -239,6 +237,8 @@ def run_ratios(args):
                                        f"--out` ({type(exc).__name__}: {exc})") from None
     else:
         if not args.float32:
+            import jax
+
             jax.config.update("jax_enable_x64", True)
         out = ratios.study(args.graphs, args.seeds, fig18_angle_deg=args.fig18_angle,
                            progress=lambda s: print(s, file=sys.stderr, flush=True))

@@ -5,13 +5,7 @@ from __future__ import annotations
 
 import sys
 
-from jaxflock import presets
 from jaxflock.commands._shared import UsageError, emit, parse_sets
-from jaxflock.sweep.cluster import ensure_cpu_devices
-from jaxflock.sweep.engine import run_task, scenario_table_for, sweep_tasks
-from jaxflock.sweep.herding_kind import resolve
-from jaxflock.sweep.registry import KINDS
-from jaxflock.sweep.spec import DEFAULT_BUCKETS, parse_spec
 from jaxflock.validate import finite_float, seed_int
 
 
@@ -39,6 +33,10 @@ def register(sub, parents):
 def dpmin_spec(preset: str, seed: int, sets: dict, lo: float, hi: float, candidates: int,
                tol: float, lanes: int = 4) -> dict:
     """The one-scenario dpmin-mode sweep spec (a dict) of a preset with overrides."""
+    from jaxflock import presets
+    from jaxflock.sweep.herding_kind import resolve
+    from jaxflock.sweep.spec import DEFAULT_BUCKETS
+
     presets.get(preset)
     base: dict = {"preset": preset}
     config: dict = {}
@@ -66,6 +64,11 @@ def dpmin_spec(preset: str, seed: int, sets: dict, lo: float, hi: float, candida
 
 
 def run(args):
+    from jaxflock.sweep.cluster import ensure_cpu_devices
+    from jaxflock.sweep.engine import run_task, scenario_table_for, sweep_tasks
+    from jaxflock.sweep.registry import KINDS
+    from jaxflock.sweep.spec import parse_spec
+
     if args.devices < 1:
         raise UsageError(f"--devices must be >= 1, got {args.devices}")
     if args.lanes < 1:

@@ -12,18 +12,10 @@ import math
 import os
 import sys
 
-import jax
-import jax.numpy as jnp
-import numpy as np
-
 from jaxflock.commands._shared import UsageError, emit, parse_sets
+from jaxflock.errors import ParameterError
 from jaxflock.fsio import write_json
-from jaxflock.identify.lstsq import engaged_samples, fit_lstsq_arrays
-from jaxflock.identify.step_response import fit_step_response, is_egret_case, paper_egret
-from jaxflock.identify.tracks import (Smoothing, TrackError, birds_to_frame, derivatives,
-                                      load_birds, load_point, point_to_frame, resample_point)
-from jaxflock.identify import gradient as G, synthetic
-from jaxflock.params import PAPER_TABLE_I, ParameterError, parse_graph
+from jaxflock.paper import TABLE_I as PAPER_TABLE_I
 from jaxflock.validate import (check_number, check_out_dir, check_run, estimate_run_bytes,
                                finite_float, seed_int)
 
@@ -130,6 +122,8 @@ def _no_sets(args, name):
 
 
 def _x64():
+    import jax
+
     jax.config.update("jax_enable_x64", True)
 
 
@@ -144,11 +138,15 @@ def _radii(args):
         raise ParameterError(f"radii must satisfy 0 < R_safe < R_com and 0 < R_agg < R_fear, "
                              f"got {r}")
     if hasattr(args, "graph"):
+        from jaxflock.params import parse_graph
+
         parse_graph(args.graph)
     return r
 
 
 def _load(args):
+    from jaxflock.identify.tracks import Smoothing, load_birds, load_point, resample_point
+
     birds = load_birds(args.tracks)
     dt = birds.uniform_dt(name=args.tracks)
     x_p = None
@@ -162,6 +160,8 @@ def _load(args):
 
 def _guard(fn):
     def wrapped(args):
+        from jaxflock.identify.tracks import TrackError
+
         try:
             return fn(args)
         except TrackError as exc:
@@ -172,6 +172,9 @@ def _guard(fn):
 
 @_guard
 def run_step_response(args):
+    from jaxflock.identify.step_response import fit_step_response, is_egret_case, paper_egret
+    from jaxflock.identify.tracks import load_point
+
     _no_sets(args, "fit step-response")
     track = load_point(args.track)
     res = fit_step_response(track, args.pursuer_distance, args.engaged_fraction, args.t_engage)
@@ -193,6 +196,8 @@ def run_step_response(args):
 
 @_guard
 def run_lstsq(args):
+    from jaxflock.identify.lstsq import fit_lstsq_arrays
+
     r = _radii(args)
     birds, dt, x_p, sm = _load(args)
     res = fit_lstsq_arrays(birds.x, dt, x_p=x_p, smoothing=sm, R_safe=r["R_safe"],
@@ -210,6 +215,13 @@ def run_lstsq(args):
 @_guard
 def run_gradient(args):
     _x64()
+    import jax
+    import jax.numpy as jnp
+    import numpy as np
+
+    from jaxflock.identify import gradient as G
+    from jaxflock.identify.lstsq import engaged_samples, fit_lstsq_arrays
+    from jaxflock.identify.tracks import derivatives
 
     if args.steps < 0 or args.segment < 1 or args.substeps < 1 or args.polish < 0:
         raise UsageError("--steps, --polish must be >= 0 and --segment, --substeps >= 1")
@@ -318,6 +330,11 @@ def run_gradient(args):
 
 @_guard
 def run_synthetic(args):
+    import numpy as np
+
+    from jaxflock.identify import synthetic
+    from jaxflock.identify.tracks import birds_to_frame, point_to_frame
+
     _no_sets(args, "fit synthetic")
     if not (math.isfinite(args.noise) and args.noise >= 0):
         raise UsageError(f"--noise must be a finite number >= 0, got {args.noise}")

@@ -4,17 +4,9 @@ from __future__ import annotations
 import os
 import sys
 
-import jax
-import numpy as np
-
 from jaxflock.commands._shared import UsageError, emit, parse_sets
 from jaxflock.fsio import write_json
-from jaxflock.integrate import rollout
-from jaxflock.params import FlockParams, SimConfig
-from jaxflock.plot import flock_figure
-from jaxflock import flocks, metrics
 from jaxflock.validate import finite_float, seed_int
-from jaxflock.wind import WindParams, velocity as wind_velocity
 
 
 SHAPES = {"dense16": ("dense", 16), "dense5": ("dense", 5), "linear5": ("linear", 5)}
@@ -36,6 +28,15 @@ def register(sub, parents):
 
 
 def run(args):
+    import jax
+    import numpy as np
+
+    from jaxflock import flocks, metrics
+    from jaxflock.integrate import rollout
+    from jaxflock.params import FlockParams, SimConfig
+    from jaxflock.plot import flock_figure
+    from jaxflock.wind import WindParams, velocity as wind_velocity
+
     if args.preset not in SHAPES:
         raise UsageError(f"unknown preset {args.preset!r}; choose from {', '.join(SHAPES)}")
     if not (args.t > 0 and np.isfinite(args.t)):

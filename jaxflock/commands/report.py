@@ -12,7 +12,7 @@ import os
 import sys
 
 from jaxflock.commands._shared import UsageError, emit
-from jaxflock.report import SECTIONS, build_report
+from jaxflock.report.page import SECTIONS
 
 
 def register(sub, parents):
@@ -66,6 +66,8 @@ def run(args):
     from jaxflock.validate import check_out_dir
 
     check_out_dir(args.out)
+    from jaxflock.report import build_report
+
     cmd = "jaxflock report --out " + args.out + (" --quick" if args.quick else "")
     res = build_report(args.out, quick=args.quick, dpmin_results=args.dpmin_results,
                        theorem2_results=args.theorem2_results, only=only,

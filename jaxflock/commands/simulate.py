@@ -9,14 +9,10 @@ from __future__ import annotations
 import os
 import sys
 
-import jax
-import numpy as np
-
+from jaxflock.catalog import PRESET_NAMES
 from jaxflock.commands._shared import UsageError, emit, parse_sets
 from jaxflock.encode import jsonable
 from jaxflock.fsio import write_json
-from jaxflock.herding import herd_jit, rollout as hr
-from jaxflock import plot, presets
 from jaxflock.validate import read_text, seed_int
 
 CONTRACT_FIELDS = (
@@ -32,7 +28,7 @@ def register(sub, parents):
         description="Run one herding simulation of a preset (Figs. 16-18 of the paper) and print "
                     "its summary. Keys for --set and --config: FlockParams, HerdParams, scenario "
                     "fields (n, shape, start_distance, lateral_offset, ...) and dt, m, n_samples.")
-    p.add_argument("--preset", required=True, help=f"one of {', '.join(presets.names())}")
+    p.add_argument("--preset", required=True, help=f"one of {', '.join(PRESET_NAMES)}")
     p.add_argument("--config", default=None, help="TOML file of parameter overrides")
     p.add_argument("--seed", type=seed_int, default=None, help="seed of the flock and of Alg. 2")
     p.add_argument("--no-pursuer", action="store_true", help="fly the flock without the pursuer")
@@ -64,6 +60,12 @@ def _load_config(path):
 
 
 def run(args):
+    import jax
+    import numpy as np
+
+    from jaxflock import presets
+    from jaxflock.herding import herd_jit, rollout as hr
+
     if args.preset not in presets.names():
         raise UsageError(
             f"unknown preset {args.preset!r}; choose from {', '.join(presets.names())}")
@@ -139,7 +141,10 @@ def run(args):
 
 
 def _write_outputs(args, scen, cfg, info, summary, traj, result):
+    import numpy as np
     import pandas as pd
+
+    from jaxflock import plot
 
     out = args.out
     os.makedirs(out, exist_ok=True)

@@ -5,14 +5,10 @@ import math
 import os
 import sys
 
-import jax
-
+from jaxflock.catalog import STABILITY_SHAPES as SHAPES
 from jaxflock.commands._shared import UsageError, emit
 from jaxflock.commands.theory import load_flock_params, preset_flock
 from jaxflock.fsio import write_json
-from jaxflock.params import parse_graph
-from jaxflock.stability import SHAPES
-from jaxflock import plot, stability
 from jaxflock.validate import check_out_dir, check_run, finite_float, seed_int
 
 
@@ -44,11 +40,16 @@ def register(sub, parents):
 
 
 def run(args):
+    import jax
+
     with jax.enable_x64(True):  # a zero count needs float64 Jacobians
         return _run(args)
 
 
 def _run(args):
+    from jaxflock import plot, stability
+    from jaxflock.params import parse_graph
+
     p = load_flock_params(args.preset, args.sets)
     parse_graph(args.graph)
     fig = preset_flock(args.preset)

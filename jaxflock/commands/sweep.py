@@ -2,10 +2,7 @@
 from __future__ import annotations
 
 from jaxflock.commands._shared import UsageError, emit, parse_sets
-from jaxflock.sweep.cluster import check_scheduler, ensure_cpu_devices
 from jaxflock.validate import check_out_dir
-from jaxflock.sweep.engine import run_sweep
-from jaxflock.sweep.spec import load_spec
 
 
 def register(sub, parents):
@@ -51,11 +48,16 @@ def apply_sets(data: dict, sets: dict) -> dict:
 
 
 def load_with_sets(path: str, sets: list[str]):
+    from jaxflock.sweep.spec import load_spec
+
     overrides = parse_sets(sets)
     return load_spec(path, edit=lambda data: apply_sets(data, overrides))
 
 
 def run(args):
+    from jaxflock.sweep.cluster import check_scheduler, ensure_cpu_devices
+    from jaxflock.sweep.engine import run_sweep
+
     if args.devices < 1:
         raise UsageError(f"--devices must be >= 1, got {args.devices}")
     if args.chunk_size is not None and args.chunk_size < 1:

@@ -7,23 +7,23 @@ from __future__ import annotations
 
 import math
 
-import jax
-import numpy as np
-
-from jaxflock import presets, theory
+from jaxflock.catalog import PRESET_NAMES
 from jaxflock.commands._shared import UsageError, emit, parse_sets
-from jaxflock.params import FlockParams
 from jaxflock.validate import finite_float
 
 
 def preset_table() -> dict[str, dict]:
     """name -> preset dict (``jaxflock.presets``)."""
+    from jaxflock import presets
+
     return {name: presets.get(name) for name in presets.names()}
 
 
 def preset_flock(preset: str) -> tuple[int, str] | None:
     """(n, shape) of a figure preset for ``jaxflock stability``; None for 'paper' (Table I
     alone: the stability command's own default flock)."""
+    from jaxflock import presets
+
     if preset == "paper" or preset not in presets.names():
         return None
     d = presets.get(preset)
@@ -33,6 +33,8 @@ def preset_flock(preset: str) -> tuple[int, str] | None:
 def load_flock_params(preset: str, sets):
     """FlockParams of ``preset`` (its FlockParams keys over Table I) with ``--set`` overrides of
     FlockParams fields; UsageError/ParameterError on bad input."""
+    from jaxflock.params import FlockParams
+
     table = preset_table()
     if preset not in table:
         raise UsageError(f"unknown preset {preset!r}; choose from {', '.join(table)}")
@@ -52,7 +54,7 @@ def register(sub, parents):
         description="Approach bounds of Section IV (eqs. 11, 12, 13) for a preset's flock model "
                     "and, given the herding quantities, the start distances of eq. 18 and "
                     "Theorem 2 (eq. 20).")
-    p.add_argument("--preset", default="paper", help=f"one of {', '.join(presets.names())}")
+    p.add_argument("--preset", default="paper", help=f"one of {', '.join(PRESET_NAMES)}")
     p.add_argument("--c", type=finite_float, default=0.5,
                    help="eq. 11: least permissible spacing as a fraction of R_safe, in (0, 1)")
     p.add_argument("--R-div", dest="R_div", type=finite_float, default=None,
@@ -69,11 +71,17 @@ def register(sub, parents):
 
 
 def run(args):
+    import jax
+
     with jax.enable_x64(True):  # closed forms in float64 (the CLI prints full precision)
         return _run(args)
 
 
 def _run(args):
+    import numpy as np
+
+    from jaxflock import theory
+
     for name in ("c", "R_div", "rho_F", "F_p", "tau_e", "tau_f"):
         value = getattr(args, name)
         if value is not None and not math.isfinite(value):

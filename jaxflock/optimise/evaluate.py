@@ -61,7 +61,7 @@ def split_sets(sets: dict | None) -> tuple[dict, dict]:
     (``presets.CONFIG_KEYS``) to the config, the rest to the scenario rows. Keys the eval fixes
     itself (seed, start_distance, policy, policy.*, t_max, n_max, stride) raise ParameterError."""
     from jaxflock import presets
-    from jaxflock.params import ParameterError
+    from jaxflock.errors import ParameterError
 
     rows, config = {}, {}
     for k, v in (sets or {}).items():
@@ -77,7 +77,7 @@ def evaluate_policy(rec: dict, preset: str, n: int | None, seeds: int, seed0: in
                     lo: float = 25.0, hi: float = 600.0, candidates: int = 8, tol: float = 5.0,
                     lanes: int = 4, sets: dict | None = None) -> dict:
     """The eval result (see the module docstring). ``rec``: a policy folder's record."""
-    from jaxflock.params import ParameterError
+    from jaxflock.errors import ParameterError
     from jaxflock.sweep.batch import evaluate
     from jaxflock.sweep.dpmin import dpmin_search
     from jaxflock.sweep.herding_kind import DEFAULT_V_D, StrictHerding

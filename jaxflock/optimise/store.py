@@ -7,7 +7,7 @@ import json
 import os
 from pathlib import Path
 
-from jaxflock.params import ParameterError
+from jaxflock.errors import ParameterError
 
 __all__ = ["POLICY_FILE", "load", "resolve_policy"]
 

@@ -50,7 +50,7 @@ from pathlib import Path
 import numpy as np
 
 from jaxflock.fsio import atomic_write_bytes, atomic_write_text
-from jaxflock.params import ParameterError
+from jaxflock.errors import ParameterError
 from jaxflock.optimise import es
 from jaxflock.optimise.store import POLICY_FILE
 

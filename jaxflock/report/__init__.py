@@ -31,8 +31,19 @@ Modules, one per topic: ``page`` (the Section record, titles, tables, formatting
 ``paper_sections`` (1-2), ``herding`` (3, 3b), ``dpmin`` (4-5 and the report's sweeps),
 ``stability`` (6), ``identification`` (7), ``policies`` (8), ``build`` (the page and report.json).
 """
-from jaxflock.report.build import BUILDERS, build_report
-from jaxflock.report.dpmin import quick_dpmin_spec
+import importlib
+from typing import Any
+
 from jaxflock.report.page import SECTIONS, TITLES, Section
 
 __all__ = ["Section", "SECTIONS", "TITLES", "BUILDERS", "build_report", "quick_dpmin_spec"]
+
+#: loaded on first use: the builders run herding and sweeps (JAX); the page alone does not
+_LAZY = {"BUILDERS": "jaxflock.report.build", "build_report": "jaxflock.report.build",
+         "quick_dpmin_spec": "jaxflock.report.dpmin"}
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

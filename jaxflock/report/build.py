@@ -10,7 +10,7 @@ from typing import Any, Callable
 import jax
 
 from jaxflock.fsio import atomic_write_text, write_json
-from jaxflock.params import ParameterError
+from jaxflock.errors import ParameterError
 from jaxflock.report.dpmin import section_dpmin, section_theorem2
 from jaxflock.report.herding import section_herding, section_ratios
 from jaxflock.report.identification import section_identification

@@ -9,8 +9,6 @@ import os
 import sys
 from typing import Any
 
-import pandas as pd
-
 from jaxflock.analysis.common import md_table  # noqa: F401 - the report's tables
 
 __all__ = ["SECTIONS", "TITLES", "Section", "Missing", "log", "md_table", "write_table", "shown",
@@ -57,6 +55,8 @@ def log(msg: str) -> None:
 
 def write_table(out: str, name: str, header: list[str], rows: list[list[Any]]) -> list[str]:
     """tables/NAME.csv and tables/NAME.md; returns both paths."""
+    import pandas as pd
+
     d = os.path.join(out, "tables")
     os.makedirs(d, exist_ok=True)
     csv = os.path.join(d, f"{name}.csv")

@@ -7,6 +7,7 @@ import dataclasses
 import numpy as np
 
 from jaxflock import flocks
+from jaxflock.catalog import STABILITY_SHAPES
 from jaxflock.integrate import flock_rollout
 from jaxflock.params import FlockParams, ParameterError, parse_graph
 from jaxflock.stability.jacobian import (RESIDUAL_RTOL, ZERO_RTOL, _evaluate, _flat, _float64,
@@ -14,7 +15,7 @@ from jaxflock.stability.jacobian import (RESIDUAL_RTOL, ZERO_RTOL, _evaluate, _f
 
 __all__ = ["SHAPES", "initial_flock", "Equilibrium", "find_equilibrium"]
 
-SHAPES = ("3d", "dense", "linear", "split")
+SHAPES = STABILITY_SHAPES
 
 
 

@@ -15,7 +15,7 @@ from typing import Any, Callable, Sequence
 import jax
 import numpy as np
 
-from jaxflock.params import ParameterError
+from jaxflock.errors import ParameterError
 
 __all__ = ["TRACE_COUNT", "compiled", "make_mesh", "round_chunk", "evaluate", "dispatch",
            "gather", "stack"]

@@ -18,7 +18,7 @@ from typing import Callable, Iterator
 
 import jax
 
-from jaxflock.params import ParameterError
+from jaxflock.errors import ParameterError
 from jaxflock.sweep.slurm import parse_slurm, slurm_cluster
 
 __all__ = ["ensure_cpu_devices", "make_client", "run_tasks_dask"]

@@ -20,7 +20,7 @@ import jax
 import pandas as pd
 
 import jaxflock
-from jaxflock.params import ParameterError
+from jaxflock.errors import ParameterError
 from jaxflock.sweep import cluster
 from jaxflock.sweep.batch import (TRACE_COUNT, compiled, dispatch, evaluate, gather, make_mesh,
                                   round_chunk)

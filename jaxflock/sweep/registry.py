@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from jaxflock.params import ParameterError
+from jaxflock.errors import ParameterError
 from jaxflock.sweep.herding_kind import HerdingKind, StrictHerding
 from jaxflock.sweep.kinds import FlockKind
 

@@ -33,7 +33,7 @@ import re
 import shutil
 import sys
 
-from jaxflock.params import ParameterError
+from jaxflock.errors import ParameterError
 
 __all__ = ["parse_slurm", "cluster_kwargs", "slurm_cluster"]
 

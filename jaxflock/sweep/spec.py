@@ -59,7 +59,7 @@ from typing import Callable, Any, Mapping
 import numpy as np
 import pandas as pd
 
-from jaxflock.params import ParameterError
+from jaxflock.errors import ParameterError
 from jaxflock import validate
 from jaxflock.validate import check_number, flatten_dotted as _dotted
 from jaxflock.sweep.registry import DEFAULT_KIND, KINDS

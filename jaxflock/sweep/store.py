@@ -28,7 +28,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from jaxflock.fsio import atomic_write, atomic_write_text
-from jaxflock.params import ParameterError
+from jaxflock.errors import ParameterError
 
 __all__ = ["ResultStore", "ManifestMismatch", "FolderLocked", "lock_folder"]
 

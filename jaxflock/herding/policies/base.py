@@ -27,7 +27,7 @@ from typing import Any, Callable, NamedTuple
 import jax.numpy as jnp
 
 from jaxflock import struct
-from jaxflock.params import ParameterError
+from jaxflock.errors import ParameterError
 
 __all__ = ["Observation", "Context", "Policy", "PolicyInfo", "register", "get", "names",
            "default_info", "parse_overrides"]

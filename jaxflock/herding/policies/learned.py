@@ -40,7 +40,7 @@ import numpy as np
 from jaxflock.herding import geometry, pursuer
 from jaxflock.herding.policies.base import Policy, parse_overrides, register
 from jaxflock.herding.policies.simple import _hunit, _rot
-from jaxflock.params import ParameterError
+from jaxflock.errors import ParameterError
 
 __all__ = ["PARAM", "MLP", "pz_guard", "param_dim", "N_FEATURES", "HIDDEN", "init_theta"]
 

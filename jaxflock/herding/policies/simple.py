@@ -24,7 +24,7 @@ import jax.numpy as jnp
 
 from jaxflock.herding import geometry, pursuer
 from jaxflock.herding.policies.base import Policy, parse_overrides, register
-from jaxflock.params import ParameterError
+from jaxflock.errors import ParameterError
 
 __all__ = ["HOLD", "DRIVE"]
 
