@@ -14,7 +14,7 @@ from typing import Callable, Sequence
 
 import jaxflock
 import jaxflock.commands
-from jaxflock import validate
+from jaxflock import cache, validate
 from jaxflock.commands._shared import (Parser, UsageError, common_parent, emit,  # noqa: F401
                                        global_options, jsonable, parse_sets)
 from jaxflock.errors import ParameterError
@@ -74,6 +74,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     name = args.command + (f" {args.fit_command}" if getattr(args, "fit_command", None) else "")
     debug = bool(getattr(args, "debug", False))
+    cache.configure(no_cache=bool(getattr(args, "no_cache", False)))
     try:
         with validate.limits(enforce=not getattr(args, "no_limits", False)):
             rc = func(args)

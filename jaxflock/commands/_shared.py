@@ -23,12 +23,16 @@ class Parser(argparse.ArgumentParser):
 
 
 def global_options(parser: argparse.ArgumentParser, default: Any) -> None:
-    """--debug and --no-limits, accepted before or after the command name."""
+    """--debug, --no-limits and --no-cache, accepted before or after the command name."""
     parser.add_argument("--debug", action="store_true", default=default,
                         help="on an unexpected error, print the traceback")
     parser.add_argument("--no-limits", dest="no_limits", action="store_true", default=default,
                         help="lift the size limits (10^8 steps per scenario, 80%% of the "
                              "available memory; docs/parameters.md)")
+    parser.add_argument("--no-cache", dest="no_cache", action="store_true", default=default,
+                        help="neither read nor write the cache of compiled programs and relaxed "
+                             "flocks (default: the user cache folder, or $JAXFLOCK_CACHE_DIR; "
+                             "docs/cache.md)")
 
 
 def common_parent() -> argparse.ArgumentParser:

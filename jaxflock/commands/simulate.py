@@ -89,16 +89,19 @@ def run(args):
     scen, cfg, info = presets.build(args.preset, overrides, pursuer_on=not args.no_pursuer)
     seed = int(info["seed"])
 
-    cfg = cfg.replace(progress=True)
     t_max = cfg.steps * cfg.dt
     bar = None
-    try:
-        from tqdm import tqdm
+    if sys.stderr.isatty():
+        # the bar's host callback lives inside the compiled program, and JAX does not keep a
+        # program with a host callback in its on-disk cache: only a bar someone sees pays that
+        try:
+            from tqdm import tqdm
 
-        bar = tqdm(total=round(t_max), unit="s", desc="simulate", file=sys.stderr, leave=False,
-                   disable=not sys.stderr.isatty())
-    except ImportError:  # pragma: no cover
-        pass
+            bar = tqdm(total=round(t_max), unit="s", desc="simulate", file=sys.stderr,
+                       leave=False)
+            cfg = cfg.replace(progress=True)
+        except ImportError:  # pragma: no cover
+            pass
     print(f"jaxflock simulate: {args.preset}, n={info['n']}, up to {t_max:.0f} s of flight "
           f"(dt={cfg.dt} s), pursuer {'off' if args.no_pursuer else 'on'}", file=sys.stderr)
 
