@@ -332,7 +332,7 @@ def suggest(name: str, known: Iterable[str]) -> str:
 def unknown_key_error(names: Iterable[str], known: Iterable[str] | None = None,
                       what: str = "parameter"):
     """The ParameterError for unknown keys, each with its ``did you mean``."""
-    from jaxflock.params import ParameterError
+    from jaxflock.errors import ParameterError
 
     known = list(KEYS) if known is None else list(known)
     parts = [f"{n!r}{suggest(n, known)}" for n in sorted(names)]
@@ -376,7 +376,7 @@ def check(name: str, value: Any) -> Any:
     """``value`` checked against key ``name``'s type and range, coerced (ints to int, numbers to
     float, switch codes kept as given); ParameterError naming the key otherwise. ``policy.KEY``
     values are numbers or lists of numbers (their policy checks the rest)."""
-    from jaxflock.params import ParameterError
+    from jaxflock.errors import ParameterError
 
     key = lookup(name)
     n = key.name
@@ -454,7 +454,7 @@ def split(values: Mapping[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
 def describe(group: str | None = None, with_policy: bool = True) -> list[dict[str, Any]]:
     """Rows of the key table (``group`` alone when given): key, group, type, unit, default,
     static, target, doc."""
-    from jaxflock.params import ParameterError
+    from jaxflock.errors import ParameterError
 
     if group is not None and group not in GROUPS:
         raise ParameterError(f"unknown group {group!r}{suggest(group, GROUPS)}; groups: "

@@ -8,7 +8,7 @@ from typing import Callable
 
 import numpy as np
 
-from jaxflock.params import ParameterError
+from jaxflock.errors import ParameterError
 
 __all__ = ["bootstrap_ci", "bootstrap_median", "wilson"]
 

@@ -13,7 +13,8 @@ PKG = os.path.join(ROOT, "jaxflock")
 #: the layers, lowest first: a module imports only its own layer and the ones below it (function-
 #: local imports included); in the studies layer, optimise and analysis do not import each other
 LAYERS = [
-    ("core", ["jaxflock.struct", "jaxflock.paper", "jaxflock.params", "jaxflock.stats",
+    ("core", ["jaxflock.errors", "jaxflock.catalog", "jaxflock.cache", "jaxflock.struct",
+              "jaxflock.paper", "jaxflock.params", "jaxflock.stats",
               "jaxflock.encode", "jaxflock.fsio", "jaxflock.validate", "jaxflock.dynamics",
               "jaxflock.response", "jaxflock.wind", "jaxflock.integrate", "jaxflock.metrics",
               "jaxflock.flocks", "jaxflock.theory", "jaxflock.stability", "jaxflock.identify"]),

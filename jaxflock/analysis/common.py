@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import math
 import os
-from typing import Any, Callable, Sequence
+from typing import Any, Sequence
 
 import numpy as np
 
-from jaxflock.params import ParameterError
+from jaxflock.errors import ParameterError
 from jaxflock.stats import bootstrap_ci
 
 __all__ = ["AnalysisError", "read_table", "require_columns", "bootstrap_ci", "quantiles",

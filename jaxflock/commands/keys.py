@@ -55,7 +55,7 @@ def markdown(rows: list[dict]) -> str:
 
 def run(args):
     from jaxflock import settings
-    from jaxflock.params import ParameterError
+    from jaxflock.errors import ParameterError
 
     try:
         rows = settings.describe(args.group)
