@@ -14,7 +14,7 @@ from typing import Any
 from jaxflock import paper, validate
 from jaxflock.herding import SHAPES, HerdConfig, HerdParams, make_scenario, policies
 from jaxflock.herding.scenario import MAX_PURSUERS, SWITCHES, switch_name
-from jaxflock.optimise.store import resolve_policy
+from jaxflock.optimise.store import describe as describe_policy, resolve_policy
 from jaxflock.params import FlockParams, ParameterError
 from jaxflock.response import ResponseParams
 from jaxflock.wind import WindParams
@@ -229,6 +229,7 @@ def build(name: str, overrides: dict[str, Any] | None = None, pursuer_on: bool =
     policy_name = values.get("policy", "mwaypoint")
     if not isinstance(policy_name, str):
         raise ParameterError(f"policy must be a name, got {policy_name!r}")
+    policy_desc = describe_policy(policy_name)  # a trained policy's folder: path and digest
     policy_name, folder_over = resolve_policy(policy_name)  # a trained policy's folder
     if folder_over:
         values = dict(values, **{POLICY_PREFIX + k: v for k, v in folder_over.items()})
@@ -271,10 +272,11 @@ def build(name: str, overrides: dict[str, Any] | None = None, pursuer_on: bool =
     # refuse what cannot run before anything is allocated (steps, pair temporaries, records)
     validate.check_run(f"preset {name}", steps=steps, bytes_=validate.estimate_run_bytes(
         n_max, records=steps // stride if stride else 0))
+    validate.check_step(f"preset {name}", dt, **step_model(flock, n, cfg, herd.R_min, pursuer_on))
     scen = make_scenario(flock, herd, **scen_kw).replace(policy_params=pol_params,
                                                          belief=belief, obs=obs)
     info = dict(preset=name, **{k: v for k, v in sc.items()}, steps=steps, policy=policy_name,
-                n_pursuers=k_p)
+                n_pursuers=k_p, **policy_desc)
     info.update({POLICY_PREFIX + k: v for k, v in policy_overrides(values).items()})
     info.update({f.name: float(getattr(herd, f.name)) for f in dataclasses.fields(herd)})
     info.update({k: switch_name(k, getattr(herd, k)) for k in SWITCHES})
@@ -289,6 +291,14 @@ def build(name: str, overrides: dict[str, Any] | None = None, pursuer_on: bool =
     ob = ObsParams.defaults() if obs is None else obs
     info.update({f"obs.{k}": float(getattr(ob, k)) for k in ObsParams.field_names()})
     return scen, cfg, info
+
+
+def step_model(flock, n: int, cfg, R_min, pursuer_on: bool = True) -> dict[str, Any]:
+    """The arguments of ``validate.step_limit`` for a herding scenario."""
+    return dict(n=int(n), k_s=float(flock.k_s), k_a=float(flock.k_a), k_g=float(flock.k_g),
+                R_safe=float(flock.R_safe), R_com=float(flock.R_com),
+                k_p=float(flock.k_p) if pursuer_on else 0.0, R_min=float(R_min),
+                n_pursuers=int(cfg.n_pursuers), integrator=str(cfg.integrator))
 
 
 def _num(d, k) -> float:

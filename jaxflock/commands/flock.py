@@ -55,6 +55,10 @@ def run(args):
     w = WindParams.calm(**wind_sets)
     p = FlockParams.paper(**sets)
     check_run("flock", steps=args.t / args.dt, bytes_=estimate_run_bytes(n, records=201))
+    from jaxflock.validate import check_step
+
+    check_step("flock", args.dt, n=n, k_s=float(p.k_s), k_a=float(p.k_a), k_g=float(p.k_g),
+               R_safe=float(p.R_safe), R_com=float(p.R_com))
     x0, mask = flocks.dense(n, p.R_safe) if shape == "dense" else flocks.linear(n, 8.0)
     x0 = flocks.perturb(jax.random.PRNGKey(args.seed), x0, mask, sigma=0.5)
     v0 = np.where(mask[:, None], np.asarray(p.v_d)[None, :], 0.0)
@@ -65,6 +69,10 @@ def run(args):
                          wind=None if not wind_sets else np.asarray(wind_velocity(w)))
     R_F = np.asarray(jax.vmap(lambda xx: metrics.radius(xx, mask))(traj.x))
     comps = np.asarray(jax.vmap(lambda xx: metrics.n_components(xx, p.R_com, mask))(traj.x))
+    from jaxflock.validate import check_finite_state
+
+    check_finite_state("flock", np.asarray(traj.x)[:, mask], radius=float(R_F.max()),
+                       dt=args.dt, v=np.asarray(traj.v)[:, mask], v_d=np.asarray(p.v_d))
     v_cg = np.asarray(traj.v[-1][mask].mean(0))
     result = dict(
         n=n, sim_time_s=float(traj.t[-1]), initial_radius_m=float(R_F[0]),

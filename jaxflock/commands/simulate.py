@@ -112,6 +112,12 @@ def run(args):
         hr.PROGRESS_HOOK["fn"] = None
         if bar is not None:
             bar.close()
+    from jaxflock.validate import check_finite_state
+
+    check_finite_state(f"simulate {args.preset}",
+                       *(summary[k] for k in ("initial_radius_m", "max_radius_m",
+                                              "final_radius_m") if k in summary),
+                       radius=float(summary["max_radius_m"]), dt=float(cfg.dt))
     result = {}
     for k in CONTRACT_FIELDS:
         v = summary[k]
@@ -131,7 +137,8 @@ def run(args):
     result.update(preset=args.preset, seed=seed, pursuer=not args.no_pursuer,
                   policy=cfg.policy, n_pursuers=int(cfg.n_pursuers), n=int(info["n"]),
                   R_min_m=float(info["R_min"]), R_PZ_m=float(info["R_PZ"]),
-                  R_div_m=float(info["R_PZ"] + info["s"]))
+                  R_div_m=float(info["R_PZ"] + info["s"]),
+                  **{k: info[k] for k in ("policy_folder", "policy_theta_sha256") if k in info})
     if args.out is not None:
         result["files"] = _write_outputs(args, scen, cfg, info, summary, traj, result)
     emit(result, args)

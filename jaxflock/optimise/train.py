@@ -49,7 +49,7 @@ from pathlib import Path
 
 import numpy as np
 
-from jaxflock.fsio import atomic_write_bytes, atomic_write_text
+from jaxflock.fsio import atomic_write_bytes, atomic_write_text, write_json
 from jaxflock.params import ParameterError
 from jaxflock.optimise import es
 from jaxflock.optimise.store import POLICY_FILE
@@ -76,17 +76,48 @@ def load_spec(path) -> dict:
         import tomllib
     except ImportError:  # Python 3.10
         import tomli as tomllib
+    from jaxflock.validate import read_text
+
     p = Path(path)
-    if not p.is_file():
+    if not p.exists():
         raise FileNotFoundError(2, "no such file", str(path))
+    text = read_text(p, "training spec")
     try:
-        data = tomllib.loads(p.read_text())
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise ParameterError(f"cannot parse spec {path}: {exc}") from exc
-    return check_spec(data)
+        raise ParameterError(f"cannot parse spec {path}: {exc}") from None
+    try:
+        return check_spec(data)
+    except ParameterError as exc:
+        raise ParameterError(f"{path}: {exc.args[0]}") from None
+
+
+def _int_list(key, v, lo):
+    from jaxflock.validate import check_int
+
+    if not (isinstance(v, list) and v):
+        raise ParameterError(f"{key} must be a non-empty list of integers >= {lo}, got {v!r}")
+    return [check_int(key, i, lo) for i in v]
+
+
+def _range(key, v):
+    from jaxflock.validate import check_number
+
+    if not (isinstance(v, list) and len(v) == 2):
+        raise ParameterError(f"{key} must be [lo, hi], got {v!r}")
+    lo, hi = (check_number(key, x) for x in v)
+    if not lo <= hi:
+        raise ParameterError(f"{key} must be [lo, hi] with lo <= hi, got {v!r}")
+    return lo, hi
 
 
 def check_spec(data: dict) -> dict:
+    """``data`` (a parsed spec) merged over DEFAULTS; every value checked: finite numbers,
+    integers where counts are due, the counts under their caps (``validate.CAPS``), the
+    scenarios' steps, memory and time step under the limits in force."""
+    from jaxflock import validate
+    from jaxflock.validate import check_int, check_number
+
     spec = {k: dict(v) for k, v in DEFAULTS.items()}
     for table, vals in data.items():
         if table not in DEFAULTS or not isinstance(vals, dict):
@@ -99,35 +130,61 @@ def check_spec(data: dict) -> dict:
     from jaxflock.herding.policies.learned import param_dim
     from jaxflock import presets
 
+    if not isinstance(spec["policy"]["name"], str):
+        raise ParameterError(f"policy.name must be 'param' or 'mlp', got "
+                             f"{spec['policy']['name']!r}")
     param_dim(spec["policy"]["name"])
+    check_int("policy.init_seed", spec["policy"]["init_seed"], 0)
+    if not isinstance(spec["scenarios"]["preset"], str):
+        raise ParameterError(f"scenarios.preset must be a name, got "
+                             f"{spec['scenarios']['preset']!r}")
     presets.get(spec["scenarios"]["preset"])
     e = spec["es"]
-    if not (isinstance(e["population"], int) and e["population"] >= 2 and e["population"] % 2 == 0):
-        raise ParameterError(f"es.population must be an even integer >= 2, got {e['population']}")
-    if not (isinstance(e["generations"], int) and e["generations"] >= 1):
-        raise ParameterError(f"es.generations must be an integer >= 1, got {e['generations']}")
+    if not (isinstance(e["population"], int) and not isinstance(e["population"], bool)
+            and e["population"] >= 2 and e["population"] % 2 == 0):
+        raise ParameterError(f"es.population must be an even integer >= 2, got {e['population']!r}")
+    check_int("es.generations", e["generations"], 1)
+    check_int("es.seed", e["seed"], 0)
+    if e["seed"] >= 2**31:
+        raise ParameterError(f"es.seed must be in [0, 2^31), got {e['seed']}")
     if e["select"] not in ("best", "final"):
         raise ParameterError(f"es.select must be 'best' or 'final', got {e['select']!r}")
     if e["ties"] not in ("index", "average"):
         raise ParameterError(f"es.ties must be 'index' or 'average', got {e['ties']!r}")
     for k in ("sigma", "lr"):
-        if not float(e[k]) > 0:
-            raise ParameterError(f"es.{k} must be > 0, got {e[k]}")
+        check_number(f"es.{k}", e[k], lo=0, lo_open=True)
     s = spec["scenarios"]
-    for k in ("n", "flock_seeds"):
-        if not (isinstance(s[k], list) and s[k] and all(isinstance(i, int) and i >= 0 for i in s[k])):
-            raise ParameterError(f"scenarios.{k} must be a non-empty list of integers >= 0")
-    if min(s["n"]) < 2:
-        raise ParameterError("scenarios.n must be >= 2 birds")
-    for k in ("start_distance", "lateral_offset"):
-        if not (isinstance(s[k], list) and len(s[k]) == 2 and float(s[k][0]) <= float(s[k][1])):
-            raise ParameterError(f"scenarios.{k} must be [lo, hi] with lo <= hi")
-    if float(s["start_distance"][0]) <= 0:
+    _int_list("scenarios.n", s["n"], 2)
+    _int_list("scenarios.flock_seeds", s["flock_seeds"], 0)
+    if max(s["flock_seeds"]) >= 2**31:
+        raise ParameterError("scenarios.flock_seeds must be in [0, 2^31)")
+    lo, _ = _range("scenarios.start_distance", s["start_distance"])
+    if lo <= 0:
         raise ParameterError("scenarios.start_distance must be > 0 m")
-    if not (isinstance(s["per_generation"], int) and s["per_generation"] >= 1):
-        raise ParameterError("scenarios.per_generation must be an integer >= 1")
-    if not float(s["t_max"]) > 0:
-        raise ParameterError("scenarios.t_max must be > 0 s")
+    _range("scenarios.lateral_offset", s["lateral_offset"])
+    check_int("scenarios.per_generation", s["per_generation"], 1)
+    t_max = check_number("scenarios.t_max", s["t_max"], lo=0, lo_open=True)
+    check_number("fitness.progress_weight", spec["fitness"]["progress_weight"], lo=0)
+    # sizes, before anything is compiled: counts, steps, memory, the time step
+    validate.check_cap("population", e["population"], "es.population")
+    validate.check_cap("generations", e["generations"], "es.generations")
+    validate.check_cap("scenarios_per_generation", s["per_generation"],
+                       "scenarios.per_generation")
+    base = presets.get(s["preset"])
+    dt = float(base.get("dt", 0.05))
+    n_max = max(s["n"])
+    validate.check_run("training spec", steps=t_max / dt, bytes_=validate.estimate_run_bytes(
+        n_max, lanes=(int(e["population"]) + 1) * int(s["per_generation"]),
+        scenarios=len(s["n"]) * len(s["flock_seeds"])))
+    from jaxflock.params import FlockParams
+
+    flock = FlockParams.paper(**{k: base[k] for k in ("k_s", "k_a", "k_g", "k_p", "R_safe",
+                                                      "R_com", "R_fear", "R_agg") if k in base})
+    for n in sorted(set(s["n"])):
+        validate.check_step(f"training spec, n = {n}", dt, n=n, k_s=float(flock.k_s),
+                            k_a=float(flock.k_a), k_g=float(flock.k_g),
+                            R_safe=float(flock.R_safe), R_com=float(flock.R_com),
+                            k_p=float(flock.k_p), R_min=float(base.get("R_min", flock.R_agg)))
     return spec
 
 
@@ -224,30 +281,79 @@ class _Problem:
         return f, succ.mean(axis=1)
 
 
+def _x64() -> bool:
+    import jax
+
+    return bool(jax.config.read("jax_enable_x64"))
+
+
 def _save_ckpt(out: Path, state: es.ESState, gen: int, best_theta, best_f, hist, h):
     buf = io.BytesIO()
     np.savez(buf, mean=state.mean, m=state.m, v=state.v, step=np.int64(state.step),
              gen=np.int64(gen), best_theta=best_theta, best_f=np.float64(best_f),
-             hist=np.asarray(hist, np.float64).reshape(-1, 6), spec_hash=np.asarray(h))
+             hist=np.asarray(hist, np.float64).reshape(-1, 6), spec_hash=np.asarray(h),
+             x64=np.bool_(_x64()))
     atomic_write_bytes(out / "ckpt.npz", buf.getvalue())
 
 
 def _load_ckpt(out: Path, h: str):
+    """The checkpoint of ``out`` (None if there is none); ParameterError naming the file if it
+    is damaged, of another spec or of another precision."""
     f = out / "ckpt.npz"
-    if not f.is_file():
+    if not f.exists():
         return None
-    z = np.load(f)
-    if str(z["spec_hash"]) != h:
+    try:
+        with np.load(f, allow_pickle=False) as z:
+            got = {k: z[k] for k in z.files}
+        state = es.ESState(got["mean"], got["m"], got["v"], int(got["step"]))
+        loaded = (state, int(got["gen"]), got["best_theta"], float(got["best_f"]),
+                  [list(r) for r in got["hist"]])
+        ck_hash = str(got["spec_hash"])
+        ck_x64 = bool(got["x64"]) if "x64" in got else None
+    except Exception as exc:  # noqa: BLE001 - any unreadable checkpoint is damaged
+        why = " ".join(str(exc).split())[:160] or type(exc).__name__
+        raise ParameterError(f"checkpoint {f} is damaged ({why}); move it aside to start "
+                             "again, or use another --out") from None
+    if ck_hash != h:
         raise ParameterError(f"{out} holds a checkpoint of a different spec; use another --out")
-    state = es.ESState(z["mean"], z["m"], z["v"], int(z["step"]))
-    return state, int(z["gen"]), z["best_theta"], float(z["best_f"]), [list(r) for r in z["hist"]]
+    if ck_x64 is not None and ck_x64 != _x64():
+        raise ParameterError(
+            f"checkpoint {f} was written in {'float64' if ck_x64 else 'float32'}, this run is "
+            f"{'float64' if _x64() else 'float32'}; resume with the same precision or use "
+            "another --out")
+    return loaded
+
+
+def check_folder(spec: dict, out) -> None:
+    """What ``out`` may hold before a training starts or resumes there (nothing is written):
+    a checkpoint of this spec and precision, or no trained policy at all. A finished policy
+    without a checkpoint, or a folder trained from another spec, is refused."""
+    from jaxflock.validate import check_out_dir
+
+    out = Path(check_out_dir(out))
+    if not out.is_dir():
+        return
+    if _load_ckpt(out, spec_hash(spec)) is not None:
+        return
+    if (out / POLICY_FILE).exists():
+        raise ParameterError(f"{out} holds a trained policy ({POLICY_FILE}) and no checkpoint "
+                             "to resume; training there would overwrite it: use another --out")
+    sj = out / "spec.json"
+    if sj.exists():
+        try:
+            old = json.loads(sj.read_text(encoding="utf-8"))
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+            old = None
+        if old != json.loads(json.dumps(spec)):
+            raise ParameterError(f"{out} was started from another spec ({sj} differs); use "
+                                 "another --out")
 
 
 def _write_policy(out: Path, spec, theta, best_f, gen, hist):
     rec = dict(policy=spec["policy"]["name"], theta=[float(t) for t in theta],
                best_fitness=float(best_f), generations=int(gen), select=spec["es"]["select"],
                spec=spec)
-    atomic_write_text(out / POLICY_FILE, json.dumps(rec, indent=1) + "\n")
+    write_json(out / POLICY_FILE, rec, indent=1)  # strict JSON: never a bare NaN
     lines = ["generation,best_member_fitness,mean_member_fitness,mean_theta_fitness,"
              "mean_theta_success,wall_s"]
     lines += [",".join(f"{v:.6g}" if j else str(int(v)) for j, v in enumerate(r)) for r in hist]
@@ -282,10 +388,12 @@ def train(spec: dict, out, progress: bool = True, stop_after: int | None = None)
     generations of this call (tests). Returns the --json result."""
     from jaxflock.sweep.store import lock_folder
 
+    check_folder(spec, out)  # before the folder is created or touched
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     lock = lock_folder(str(out))
     try:
+        check_folder(spec, out)  # again, now that this run holds the folder
         return _train(spec, out, progress, stop_after)
     finally:
         lock.close()
@@ -300,7 +408,7 @@ def _train(spec: dict, out: Path, progress: bool, stop_after: int | None) -> dic
     if loaded is None:
         state = es.init(init_theta(spec["policy"]["name"], int(spec["policy"]["init_seed"])))
         gen0, best_theta, best_f, hist = 0, state.mean.copy(), -np.inf, []
-        atomic_write_text(out / "spec.json", json.dumps(spec, indent=1, sort_keys=True) + "\n")
+        write_json(out / "spec.json", spec, indent=1, sort_keys=True)
     else:
         state, gen0, best_theta, best_f, hist = loaded
     prob = _Problem(spec)

@@ -166,9 +166,27 @@ def run_sweep(spec, out: str, chunk_size: int | None = None, devices: int = 1,
                     spec=spec.canonical(), scenarios=int(len(table)),
                     jaxflock_version=jaxflock.__version__, jax_version=jax.__version__,
                     x64=bool(jax.config.read("jax_enable_x64")))
+    manifest.update(_policy_record(spec.source))
     with ResultStore(out, manifest) as store:
         return _run_in_store(store, spec, table, manifest, out, chunk_size, devices, scheduler,
                              progress, consolidate_every_s)
+
+
+def _policy_record(source: str) -> dict[str, Any]:
+    """The trained policy's folder and theta digest of a spec whose ``[config] policy`` is a
+    folder (``optimise.store.describe``), else {}."""
+    from jaxflock.optimise.store import describe
+
+    try:
+        import tomllib
+    except ImportError:  # pragma: no cover - Python 3.10
+        import tomli as tomllib
+    try:
+        with open(source, "rb") as fh:
+            pol = tomllib.load(fh).get("config", {}).get("policy")
+    except (OSError, ValueError, AttributeError):
+        return {}
+    return describe(pol) if isinstance(pol, str) else {}
 
 
 def _run_in_store(store, spec, table, manifest, out, chunk_size, devices, scheduler, progress,

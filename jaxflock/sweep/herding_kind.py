@@ -54,6 +54,7 @@ from jaxflock.params import ParameterError, DEFAULT_V_D, PAPER_TABLE_I
 from jaxflock.validate import check_heading, check_number
 from jaxflock.herding.scenario import SWITCHES, switch_code
 from jaxflock.sweep.kinds import FLOCK_FIELDS, check_flock_value, flock_params_from_row
+from jaxflock import validate
 from jaxflock.optimise.store import resolve_policy
 
 __all__ = ["HerdingKind", "StrictHerding", "resolve"]
@@ -118,7 +119,8 @@ def _base_scenario(frozen: tuple, n_max: int, graph: str = "undirected",
             if presets.is_key(k) and k not in presets.CONFIG_KEYS and v is not None}
     over.update(start_distance=_D_REF, t_max=1.0, n_max=int(n_max), stride=0, graph=str(graph),
                 policy=str(policy), n_pursuers=int(n_pursuers))
-    scen, _, _ = presets.build(name, over)
+    with validate.limits(check_dt=False):  # the spec's dt was checked (SweepSpec), not 0.05
+        scen, _, _ = presets.build(name, over)
     return _as_numpy(scen)
 
 
@@ -236,6 +238,13 @@ class HerdingKind:
                                   if r.get(k) is not None})
         presets.ObsParams.defaults(
             **{k[4:]: float(r[k]) for k in presets.OBS_KEYS if r.get(k) is not None})
+
+    def step_model(self, row: dict, cfg) -> dict[str, Any]:
+        """``validate.step_limit``'s arguments for a resolved row under ``cfg``."""
+        p = flock_params_from_row(row)
+        R_min = row.get("R_min")
+        R_min = float(R_min) if isinstance(R_min, (int, float)) else float(p.R_agg)
+        return presets.step_model(p, int(row["n"]), cfg, R_min)
 
     def make_config(self, config: dict, n_max: int):
         common = {k: v for k, v in presets.PRESETS[DEFAULT_PRESET].items()

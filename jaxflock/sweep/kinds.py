@@ -151,6 +151,12 @@ class FlockKind:
     def check_row(self, row: dict):
         flock_params_from_row(row)
 
+    def step_model(self, row: dict, cfg: FlockKindConfig) -> dict[str, Any]:
+        """``validate.step_limit``'s arguments for a row under ``cfg`` (no pursuer)."""
+        p = flock_params_from_row(row)
+        return dict(n=int(row["n"]), k_s=float(p.k_s), k_a=float(p.k_a), k_g=float(p.k_g),
+                    R_safe=float(p.R_safe), R_com=float(p.R_com), integrator=cfg.integrator)
+
     def make_config(self, config: dict, n_max: int) -> FlockKindConfig:
         return FlockKindConfig(n_max=int(n_max), steps=int(round(config["t"] / config["dt"])),
                                dt=float(config["dt"]), integrator=config["integrator"],

@@ -367,6 +367,7 @@ def parse_spec(data: Mapping[str, Any], source: str = "<spec>",
     if hasattr(kind, "finalize_config"):
         spec = dataclasses.replace(spec, config=kind.finalize_config(dict(config), table, spec))
     _check_run_size(spec, kind, n_big)
+    _check_steps(spec, kind, n_big, check)
     return spec
 
 
@@ -438,6 +439,21 @@ def _check_run_size(spec: SweepSpec, kind, n_big: int) -> None:
         msg = exc.args[0] if exc.args else str(exc)
         raise SpecError(msg if msg.startswith(spec.source) else f"{spec.source}: [config]: {msg}") \
             from None
+
+
+def _check_steps(spec: SweepSpec, kind, n_big: int, rows) -> None:
+    """Every distinct row's dt against the explicit step's stability limit for its gains
+    (``validate.check_step``)."""
+    if not hasattr(kind, "step_model"):
+        return
+    cfg = kind.make_config(dict(spec.config), n_big)
+    for row in rows.drop(columns=["scenario_id", "bucket"]).to_dict("records"):
+        try:
+            validate.check_step(f"{spec.source}: [config] dt", float(cfg.dt),
+                                **kind.step_model(row, cfg))
+        except ParameterError as exc:
+            vals = ", ".join(f"{k}={row[k]!r}" for k in spec.varied if k in row)
+            raise SpecError(exc.args[0] + (f" (scenario {vals})" if vals else "")) from None
 
 
 def _lhs(samples: int, dims: int, seed: int) -> np.ndarray:
