@@ -17,14 +17,14 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxflock.commands._shared import UsageError, emit, parse_sets
-from jaxflock.fsio import write_json
-from jaxflock.identify.lstsq import engaged_samples, fit_lstsq_arrays
+from jaxflock.fsio import atomic_write, write_json
+from jaxflock.identify.lstsq import check_spacing, engaged_samples, fit_lstsq_arrays
 from jaxflock.identify.step_response import fit_step_response, is_egret_case, paper_egret
 from jaxflock.identify.tracks import (Smoothing, TrackError, birds_to_frame, derivatives,
                                       load_birds, load_point, point_to_frame, resample_point)
 from jaxflock.identify import gradient as G, synthetic
 from jaxflock.params import PAPER_TABLE_I, ParameterError, parse_graph
-from jaxflock.validate import (check_number, check_out_dir, check_run, estimate_run_bytes,
+from jaxflock.validate import (check_cap, check_number, check_out_dir, check_run, estimate_run_bytes,
                                finite_float, seed_int)
 
 RADII = ("R_safe", "R_com", "R_fear", "R_agg")
@@ -101,6 +101,8 @@ def register(sub, parents):
     sy.add_argument("--duration", type=finite_float, default=60.0, help="s (flock)")
     sy.add_argument("--no-pursuer", action="store_true", help="the pursuer never engages")
     sy.add_argument("--k-g", type=finite_float, default=math.log(2.0), help="egret k_g, 1/s")
+    sy.add_argument("--force", action="store_true",
+                    help="replace tracks already in --out (refused otherwise)")
     sy.set_defaults(func=run_synthetic)
 
 
@@ -195,6 +197,7 @@ def run_step_response(args):
 def run_lstsq(args):
     r = _radii(args)
     birds, dt, x_p, sm = _load(args)
+    check_spacing(birds.x, r["R_safe"], ids=birds.ids, t=birds.t, name=args.tracks)
     res = fit_lstsq_arrays(birds.x, dt, x_p=x_p, smoothing=sm, R_safe=r["R_safe"],
                            R_com=r["R_com"], R_fear=r["R_fear"], graph=args.graph,
                            drop_switches=not args.keep_switches,
@@ -228,8 +231,11 @@ def run_gradient(args):
             "not identified; --fixed-initial needs >= 1)")
     if args.out is not None:
         check_out_dir(args.out)
+    check_cap("steps", args.steps, "--steps")
+    check_cap("steps", args.polish, "--polish")
     r = _radii(args)
     birds, dt, x_p, sm = _load(args)
+    check_spacing(birds.x, r["R_safe"], ids=birds.ids, t=birds.t, name=args.tracks)
     check_run("fit gradient", steps=args.segment * args.substeps,
               # the Jacobians: every segment at once, 7 + 6n tangent directions each (a
               # tangent carries a few (n, n) arrays; the primal's distances are shared)
@@ -302,18 +308,34 @@ def run_gradient(args):
                     free_initial=not args.fixed_initial, relax_width=args.relax_width,
                     init=args.init, smooth=args.smooth),
     )
+    diverged = not (math.isfinite(float(res.loss)) and np.all(np.isfinite(phi))
+                    and np.all(np.isfinite(gains)))
+    out["diverged"] = bool(diverged)
+    if diverged:
+        reason = (f"the optimisation diverged (loss {float(res.loss):.3g} m^2, gains not "
+                  "finite): no fit; try a smaller --lr, fewer --steps or --init lstsq")
+        if not args.json:
+            raise UsageError(f"{args.tracks}: {reason}")
+        messages.insert(0, reason)
+        for k in ("k_s", "k_a", "k_g", "k_p"):
+            out[k] = None
+        out["v_d"] = [None, None, None]
     for m in messages:
         print(f"jaxflock fit gradient: {m}", file=sys.stderr)
     if args.out is not None:
         os.makedirs(args.out, exist_ok=True)
         curve = os.path.join(args.out, "loss_curve.csv")
-        np.savetxt(curve, np.column_stack([np.arange(len(res.loss_curve)),
-                                           np.asarray(res.loss_curve)]),
-                   delimiter=",", header="step,loss_m2", comments="")
+        atomic_write(curve, lambda tmp: np.savetxt(
+            tmp, np.column_stack([np.arange(len(res.loss_curve)), np.asarray(res.loss_curve)]),
+            delimiter=",", header="step,loss_m2", comments=""))
         out["loss_curve"] = curve
         write_json(os.path.join(args.out, "fit.json"), out, indent=2)
     emit(out, args)
     return 0
+
+
+def _write_csv(path, df):
+    atomic_write(path, lambda tmp: df.to_csv(tmp, index=False))
 
 
 @_guard
@@ -322,6 +344,11 @@ def run_synthetic(args):
     if not (math.isfinite(args.noise) and args.noise >= 0):
         raise UsageError(f"--noise must be a finite number >= 0, got {args.noise}")
     check_out_dir(args.out)
+    names = ["cg.csv"] if args.kind == "egret" else ["tracks.csv", "pursuer.csv"]
+    there = [n for n in names if os.path.exists(os.path.join(args.out, n))]
+    if there and not args.force:
+        raise UsageError(f"{args.out} already holds {', '.join(there)} (the fits' input "
+                         "files); use another --out, or --force to replace them")
     if args.kind == "flock":
         if args.n < 1 or not args.duration > 1:
             raise UsageError("--n must be >= 1 and --duration > 1 s")
@@ -334,7 +361,7 @@ def run_synthetic(args):
             raise UsageError(f"--k-g must be > 0, got {args.k_g}")
         t, x = synthetic.egret_cg_track(k_g=args.k_g, noise=args.noise, seed=args.seed)
         path = os.path.join(args.out, "cg.csv")
-        point_to_frame(t, x).to_csv(path, index=False)
+        _write_csv(path, point_to_frame(t, x))
         truth = dict(k_g=args.k_g, v_d=list(synthetic.EGRET["v_d"]),
                      v_par=list(synthetic.EGRET["v_par"]), t_engage=synthetic.EGRET["t_engage"])
         emit(dict(files=[path], truth=truth), args)
@@ -349,8 +376,8 @@ def run_synthetic(args):
 
     birds = os.path.join(args.out, "tracks.csv")
     purs = os.path.join(args.out, "pursuer.csv")
-    birds_to_frame(f.t, x).to_csv(birds, index=False)
-    point_to_frame(f.t, xp).to_csv(purs, index=False)
+    _write_csv(birds, birds_to_frame(f.t, x))
+    _write_csv(purs, point_to_frame(f.t, xp))
     p = f.params
     truth = dict(k_s=float(p.k_s), k_a=float(p.k_a), k_g=float(p.k_g), k_p=float(p.k_p),
                  v_d=np.asarray(p.v_d).tolist(), R_safe=float(p.R_safe), R_com=float(p.R_com),

@@ -34,7 +34,8 @@ import numpy as np
 from jaxflock.identify.tracks import BirdTracks, Smoothing, TrackError, derivatives
 from jaxflock.params import PAPER_TABLE_I, graph_spec
 
-__all__ = ["LstsqResult", "regressors", "engaged_samples", "fit_lstsq", "fit_lstsq_arrays", "THETA_NAMES"]
+__all__ = ["LstsqResult", "regressors", "engaged_samples", "fit_lstsq", "fit_lstsq_arrays", "THETA_NAMES",
+           "check_spacing"]
 
 THETA_NAMES = ("k_s", "k_a", "k_g", "b_x", "b_y", "b_z", "k_p")
 #: Fewest kept rows with H active for k_p to count as identifiable.
@@ -163,6 +164,7 @@ def fit_lstsq_arrays(x, dt, x_p=None, smoothing: Smoothing | None = None,
       LstsqResult.
     """
     x = np.asarray(x, float)
+    check_spacing(x, R_safe)
     smoothing = smoothing or Smoothing()
     xs, vs, a, h = derivatives(x, dt, smoothing)
     if v is not None:
@@ -276,4 +278,37 @@ def fit_lstsq(tracks: BirdTracks, pursuer_x=None, **kw) -> LstsqResult:
       **kw: as fit_lstsq_arrays.
     """
     dt = tracks.uniform_dt()
+    check_spacing(tracks.x, kw.get("R_safe", PAPER_TABLE_I["R_safe"]), ids=tracks.ids,
+                  t=tracks.t)
     return fit_lstsq_arrays(tracks.x, dt, x_p=pursuer_x, **kw)
+
+
+def check_spacing(x, R_safe, ids=None, t=None, name: str = "tracks") -> None:
+    """Refuse tracks in which two birds come closer than eq. (4) allows (the distance floor
+    ``DISTANCE_FLOOR * R_safe`` below which the model is cut off; coincident birds, e.g. one
+    bird listed under two ids): TrackError naming the pair, the distance and the times."""
+    from jaxflock.dynamics import DISTANCE_FLOOR
+
+    x = np.asarray(x, float)
+    T, n = x.shape[:2]
+    if n < 2:
+        return
+    floor = DISTANCE_FLOOR * float(R_safe)
+    iu, ju = np.triu_indices(n, 1)
+    bad_t, bad_p = [], None
+    for k in range(T):
+        d = np.linalg.norm(x[k, iu] - x[k, ju], axis=-1)
+        close = np.flatnonzero(d < floor)
+        if close.size:
+            bad_t.append(k)
+            if bad_p is None:
+                bad_p = (int(iu[close[0]]), int(ju[close[0]]), float(d[close[0]]))
+    if bad_t:
+        i, j, d = bad_p
+        name_i = ids[i] if ids is not None else i
+        name_j = ids[j] if ids is not None else j
+        tt = (lambda k: f"{float(t[k]):.6g} s") if t is not None else (lambda k: f"sample {k}")
+        raise TrackError(
+            f"{name}: birds {name_i} and {name_j} are {d:.3g} m apart (closer than the "
+            f"{floor:.3g} m eq. 4 allows: coincident birds, or one bird under two ids) at "
+            f"{len(bad_t)} of {T} times, first at {tt(bad_t[0])}, last at {tt(bad_t[-1])}")

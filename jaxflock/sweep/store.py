@@ -69,11 +69,21 @@ class ManifestMismatch(ParameterError):
     """DIR holds results of another spec (the CLI exits 2)."""
 
 
-def _atomic_write_table(path: str, df: pd.DataFrame, fsync: bool = True) -> None:
+#: Parquet metadata key of a part: the spec hash of the sweep that wrote it.
+PART_SPEC_KEY = b"jaxflock.spec_hash"
+
+
+def _atomic_write_table(path: str, df: pd.DataFrame, fsync: bool = True,
+                        metadata: dict[bytes, bytes] | None = None) -> None:
     """Write under a temporary name, then ``os.replace``: a killed process leaves the old file
     or the new one, never part of one. ``fsync`` also guards against power loss."""
-    atomic_write(path, lambda tmp: pq.write_table(pa.Table.from_pandas(df, preserve_index=False),
-                                                  tmp), fsync=fsync)
+    def write(tmp):
+        table = pa.Table.from_pandas(df, preserve_index=False)
+        if metadata:
+            table = table.replace_schema_metadata({**(table.schema.metadata or {}), **metadata})
+        pq.write_table(table, tmp)
+
+    atomic_write(path, write, fsync=fsync)
 
 
 class ResultStore:
@@ -118,6 +128,10 @@ class ResultStore:
 
     def _open(self, manifest: dict[str, Any]) -> None:
         old = self._read_manifest()
+        self._had_manifest = old is not None
+        if old is not None and not isinstance(old, dict):
+            raise ParameterError(f"{self.manifest_path} must hold a JSON object, got "
+                                 f"{type(old).__name__}; use a new --out folder")
         if old is not None and old.get("spec_hash") != manifest["spec_hash"]:
             raise ManifestMismatch(
                 f"{self.out} holds results of another spec (spec_hash {old.get('spec_hash', '?')[:12]}"
@@ -136,11 +150,13 @@ class ResultStore:
     def _read_manifest(self) -> dict | None:
         if not os.path.exists(self.manifest_path):
             return None
-        with open(self.manifest_path) as fh:
-            try:
-                return json.load(fh)
-            except json.JSONDecodeError:
-                raise ParameterError(f"{self.manifest_path} is not valid JSON") from None
+        try:
+            with open(self.manifest_path, "rb") as fh:
+                return json.loads(fh.read().decode("utf-8"))
+        except (json.JSONDecodeError, UnicodeDecodeError, RecursionError):
+            raise ParameterError(f"{self.manifest_path} is not valid JSON") from None
+        except IsADirectoryError:
+            raise ParameterError(f"{self.manifest_path} is a folder, not a file") from None
 
     def write_manifest(self, **update) -> None:
         self.manifest.update(update)
@@ -159,6 +175,8 @@ class ResultStore:
         """Scenario ids already on disk. Every part is read back whole; a damaged one is set
         aside (``set_aside``) and its scenarios count as not done."""
         done: set[int] = set()
+        owner: dict[int, str] = {}
+        mine = str(self.manifest.get("spec_hash", ""))
         for f in self.part_files():
             try:
                 table = pq.read_table(f)
@@ -168,6 +186,23 @@ class ResultStore:
             except Exception as exc:  # noqa: BLE001 - any unreadable part is damaged
                 self.set_aside(f, exc)
                 continue
+            written_by = (table.schema.metadata or {}).get(PART_SPEC_KEY)
+            if written_by is not None and written_by.decode("ascii", "replace") != mine:
+                raise ManifestMismatch(
+                    f"part {f} was written by another spec (spec_hash "
+                    f"{written_by.decode('ascii', 'replace')[:12]}, this spec {mine[:12]}); "
+                    "use a new --out folder")
+            if written_by is None and not self._had_manifest:
+                raise ManifestMismatch(
+                    f"part {f} carries no spec hash and {self.manifest_path} is missing: "
+                    "which spec wrote it cannot be told; use a new --out folder")
+            for i in ids:
+                i = int(i)
+                if i in owner:
+                    raise ParameterError(
+                        f"parts {owner[i]} and {f} both hold scenario {i}; move the duplicate "
+                        "out of the parts folder")
+                owner[i] = f
             done.update(int(i) for i in ids)
         return done
 
@@ -193,7 +228,8 @@ class ResultStore:
         if os.path.exists(path):  # cannot happen: parts hold only finished, disjoint ids
             raise RuntimeError(f"part {path} exists already")
         # fsynced before the rename: a power loss cannot leave a renamed but empty part
-        _atomic_write_table(path, df, fsync=True)
+        _atomic_write_table(path, df, fsync=True, metadata={
+            PART_SPEC_KEY: str(self.manifest.get("spec_hash", "")).encode("ascii", "replace")})
         return path
 
     def read_parts(self) -> pd.DataFrame:
@@ -207,6 +243,8 @@ class ResultStore:
         """Rebuild results.parquet from the parts (atomically); returns the table."""
         df = self.read_parts()
         if len(df) and df["scenario_id"].duplicated().any():
-            raise RuntimeError("duplicate scenario ids in parts")  # an engine bug, never masked
+            dup = int(df.loc[df["scenario_id"].duplicated(), "scenario_id"].iloc[0])
+            raise ParameterError(f"two parts in {self.parts_dir} both hold scenario {dup}; move "
+                                 "the duplicate out of the parts folder")
         _atomic_write_table(self.results_path, df)
         return df
