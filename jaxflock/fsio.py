@@ -11,14 +11,17 @@ JSON goes through ``jaxflock.encode`` (``write_json``): NaN is written as null a
 """
 from __future__ import annotations
 
+import contextlib
 import itertools
 import os
-from typing import Any, Callable
+import shutil
+import tempfile
+from typing import Any, Callable, Iterator
 
 from jaxflock.encode import dumps
 
 __all__ = ["fsync_dir", "temp_name", "atomic_write", "atomic_write_bytes", "atomic_write_text",
-           "write_json"]
+           "write_json", "staged_folder", "atomic_text_file", "write_csv", "save_figure"]
 
 _counter = itertools.count()
 
@@ -82,3 +85,66 @@ def write_json(path, obj: Any, indent: int | None = 1, fsync: bool = True, **kwa
     ``path`` atomically, with a final newline; returns ``path``. ``kwargs`` go to json.dumps."""
     atomic_write_text(path, dumps(obj, indent=indent, **kwargs) + "\n", fsync=fsync)
     return path
+
+
+@contextlib.contextmanager
+def staged_folder(out, last: tuple[str, ...] = ("summary.json",)) -> Iterator[str]:
+    """A run's files committed together: yields a temporary folder to write them into; when
+    the block ends without error they move to ``out`` -- by one rename of the whole folder when
+    ``out`` does not exist yet, else file by file with ``os.replace``, the ``last`` names (the
+    summary that lists the others) after all the others. On an error (or a kill) the temporary
+    folder is removed and ``out`` keeps what it held."""
+    out = os.fspath(out)
+    fresh = not os.path.exists(out)
+    parent = os.path.dirname(os.path.abspath(out)) if fresh else out
+    if fresh:
+        os.makedirs(parent, exist_ok=True)
+    stage = tempfile.mkdtemp(prefix=f".tmp-{os.path.basename(os.path.abspath(out))}-",
+                             dir=parent)
+    try:
+        yield stage
+        names = sorted(os.listdir(stage), key=lambda n: (n in last, last.index(n)
+                                                         if n in last else 0, n))
+        for name in names:
+            with open(os.path.join(stage, name), "rb") as fh:
+                os.fsync(fh.fileno())
+        if fresh:
+            try:
+                os.rename(stage, out)
+                fsync_dir(parent)
+                return
+            except OSError:  # created meanwhile by someone else: move file by file
+                pass
+        os.makedirs(out, exist_ok=True)
+        for name in names:
+            os.replace(os.path.join(stage, name), os.path.join(out, name))
+        fsync_dir(out)
+    finally:
+        if os.path.isdir(stage):
+            shutil.rmtree(stage, ignore_errors=True)
+
+
+@contextlib.contextmanager
+def atomic_text_file(path, fsync: bool = True) -> Iterator[Any]:
+    """``with atomic_text_file(p) as fh: fh.write(...)``: the text is collected in memory and
+    written to ``p`` atomically when the block ends without error (nothing written otherwise)."""
+    import io
+
+    buf = io.StringIO()
+    yield buf
+    atomic_write_text(path, buf.getvalue(), fsync=fsync)
+
+
+def write_csv(path, df, fsync: bool = True, **kwargs: Any) -> str:
+    """``df.to_csv(path, index=False, **kwargs)`` atomically; returns ``path``."""
+    kwargs.setdefault("index", False)
+    atomic_write(path, lambda tmp: df.to_csv(tmp, **kwargs), fsync=fsync)
+    return os.fspath(path)
+
+
+def save_figure(fig, path, fsync: bool = True, **kwargs: Any) -> str:
+    """``fig.savefig(path, **kwargs)`` atomically (the format from the name's extension)."""
+    ext = os.path.splitext(os.fspath(path))[1].lstrip(".") or "png"
+    kwargs.setdefault("format", ext)
+    atomic_write(path, lambda tmp: fig.savefig(tmp, **kwargs), fsync=fsync)
+    return os.fspath(path)

@@ -4,6 +4,7 @@ from __future__ import annotations
 import os
 
 import numpy as np
+from jaxflock.fsio import save_figure
 
 __all__ = ["flock_figure", "herding_figure", "herding_animation", "plot_spectrum"]
 
@@ -46,7 +47,7 @@ def flock_figure(t, x, mask, path, R_F=None, title="flock"):
     ax2.grid(alpha=0.3)
     fig.tight_layout()
     os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110)
     plt.close(fig)
     return path
 
@@ -114,7 +115,7 @@ def herding_figure(traj, mask, path, *, R_PZ, R_div, side, v_d, title="herding",
     ax2.grid(alpha=0.3)
     fig.tight_layout()
     os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110)
     plt.close(fig)
     return path
 
@@ -180,6 +181,6 @@ def plot_spectrum(report, path: str, title: str | None = None) -> str:
     ax.set_title(title or f"Spectrum of G (eq. 9): {report.n} birds, {shape}, {report.graph}")
     ax.legend(fontsize=7, loc="upper left")
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    save_figure(fig, path, dpi=120)
     plt.close(fig)
     return path

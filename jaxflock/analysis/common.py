@@ -9,6 +9,7 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 from jaxflock.params import ParameterError
+from jaxflock.fsio import save_figure as _save_atomically
 
 __all__ = ["AnalysisError", "read_table", "require_columns", "bootstrap_ci", "quantiles",
            "fmt", "fmt_ci", "save_figure", "md_table"]
@@ -101,7 +102,7 @@ def save_figure(fig, path: str, title: str | None = None) -> str:
         fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-    fig.savefig(path, dpi=120)
+    _save_atomically(fig, path, dpi=120)
     plt.close(fig)
     return path
 

@@ -45,6 +45,7 @@ import numpy as np
 
 from jaxflock import paper
 from jaxflock.analysis.common import AnalysisError, read_table, require_columns, save_figure
+from jaxflock.fsio import atomic_text_file, write_csv
 
 
 
@@ -319,9 +320,9 @@ def write_by_n(table, out_dir: str, fit: dict[str, Any] | None = None) -> list[s
     when ``fit`` is given) in ``out_dir``; returns both paths."""
     os.makedirs(out_dir, exist_ok=True)
     csv = os.path.join(out_dir, "dpmin_by_n.csv")
-    table.to_csv(csv, index=False)
+    write_csv(csv, table)
     md = os.path.join(out_dir, "dpmin_by_n.md")
-    with open(md, "w") as fh:
+    with atomic_text_file(md) as fh:
         fh.write("| n | seeds | found | median D_p,min (m) | quartiles (m) | eq. 20 median (m) "
                  "| θ median (rad) | τ_f/τ_e median | paper max(150, 17 n) (m) |\n")
         fh.write("|---|---|---|---|---|---|---|---|---|\n")

@@ -42,6 +42,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from jaxflock.analysis import common
+from jaxflock.fsio import write_csv
 
 __all__ = ["collect", "policy_label", "summarise", "pursuer_value", "versus", "theorem2_by_k", "plot",
            "analyse", "success_vs_start", "STUDY_COLUMNS"]
@@ -395,7 +396,7 @@ def analyse(folders: Sequence[str] | None = None, table=None, B: int = 2000, see
                theorem2_by_k=theorem2_by_k(df, B, seed), bootstrap=int(B))
     if out:
         os.makedirs(out, exist_ok=True)
-        df.to_csv(os.path.join(out, "policy_study.csv"), index=False)
+        write_csv(os.path.join(out, "policy_study.csv"), df)
         write_json(os.path.join(out, "policies.json"), res, indent=1, default=str)
         atomic_write_text(os.path.join(out, "policies_summary.md"), summary_markdown(summ) + "\n")
         atomic_write_text(os.path.join(out, "policies_value.md"),

@@ -40,6 +40,7 @@ import numpy as np
 from jaxflock import presets
 from jaxflock.analysis.common import AnalysisError, read_table, save_figure
 from jaxflock.optimise.evaluate import wilson
+from jaxflock.fsio import write_csv
 
 __all__ = ["load", "summarise", "grace", "write", "AXES", "wilson", "dpmin_summary",
            "markdown", "dpmin_markdown", "pivot_markdown"]
@@ -263,7 +264,7 @@ def write(folder: str, out: str, dpmin_folder: str | None = None) -> dict[str, A
     import pandas as pd
 
     csv = os.path.join(out, "robustness.csv")
-    pd.DataFrame(rows).to_csv(csv, index=False)
+    write_csv(csv, pd.DataFrame(rows))
     md = os.path.join(out, "robustness.md")
     atomic_write_text(md, markdown(rows) + "\n")
     atomic_write_text(os.path.join(out, "robustness_pivot.md"), pivot_markdown(rows) + "\n")

@@ -54,6 +54,7 @@ import numpy as np
 from jaxflock import paper
 from jaxflock.analysis import common
 from jaxflock.fsio import atomic_write_text, write_json
+from jaxflock.fsio import write_csv
 
 
 
@@ -402,11 +403,11 @@ def write_outputs(out: dict[str, Any], out_dir: str, title: str | None = None,
     files["json"] = os.path.join(out_dir, "theorem2.json")
     write_json(files["json"], body, indent=2)
     files["groups_csv"] = os.path.join(out_dir, "theorem2_groups.csv")
-    pd.DataFrame(out["groups"]).to_csv(files["groups_csv"], index=False)
+    write_csv(files["groups_csv"], pd.DataFrame(out["groups"]))
     files["groups_md"] = os.path.join(out_dir, "theorem2_groups.md")
     atomic_write_text(files["groups_md"], groups_markdown(out))
     files["rows_csv"] = os.path.join(out_dir, "theorem2_rows.csv")
-    out["table"].to_csv(files["rows_csv"], index=False)
+    write_csv(files["rows_csv"], out["table"])
     return files
 
 

@@ -82,9 +82,12 @@ def run(args):
         wind=np.asarray(wind_velocity(w)).tolist(),
     )
     if args.out is not None:
-        os.makedirs(args.out, exist_ok=True)
-        result["figures"] = [flock_figure(traj.t, traj.x, mask, os.path.join(args.out, "flock.png"),
-                                          R_F=R_F, title=f"{n} birds, no pursuer")]
-        write_json(os.path.join(args.out, "summary.json"), result, indent=2)
+        from jaxflock.fsio import staged_folder
+
+        with staged_folder(args.out) as stage:  # the figure and summary committed together
+            flock_figure(traj.t, traj.x, mask, os.path.join(stage, "flock.png"), R_F=R_F,
+                         title=f"{n} birds, no pursuer")
+            result["figures"] = [os.path.join(args.out, "flock.png")]
+            write_json(os.path.join(stage, "summary.json"), result, indent=2)
     emit(result, args)
     return 0

@@ -146,10 +146,18 @@ def run(args):
 
 
 def _write_outputs(args, scen, cfg, info, summary, traj, result):
+    """Every file of the run written into a temporary folder and committed together
+    (``fsio.staged_folder``): a kill or a full disk leaves ``--out`` as it was."""
+    from jaxflock.fsio import staged_folder
+
+    with staged_folder(args.out) as stage:
+        return _write_files(args, stage, scen, cfg, info, summary, traj, result)
+
+
+def _write_files(args, stage, scen, cfg, info, summary, traj, result):
     import pandas as pd
 
     out = args.out
-    os.makedirs(out, exist_ok=True)
     traj = {k: np.asarray(v) for k, v in traj.items()}
     mask = np.asarray(scen.mask, bool)
     valid = traj["valid"]
@@ -171,9 +179,8 @@ def _write_outputs(args, scen, cfg, info, summary, traj, result):
     files = []
 
     def path(name):
-        p = os.path.join(out, name)
-        files.append(p)
-        return p
+        files.append(os.path.join(out, name))
+        return os.path.join(stage, name)
 
     birds.to_parquet(path("trajectory.parquet"), index=False)
     if not args.no_pursuer:

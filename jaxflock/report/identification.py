@@ -13,6 +13,7 @@ from jaxflock.identify import synthetic
 from jaxflock.identify.step_response import fit_step_response, paper_egret, position_model
 from jaxflock.identify.tracks import load_point, point_to_frame
 from jaxflock.report.page import TITLES, Section, md_table, write_table
+from jaxflock.fsio import write_csv
 
 __all__ = ["section_identification"]
 
@@ -29,7 +30,7 @@ def section_identification(ctx) -> Section:
     for label, kg, tag in cases:
         t, x = synthetic.egret_cg_track(k_g=kg, noise=noise, seed=0)
         path = os.path.join(idir, f"egret_cg_kg{tag}.csv")
-        point_to_frame(t, x).to_csv(path, index=False)
+        write_csv(path, point_to_frame(t, x))
         res = fit_step_response(load_point(path), pursuer_distance=15.0, engaged_fraction=1.0)
         fits[tag] = res
         tracks[tag] = (t, x, kg, label)

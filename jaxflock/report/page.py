@@ -12,6 +12,7 @@ from typing import Any
 import pandas as pd
 
 from jaxflock.analysis.common import md_table  # noqa: F401 - the report's tables
+from jaxflock.fsio import atomic_text_file, write_csv
 
 __all__ = ["SECTIONS", "TITLES", "Section", "Missing", "log", "md_table", "write_table", "shown",
            "then", "write_toml"]
@@ -60,9 +61,9 @@ def write_table(out: str, name: str, header: list[str], rows: list[list[Any]]) -
     d = os.path.join(out, "tables")
     os.makedirs(d, exist_ok=True)
     csv = os.path.join(d, f"{name}.csv")
-    pd.DataFrame(rows, columns=header).to_csv(csv, index=False)
+    write_csv(csv, pd.DataFrame(rows, columns=header))
     md = os.path.join(d, f"{name}.md")
-    with open(md, "w") as fh:
+    with atomic_text_file(md) as fh:
         fh.write(md_table(header, rows) + "\n")
     return [csv, md]
 
@@ -97,7 +98,7 @@ def write_toml(data: dict, path: str) -> str:
         for k, v in table.items():
             lines.append(f"{k} = {toml_value(v)}")
         lines.append("")
-    with open(path, "w") as fh:
+    with atomic_text_file(path) as fh:
         fh.write("\n".join(lines))
     return path
 
