@@ -222,6 +222,8 @@ def build(name: str, overrides: dict[str, Any] | None = None, pursuer_on: bool =
     steps = (validate.check_int("steps", values["steps"], 1) if "steps" in values
              else math.ceil(t_max / dt))
     block = _int(values, "block", 1)
+    if block > max(steps, _COMMON["block"]):
+        raise ParameterError(f"block = {block} steps exceeds the run ({steps} steps of {dt:g} s)")
     stride = values.get("stride")
     stride = validate.check_int("stride", stride, 0) if stride else 0
     if stride and stride % block:

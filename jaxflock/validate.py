@@ -57,7 +57,7 @@ CAPS: dict[str, tuple[float, str]] = {
     "generations": (1_000_000, "training generations"),
     "n_samples": (100_000, "Alg. 2's sampled locations per refresh (n_samples)"),
     "n_pool": (1_000_000, "Alg. 2's candidate pool (n_pool)"),
-    "workers": (256, "local scheduler workers (--scheduler local:W)"),
+    "block": (100_000, "steps per planning block (block; the loop unrolls a block)"),
     "bootstrap": (1_000_000, "bootstrap resamples of an analysis (--bootstrap)"),
     "steps": (100_000_000, "gradient-fit optimiser steps (fit gradient --steps)"),
 }
@@ -275,7 +275,8 @@ def check_cap(name: str, count: float, key: str | None = None) -> None:
     the count, the cap and how to lift it)."""
     cap, what = CAPS[name]
     if LIMITS.enforce and count > cap:
-        raise ParameterError(f"{key or name} = {count:.6g} exceeds the cap {cap:.6g} on {what} "
+        shown = f"{int(count)}" if float(count).is_integer() else f"{count:.6g}"
+        raise ParameterError(f"{key or name} = {shown} exceeds the cap {cap:g} on {what} "
                              "(jaxflock --no-limits lifts the cap)")
 
 

@@ -8,6 +8,7 @@ Each prints one JSON object with --json (the CLI's encoder), else readable lines
 from __future__ import annotations
 
 import json
+import math
 import os
 import sys
 
@@ -17,7 +18,7 @@ from jaxflock.analysis import (behaviour, common, law, policies, ratios, region,
                                robustness, theorem2)
 from jaxflock.commands._shared import UsageError, emit
 from jaxflock.fsio import write_json
-from jaxflock.validate import check_out_dir
+from jaxflock.validate import check_cap, check_out_dir
 
 _BOOT = dict(type=int, help="bootstrap resamples of the intervals (0: none)")
 
@@ -139,6 +140,10 @@ def _check(args) -> None:
         raise UsageError("analyse takes no --set")
     if getattr(args, "bootstrap", 0) < 0:
         raise UsageError(f"--bootstrap must be >= 0, got {args.bootstrap}")
+    check_cap("bootstrap", getattr(args, "bootstrap", 0), "--bootstrap")
+    seed = getattr(args, "seed", 0)
+    if not 0 <= seed < 2**31:
+        raise UsageError(f"--seed must be an integer in [0, 2^31), got {seed}")
 
 
 def _note(name: str, notes) -> None:
@@ -354,6 +359,14 @@ def run_behaviour(args):
         raise UsageError(f"--start must be > 0 m, got {args.start}")
     if args.seeds < 1 or (args.n is not None and args.n < 2) or args.stride < 1:
         raise UsageError("need --seeds >= 1, --n >= 2, --stride >= 1")
+    if not (math.isfinite(args.start) and 0 <= args.seed0 < 2**31 - args.seeds):
+        raise UsageError(f"need a finite --start and seeds --seed0 .. --seed0 + --seeds - 1 in "
+                         f"[0, 2^31), got --start {args.start}, --seed0 {args.seed0}")
+    check_cap("seeds", args.seeds, "--seeds")
+    for pol in args.policies:  # every policy (a name or a trained policy's folder) first
+        from jaxflock.optimise.store import resolve_policy
+
+        resolve_policy(pol)
     if args.out:
         check_out_dir(args.out, "--out")
     sets = parse_sets(args.sets)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import sys
 
 from jaxflock.commands._shared import UsageError, emit, parse_sets
+from jaxflock.validate import finite_float, seed_int
 
 
 def register(sub, parents):
@@ -27,11 +28,11 @@ def register(sub, parents):
     e.add_argument("--preset", default="paper-fig17")
     e.add_argument("--n", type=int, default=None, help="number of birds (default: the preset's)")
     e.add_argument("--seeds", type=int, default=8, help="number of seeds K")
-    e.add_argument("--seed0", type=int, default=1000, help="first seed S (held out: >= 1000)")
-    e.add_argument("--lo", type=float, default=25.0)
-    e.add_argument("--hi", type=float, default=600.0)
+    e.add_argument("--seed0", type=seed_int, default=1000, help="first seed S (held out: >= 1000)")
+    e.add_argument("--lo", type=finite_float, default=25.0)
+    e.add_argument("--hi", type=finite_float, default=600.0)
     e.add_argument("--candidates", type=int, default=8)
-    e.add_argument("--tol", type=float, default=5.0)
+    e.add_argument("--tol", type=finite_float, default=5.0)
     e.set_defaults(func=run_eval)
 
 
@@ -57,6 +58,20 @@ def run_eval(args):
         raise UsageError(f"--n must be >= 1, got {args.n}")
     if not (args.candidates >= 2 and 0 < args.lo < args.hi and args.tol > 0):
         raise UsageError("need --candidates >= 2, 0 < --lo < --hi, --tol > 0")
+    if not 0 <= args.seed0 < 2**31 - args.seeds:
+        raise UsageError(f"seeds --seed0 .. --seed0 + --seeds - 1 must lie in [0, 2^31), got "
+                         f"--seed0 {args.seed0}")
+    from jaxflock.validate import check_cap, check_run
+
+    check_cap("seeds", args.seeds, "--seeds")
+    check_cap("candidates", args.candidates, "--candidates")
+    from jaxflock.validate import estimate_run_bytes
+
+    # the flight time grows with --hi: about 1.5 hi / ||v_d|| s (1 m/s) at 0.05 s steps; every
+    # seed's candidates are held at once
+    n_est = args.n or int(presets.get(args.preset).get("n", 16))
+    check_run("policy eval", steps=1.5 * args.hi / 0.05, bytes_=estimate_run_bytes(
+        n_est, lanes=args.candidates, scenarios=args.seeds * args.candidates))
     rec = load(args.folder)
     print(f"jaxflock policy eval: {rec['policy']} from {args.folder} vs mwaypoint, "
           f"{args.preset}, seeds {args.seed0}..{args.seed0 + args.seeds - 1}", file=sys.stderr)

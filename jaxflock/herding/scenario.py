@@ -234,6 +234,12 @@ class HerdConfig(StaticConfig):
                 raise ParameterError(f"{name} must be >= 1, got {getattr(self, name)}")
         if self.n_pool is not None and int(self.n_pool) < 1:
             raise ParameterError(f"n_pool must be >= 1, got {self.n_pool}")
+        from jaxflock.validate import check_cap
+
+        check_cap("n_samples", int(self.n_samples), "n_samples")
+        if self.n_pool is not None:
+            check_cap("n_pool", int(self.n_pool), "n_pool")
+        check_cap("block", int(self.block), "block")
         for name in ("early_exit", "progress", "sample_3d"):
             if not isinstance(getattr(self, name), bool):
                 raise ParameterError(f"{name} must be true or false, got {getattr(self, name)!r}")

@@ -69,11 +69,46 @@ def check_scheduler(address: str) -> int | None:
             workers = 0
         if workers < 1:
             raise ParameterError(f"--scheduler local:W needs W >= 1 workers, got {address!r}")
+        from jaxflock import validate
+
+        cap = workers_cap()
+        if validate.LIMITS.enforce and workers > cap:
+            raise ParameterError(
+                f"--scheduler {address}: {workers} worker processes exceed the cap {cap} "
+                f"(4 per core, {os.cpu_count() or 1} cores here); each worker compiles and "
+                "holds its own programs (jaxflock --no-limits lifts the cap)")
         return workers
     if re.match(r"^(tcp|tls|ucx|inproc)://", address):
         return None
     raise ParameterError(f"--scheduler must be local:W, slurm:JOBS[,key=value...] or "
                          f"tcp://host:port, got {address!r}")
+
+
+def workers_cap() -> int:
+    """The most ``local:W`` workers accepted while limits are enforced: 4 per core."""
+    return 4 * (os.cpu_count() or 1)
+
+
+def probe_scheduler(address: str, timeout_s: float = 5.0) -> None:
+    """What can be checked of a scheduler before a sweep touches its folder: the syntax
+    (``check_scheduler``), Slurm's ``sbatch`` on PATH, a ``tcp://host:port`` that accepts a
+    connection. ParameterError (one line) otherwise."""
+    import shutil
+    import socket
+
+    check_scheduler(address)
+    if address.startswith("slurm:") and shutil.which("sbatch") is None:
+        raise ParameterError("--scheduler slurm: needs Slurm's sbatch on PATH (none found)")
+    m = re.match(r"^tcp://\[?([^\]]+?)\]?:(\d+)/?$", address)
+    if address.startswith("tcp://"):
+        if not m:
+            raise ParameterError(f"--scheduler {address}: expected tcp://host:port")
+        try:
+            with socket.create_connection((m.group(1), int(m.group(2))), timeout=timeout_s):
+                pass
+        except (OSError, ValueError, OverflowError) as exc:
+            raise ParameterError(f"--scheduler {address}: no scheduler answers there "
+                                 f"({getattr(exc, 'strerror', None) or exc})") from None
 
 
 def make_client(address: str):

@@ -155,7 +155,7 @@ def run_sweep(spec, out: str, chunk_size: int | None = None, devices: int = 1,
     if scheduler is None:
         make_mesh(devices)  # fail early with one line if there are too few devices
     else:
-        cluster.check_scheduler(scheduler)  # before the manifest is touched
+        cluster.probe_scheduler(scheduler)  # before the manifest is touched
     check_out_dir(out)
     rounded = round_chunk(chunk_size, spec.lanes, devices if scheduler is None else 1)
     if rounded != chunk_size and progress:

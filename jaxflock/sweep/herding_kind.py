@@ -246,6 +246,17 @@ class HerdingKind:
         R_min = float(R_min) if isinstance(R_min, (int, float)) else float(p.R_agg)
         return presets.step_model(p, int(row["n"]), cfg, R_min)
 
+    def check_policy(self, row: dict, cfg) -> None:
+        """The row's ``policy.KEY`` values against the policy of ``cfg`` (its make_params), so
+        that a key the policy does not take is refused before any folder is written."""
+        from jaxflock.herding import policies
+
+        hp = h.HerdParams.calibrated(**{k: (row[k] if k in SWITCHES else float(row[k]))
+                                        for k in h.HerdParams.field_names()
+                                        if row.get(k) is not None})
+        policies.get(str(cfg.policy)).make_params(int(cfg.n_pursuers), hp,
+                                                    presets.policy_overrides(row))
+
     def make_config(self, config: dict, n_max: int):
         common = {k: v for k, v in presets.PRESETS[DEFAULT_PRESET].items()
                   if k in presets.CONFIG_KEYS and k not in _CONFIG_SKIP}

@@ -442,13 +442,15 @@ def _check_run_size(spec: SweepSpec, kind, n_big: int) -> None:
 
 
 def _check_steps(spec: SweepSpec, kind, n_big: int, rows) -> None:
-    """Every distinct row's dt against the explicit step's stability limit for its gains
-    (``validate.check_step``)."""
+    """Every distinct row's policy parameters (``kind.check_policy``) and dt against the
+    explicit step's stability limit for its gains (``validate.check_step``)."""
     if not hasattr(kind, "step_model"):
         return
     cfg = kind.make_config(dict(spec.config), n_big)
     for row in rows.drop(columns=["scenario_id", "bucket"]).to_dict("records"):
         try:
+            if hasattr(kind, "check_policy"):
+                kind.check_policy(row, cfg)
             validate.check_step(f"{spec.source}: [config] dt", float(cfg.dt),
                                 **kind.step_model(row, cfg))
         except ParameterError as exc:
