@@ -91,6 +91,31 @@ def world(tmp_path_factory):
                                   'n = [3, 5]\n')
     (d / "config.toml").write_text("k_p = 12.0\n[herd]\nR_min = 6.0\n")
     (d / "folder").mkdir()
+    # trained-policy folders: a good one, damaged ones; training specs; analysis tables
+    import shutil
+
+    shipped = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
+                           "policies", "param-fig17")
+    shutil.copytree(shipped, d / "pol-good")
+    for name, body in [("pol-binary", bytes(range(256))), ("pol-list", b"[1, 2]"),
+                       ("pol-null", b'{"policy": "param", "theta": [null, 0, 0, 0]}'),
+                       ("pol-short", b'{"policy": "param", "theta": [0]}'),
+                       ("pol-mlp", b'{"policy": "mlp", "theta": [0, 0, 0, 0]}'),
+                       ("pol-unknown", b'{"policy": "nope", "theta": [0, 0, 0, 0]}')]:
+        (d / name).mkdir()
+        (d / name / "policy.json").write_bytes(body)
+    (d / "train.toml").write_text("[es]\npopulation = 4\ngenerations = 1\n[scenarios]\n"
+                                  "n = [4]\nflock_seeds = [1]\nper_generation = 1\n"
+                                  "t_max = 20.0\n")
+    rng = np.random.default_rng(1)
+    law = pd.DataFrame(dict(n=np.repeat([2, 4, 8, 16], 4), seed=np.tile(np.arange(4), 4),
+                            dpmin_m=rng.uniform(40, 200, 16), theta_rad=rng.uniform(0.1, 1, 16),
+                            tau_e_s=rng.uniform(1, 3, 16), tau_f_s=rng.uniform(1, 3, 16),
+                            k_p=10.0, R_agg=5.0, R_min=5.0, success=True,
+                            dpmin_theorem2_m=rng.uniform(40, 200, 16)))
+    law.to_csv(d / "law.csv", index=False)
+    pd.DataFrame(dict(a=[1, 2], b=[3.0, 4.0])).to_csv(d / "nocols.csv", index=False)
+    law.assign(dpmin_m=np.nan).to_csv(d / "nan.csv", index=False)
     return d
 
 
@@ -178,13 +203,25 @@ class Fuzz:
             return self.r.choice(["1", "2", "3", "5", "8", "16", "0.05", "0.5", "10", "25"])
         return self.r.choice(VALUES[:16] + [repr(self.r.uniform(-10, 100))])
 
+    def policy_folder(self) -> str:
+        """A trained policy's folder: good, damaged, a registered name, the ambiguous name."""
+        c = self.r.random()
+        if c < 0.15:
+            return self.r.choice(["mwaypoint", "hold", "drive", "param", "mlp", "nope"])
+        if c < 0.2:
+            return str(self.w / "folder")
+        return str(self.w / self.r.choice(["pol-good", "pol-good", "pol-binary", "pol-list",
+                                           "pol-null", "pol-short", "pol-mlp", "pol-unknown",
+                                           "missing"]))
+
     def preset(self) -> str:
         return self.r.choice(BAD_PRESETS if self.r.random() < 0.1 else GOOD_PRESETS)
 
     def argv(self) -> list[str]:
         r = self.r
         cmd = r.choice(["theory", "stability", "simulate", "flock", "dpmin", "sweep", "sweep",
-                        "step", "lstsq", "gradient", "synthetic", "report"])
+                        "step", "lstsq", "gradient", "synthetic", "report", "train", "eval",
+                        "analyse", "analyse", "policy-sim"])
         opt = lambda flag: [flag, self.num()] if r.random() < 0.4 else []  # noqa: E731
         if cmd == "theory":
             a = ["theory", "--preset", self.preset()] + opt("--c") + opt("--R-div") + \
@@ -224,6 +261,31 @@ class Fuzz:
             a = ["fit", "synthetic", "--out", self.out_path(),
                  "--kind", r.choice(["egret", "flock", "bird"])] + opt("--noise") + \
                 opt("--n") + opt("--duration") + opt("--k-g")
+        elif cmd == "train":
+            a = ["policy", "train", self.in_file(".toml", ["train.toml"]),
+                 "--out", r.choice([self.out_path(), self.policy_folder()])]
+        elif cmd == "eval":
+            a = ["policy", "eval", self.policy_folder(), "--preset", self.preset()] + \
+                opt("--seeds") + opt("--seed0") + opt("--lo") + opt("--hi") + \
+                opt("--candidates") + opt("--tol") + opt("--n")
+        elif cmd == "policy-sim":
+            a = ["simulate", "--preset", self.preset(), "--policy", self.policy_folder()] + \
+                (["--out", self.out_path()] if r.random() < 0.3 else [])
+        elif cmd == "analyse":
+            which = r.choice(["law", "theorem2", "remark1", "region", "policies",
+                              "behaviour"])
+            table = self.in_file(".csv", ["law.csv", "law.csv", "nocols.csv", "nan.csv"])
+            boot = ["--bootstrap", r.choice(["0", "10", "-1", "1e3", "x", "100000000000"])] \
+                if which in ("law", "theorem2", "remark1", "policies") else []
+            seed = ["--seed", r.choice(["0", "-1", "x", "2147483648"])] \
+                if boot and r.random() < 0.5 else []
+            if which == "behaviour":
+                a = ["analyse", "behaviour", self.policy_folder(), "--start", self.num()] + \
+                    opt("--seeds") + opt("--stride")
+            else:
+                a = ["analyse", which, table] + boot + seed
+            if which != "behaviour":
+                return a + (["--json"] if r.random() < 0.5 else [])
         else:  # report: only inputs it must refuse
             a = ["report", "--out", self.out_path(), "--only", r.choice(["nope", "x,y", ","])] \
                 if r.random() < 0.5 else ["report", "--out", self.out_path(), "--set", "k_p=1"]
@@ -235,7 +297,11 @@ def _fuzz(world, cases: int, seed: int, monkeypatch):
     cwd = world / f"cwd-{seed}"
     cwd.mkdir()
     monkeypatch.chdir(cwd)  # a relative path written by mistake lands here, and is caught
+    import shutil
+
+    shutil.copytree(world / "pol-good", cwd / "param")  # a folder named like a policy
     before = _snapshot(world / "results")
+    policy_before = _snapshot(world / "pol-good")
     rng = random.Random(seed)
     fz = Fuzz(rng, world)
     bad = []
@@ -256,7 +322,8 @@ def _fuzz(world, cases: int, seed: int, monkeypatch):
             if changed:
                 bad.append((argv, rc, f"changed {sorted(changed)}"))
                 before = now
-    stray = sorted(set(os.listdir(cwd)) - {"relative-out"})
+    assert _snapshot(world / "pol-good") == policy_before, "a trained policy was overwritten"
+    stray = sorted(set(os.listdir(cwd)) - {"relative-out", "param"})
     assert not stray, f"files written into the working folder: {stray}"
     assert not bad, "\n".join(f"{a!r} -> {rc}: {m}" for a, rc, m in bad[:10])
     # measured at seed 15, 1200 cases: 1095 refused, 82 stopped by the budget, 23 ran
