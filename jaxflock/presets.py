@@ -13,7 +13,7 @@ from typing import Any
 
 from jaxflock import paper, settings, validate
 from jaxflock.herding import SHAPES, HerdConfig, HerdParams, make_scenario, policies
-from jaxflock.herding.policies.store import resolve_policy
+from jaxflock.herding.policies.store import describe as describe_policy, resolve_policy
 from jaxflock.herding.scenario import MAX_PURSUERS, SWITCHES, switch_name
 from jaxflock.herding.tracker import ObsParams
 from jaxflock.params import FlockParams, ParameterError
@@ -197,6 +197,8 @@ def _config(values: dict[str, Any], n: int, steps: int, dt: float, policy_name: 
     for k in ("steps", "t_max"):
         kw.pop(k, None)
     block = _int(values, "block", 1)
+    if block > max(steps, _COMMON["block"]):
+        raise ParameterError(f"block = {block} steps exceeds the run ({steps} steps of {dt:g} s)")
     stride = values.get("stride")
     stride = validate.check_int("stride", stride, 0) if stride else 0
     if stride and stride % block:
@@ -222,7 +224,9 @@ def _policy(values: dict[str, Any], herd: HerdParams):
     policy_name = values.get("policy", "mwaypoint")
     if not isinstance(policy_name, str):
         raise ParameterError(f"policy must be a name, got {policy_name!r}")
+    desc = describe_policy(policy_name)  # a trained policy's folder: its path and theta digest
     policy_name, folder_over = resolve_policy(policy_name)  # a trained policy's folder
+    values = dict(values, **desc)
     if folder_over:
         values = dict(values, **{settings.POLICY_PREFIX + k: v for k, v in folder_over.items()})
     k_p = _int(values, "n_pursuers", 1) if "n_pursuers" in values else 1
@@ -258,6 +262,8 @@ def build(name: str, overrides: dict[str, Any] | None = None, pursuer_on: bool =
     # refuse what cannot run before anything is allocated (steps, pair temporaries, records)
     validate.check_run(f"preset {name}", steps=steps, bytes_=validate.estimate_run_bytes(
         cfg.n_max, records=steps // cfg.stride if cfg.stride else 0))
+    validate.check_step(f"preset {name}", dt, **step_model(flock, n, cfg, herd.R_min,
+                                                             pursuer_on))
     scen = make_scenario(flock, herd, **_scenario_kwargs(sc, cfg, pursuer_on, response, wind))
     scen = scen.replace(policy_params=pol_params, belief=belief, obs=obs)
     return scen, cfg, _info(name, values, sc, cfg, flock, herd, response, wind, belief, obs)
@@ -284,7 +290,8 @@ def _scenario_kwargs(sc: dict[str, Any], cfg: HerdConfig, pursuer_on: bool, resp
 def _info(name, values, sc, cfg, flock, herd, response, wind, belief, obs) -> dict[str, Any]:
     """Every setting of a built run, by key (the summary's and the manifest's record)."""
     info = dict(preset=name, **sc, steps=cfg.steps, policy=cfg.policy,
-                n_pursuers=cfg.n_pursuers)
+                n_pursuers=cfg.n_pursuers,
+                **{k: values[k] for k in ("policy_folder", "policy_theta_sha256") if k in values})
     info.update({settings.POLICY_PREFIX + k: v for k, v in policy_overrides(values).items()})
     info.update({f.name: float(getattr(herd, f.name)) for f in dataclasses.fields(herd)})
     info.update({k: switch_name(k, getattr(herd, k)) for k in SWITCHES})
@@ -300,6 +307,14 @@ def _info(name, values, sc, cfg, flock, herd, response, wind, belief, obs) -> di
     ob = ObsParams.defaults() if obs is None else obs
     info.update({f"obs.{k}": float(getattr(ob, k)) for k in ObsParams.field_names()})
     return info
+
+
+def step_model(flock, n: int, cfg, R_min, pursuer_on: bool = True) -> dict[str, Any]:
+    """The arguments of ``validate.step_limit`` for a herding scenario."""
+    return dict(n=int(n), k_s=float(flock.k_s), k_a=float(flock.k_a), k_g=float(flock.k_g),
+                R_safe=float(flock.R_safe), R_com=float(flock.R_com),
+                k_p=float(flock.k_p) if pursuer_on else 0.0, R_min=float(R_min),
+                n_pursuers=int(cfg.n_pursuers), integrator=str(cfg.integrator))
 
 
 def _num(d, k) -> float:

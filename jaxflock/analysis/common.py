@@ -9,6 +9,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from jaxflock.errors import ParameterError
+from jaxflock.fsio import save_figure as _save_atomically
 from jaxflock.stats import bootstrap_ci
 
 __all__ = ["AnalysisError", "read_table", "require_columns", "bootstrap_ci", "quantiles",
@@ -60,7 +61,7 @@ def save_figure(fig, path: str, title: str | None = None) -> str:
         fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-    fig.savefig(path, dpi=120)
+    _save_atomically(fig, path, dpi=120)
     plt.close(fig)
     return path
 

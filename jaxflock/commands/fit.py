@@ -14,9 +14,10 @@ import sys
 
 from jaxflock.commands._shared import UsageError, emit, parse_sets
 from jaxflock.errors import ParameterError
-from jaxflock.fsio import write_json
+from jaxflock.fsio import atomic_write, write_json
 from jaxflock.paper import TABLE_I as PAPER_TABLE_I
-from jaxflock.validate import (check_number, check_out_dir, check_run, estimate_run_bytes,
+from jaxflock.validate import (check_cap, check_number, check_out_dir, check_run,
+                               estimate_run_bytes,
                                finite_float, seed_int)
 
 RADII = ("R_safe", "R_com", "R_fear", "R_agg")
@@ -93,6 +94,8 @@ def register(sub, parents):
     sy.add_argument("--duration", type=finite_float, default=60.0, help="s (flock)")
     sy.add_argument("--no-pursuer", action="store_true", help="the pursuer never engages")
     sy.add_argument("--k-g", type=finite_float, default=math.log(2.0), help="egret k_g, 1/s")
+    sy.add_argument("--force", action="store_true",
+                    help="replace tracks already in --out (refused otherwise)")
     sy.set_defaults(func=run_synthetic)
 
 
@@ -196,10 +199,11 @@ def run_step_response(args):
 
 @_guard
 def run_lstsq(args):
-    from jaxflock.identify.lstsq import fit_lstsq_arrays
+    from jaxflock.identify.lstsq import check_spacing, fit_lstsq_arrays
 
     r = _radii(args)
     birds, dt, x_p, sm = _load(args)
+    check_spacing(birds.x, r["R_safe"], ids=birds.ids, t=birds.t, name=args.tracks)
     res = fit_lstsq_arrays(birds.x, dt, x_p=x_p, smoothing=sm, R_safe=r["R_safe"],
                            R_com=r["R_com"], R_fear=r["R_fear"], graph=args.graph,
                            drop_switches=not args.keep_switches,
@@ -239,14 +243,17 @@ def run_gradient(args):
     import numpy as np
 
     from jaxflock.identify import gradient as G
-    from jaxflock.identify.lstsq import engaged_samples, fit_lstsq_arrays
+    from jaxflock.identify.lstsq import check_spacing, engaged_samples, fit_lstsq_arrays
     from jaxflock.identify.tracks import derivatives
 
     _check_gradient_args(args, G.min_segment(not args.fixed_initial))
     if args.out is not None:
         check_out_dir(args.out)
+    check_cap("steps", args.steps, "--steps")
+    check_cap("steps", args.polish, "--polish")
     r = _radii(args)
     birds, dt, x_p, sm = _load(args)
+    check_spacing(birds.x, r["R_safe"], ids=birds.ids, t=birds.t, name=args.tracks)
     check_run("fit gradient", steps=args.segment * args.substeps,
               # the Jacobians: every segment at once, 7 + 6n tangent directions each (a
               # tangent carries a few (n, n) arrays; the primal's distances are shared)
@@ -319,18 +326,34 @@ def run_gradient(args):
                     free_initial=not args.fixed_initial, relax_width=args.relax_width,
                     init=args.init, smooth=args.smooth),
     )
+    diverged = not (math.isfinite(float(res.loss)) and np.all(np.isfinite(phi))
+                    and np.all(np.isfinite(gains)))
+    out["diverged"] = bool(diverged)
+    if diverged:
+        reason = (f"the optimisation diverged (loss {float(res.loss):.3g} m^2, gains not "
+                  "finite): no fit; try a smaller --lr, fewer --steps or --init lstsq")
+        if not args.json:
+            raise UsageError(f"{args.tracks}: {reason}")
+        messages.insert(0, reason)
+        for k in ("k_s", "k_a", "k_g", "k_p"):
+            out[k] = None
+        out["v_d"] = [None, None, None]
     for m in messages:
         print(f"jaxflock fit gradient: {m}", file=sys.stderr)
     if args.out is not None:
         os.makedirs(args.out, exist_ok=True)
         curve = os.path.join(args.out, "loss_curve.csv")
-        np.savetxt(curve, np.column_stack([np.arange(len(res.loss_curve)),
-                                           np.asarray(res.loss_curve)]),
-                   delimiter=",", header="step,loss_m2", comments="")
+        atomic_write(curve, lambda tmp: np.savetxt(
+            tmp, np.column_stack([np.arange(len(res.loss_curve)), np.asarray(res.loss_curve)]),
+            delimiter=",", header="step,loss_m2", comments=""))
         out["loss_curve"] = curve
         write_json(os.path.join(args.out, "fit.json"), out, indent=2)
     emit(out, args)
     return 0
+
+
+def _write_csv(path, df):
+    atomic_write(path, lambda tmp: df.to_csv(tmp, index=False))
 
 
 @_guard
@@ -344,6 +367,11 @@ def run_synthetic(args):
     if not (math.isfinite(args.noise) and args.noise >= 0):
         raise UsageError(f"--noise must be a finite number >= 0, got {args.noise}")
     check_out_dir(args.out)
+    names = ["cg.csv"] if args.kind == "egret" else ["tracks.csv", "pursuer.csv"]
+    there = [n for n in names if os.path.exists(os.path.join(args.out, n))]
+    if there and not args.force:
+        raise UsageError(f"{args.out} already holds {', '.join(there)} (the fits' input "
+                         "files); use another --out, or --force to replace them")
     if args.kind == "flock":
         if args.n < 1 or not args.duration > 1:
             raise UsageError("--n must be >= 1 and --duration > 1 s")
@@ -356,7 +384,7 @@ def run_synthetic(args):
             raise UsageError(f"--k-g must be > 0, got {args.k_g}")
         t, x = synthetic.egret_cg_track(k_g=args.k_g, noise=args.noise, seed=args.seed)
         path = os.path.join(args.out, "cg.csv")
-        point_to_frame(t, x).to_csv(path, index=False)
+        _write_csv(path, point_to_frame(t, x))
         truth = dict(k_g=args.k_g, v_d=list(synthetic.EGRET["v_d"]),
                      v_par=list(synthetic.EGRET["v_par"]), t_engage=synthetic.EGRET["t_engage"])
         emit(dict(files=[path], truth=truth), args)
@@ -371,8 +399,8 @@ def run_synthetic(args):
 
     birds = os.path.join(args.out, "tracks.csv")
     purs = os.path.join(args.out, "pursuer.csv")
-    birds_to_frame(f.t, x).to_csv(birds, index=False)
-    point_to_frame(f.t, xp).to_csv(purs, index=False)
+    _write_csv(birds, birds_to_frame(f.t, x))
+    _write_csv(purs, point_to_frame(f.t, xp))
     p = f.params
     truth = dict(k_s=float(p.k_s), k_a=float(p.k_a), k_g=float(p.k_g), k_p=float(p.k_p),
                  v_d=np.asarray(p.v_d).tolist(), R_safe=float(p.R_safe), R_com=float(p.R_com),

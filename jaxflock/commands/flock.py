@@ -62,6 +62,10 @@ def run(args):
     w = WindParams.calm(**wind_sets)
     p = FlockParams.paper(**settings.fields_of(sets, "FlockParams"))
     check_run("flock", steps=args.t / args.dt, bytes_=estimate_run_bytes(n, records=201))
+    from jaxflock.validate import check_step
+
+    check_step("flock", args.dt, n=n, k_s=float(p.k_s), k_a=float(p.k_a), k_g=float(p.k_g),
+               R_safe=float(p.R_safe), R_com=float(p.R_com))
     x0, mask = flocks.dense(n, p.R_safe) if shape == "dense" else flocks.linear(n, 8.0)
     x0 = flocks.perturb(jax.random.PRNGKey(args.seed), x0, mask, sigma=0.5)
     v0 = np.where(mask[:, None], np.asarray(p.v_d)[None, :], 0.0)
@@ -72,6 +76,10 @@ def run(args):
                          wind=None if not wind_sets else np.asarray(wind_velocity(w)))
     R_F = np.asarray(jax.vmap(lambda xx: metrics.radius(xx, mask))(traj.x))
     comps = np.asarray(jax.vmap(lambda xx: metrics.n_components(xx, p.R_com, mask))(traj.x))
+    from jaxflock.validate import check_finite_state
+
+    check_finite_state("flock", np.asarray(traj.x)[:, mask], radius=float(R_F.max()),
+                       dt=args.dt, v=np.asarray(traj.v)[:, mask], v_d=np.asarray(p.v_d))
     v_cg = np.asarray(traj.v[-1][mask].mean(0))
     result = dict(
         n=n, sim_time_s=float(traj.t[-1]), initial_radius_m=float(R_F[0]),
@@ -81,9 +89,12 @@ def run(args):
         wind=np.asarray(wind_velocity(w)).tolist(),
     )
     if args.out is not None:
-        os.makedirs(args.out, exist_ok=True)
-        result["figures"] = [flock_figure(traj.t, traj.x, mask, os.path.join(args.out, "flock.png"),
-                                          R_F=R_F, title=f"{n} birds, no pursuer")]
-        write_json(os.path.join(args.out, "summary.json"), result, indent=2)
+        from jaxflock.fsio import staged_folder
+
+        with staged_folder(args.out) as stage:  # the figure and summary committed together
+            flock_figure(traj.t, traj.x, mask, os.path.join(stage, "flock.png"), R_F=R_F,
+                         title=f"{n} birds, no pursuer")
+            result["figures"] = [os.path.join(args.out, "flock.png")]
+            write_json(os.path.join(stage, "summary.json"), result, indent=2)
     emit(result, args)
     return 0

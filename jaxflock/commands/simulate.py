@@ -117,6 +117,12 @@ def run(args):
         hr.PROGRESS_HOOK["fn"] = None
         if bar is not None:
             bar.close()
+    from jaxflock.validate import check_finite_state
+
+    check_finite_state(f"simulate {args.preset}",
+                       *(summary[k] for k in ("initial_radius_m", "max_radius_m",
+                                              "final_radius_m") if k in summary),
+                       radius=float(summary["max_radius_m"]), dt=float(cfg.dt))
     result = {}
     for k in CONTRACT_FIELDS:
         v = summary[k]
@@ -136,7 +142,8 @@ def run(args):
     result.update(preset=args.preset, seed=seed, pursuer=not args.no_pursuer,
                   policy=cfg.policy, n_pursuers=int(cfg.n_pursuers), n=int(info["n"]),
                   R_min_m=float(info["R_min"]), R_PZ_m=float(info["R_PZ"]),
-                  R_div_m=float(info["R_PZ"] + info["s"]))
+                  R_div_m=float(info["R_PZ"] + info["s"]),
+                  **{k: info[k] for k in ("policy_folder", "policy_theta_sha256") if k in info})
     if args.out is not None:
         result["files"] = _write_outputs(args, scen, cfg, info, summary, traj, result)
     emit(result, args)
@@ -144,13 +151,21 @@ def run(args):
 
 
 def _write_outputs(args, scen, cfg, info, summary, traj, result):
+    """Every file of the run written into a temporary folder and committed together
+    (``fsio.staged_folder``): a kill or a full disk leaves ``--out`` as it was."""
+    from jaxflock.fsio import staged_folder
+
+    with staged_folder(args.out) as stage:
+        return _write_files(args, stage, scen, cfg, info, summary, traj, result)
+
+
+def _write_files(args, stage, scen, cfg, info, summary, traj, result):
     import numpy as np
     import pandas as pd
 
     from jaxflock import plot
 
     out = args.out
-    os.makedirs(out, exist_ok=True)
     traj = {k: np.asarray(v) for k, v in traj.items()}
     mask = np.asarray(scen.mask, bool)
     valid = traj["valid"]
@@ -172,9 +187,8 @@ def _write_outputs(args, scen, cfg, info, summary, traj, result):
     files = []
 
     def path(name):
-        p = os.path.join(out, name)
-        files.append(p)
-        return p
+        files.append(os.path.join(out, name))
+        return os.path.join(stage, name)
 
     birds.to_parquet(path("trajectory.parquet"), index=False)
     if not args.no_pursuer:

@@ -51,9 +51,11 @@ from jaxflock import herding as h
 from jaxflock import presets, settings
 from jaxflock.herding.policies.store import resolve_policy
 from jaxflock.herding.scenario import SWITCHES
-from jaxflock.params import ParameterError, DEFAULT_V_D
+from jaxflock.errors import ParameterError
+from jaxflock.params import DEFAULT_V_D
 from jaxflock.sweep.kinds import FLOCK_FIELDS, flock_params_from_row
 from jaxflock.validate import check_heading, check_number
+from jaxflock import validate
 
 __all__ = ["HerdingKind", "StrictHerding", "resolve"]
 
@@ -110,7 +112,8 @@ def _base_scenario(frozen: tuple, n_max: int, graph: str = "undirected",
             if settings.is_key(k) and k not in _static_keys() and v is not None}
     over.update(start_distance=_D_REF, t_max=1.0, n_max=int(n_max), stride=0, graph=str(graph),
                 policy=str(policy), n_pursuers=int(n_pursuers))
-    scen, _, _ = presets.build(name, over)
+    with validate.limits(check_dt=False):  # the spec's dt was checked (SweepSpec), not 0.05
+        scen, _, _ = presets.build(name, over)
     return _as_numpy(scen)
 
 
@@ -201,6 +204,24 @@ class HerdingKind:
                                   if k.startswith("belief.") and settings.is_key(k)
                                   and v is not None and not settings.KEYS[k].static})
         presets.ObsParams.defaults(**_floats(settings.fields_of(r, "ObsParams")))
+
+    def step_model(self, row: dict, cfg) -> dict[str, Any]:
+        """``validate.step_limit``'s arguments for a resolved row under ``cfg``."""
+        p = flock_params_from_row(row)
+        R_min = row.get("R_min")
+        R_min = float(R_min) if isinstance(R_min, (int, float)) else float(p.R_agg)
+        return presets.step_model(p, int(row["n"]), cfg, R_min)
+
+    def check_policy(self, row: dict, cfg) -> None:
+        """The row's ``policy.KEY`` values against the policy of ``cfg`` (its make_params), so
+        that a key the policy does not take is refused before any folder is written."""
+        from jaxflock.herding import policies
+
+        hp = h.HerdParams.calibrated(**{k: (row[k] if k in SWITCHES else float(row[k]))
+                                        for k in h.HerdParams.field_names()
+                                        if row.get(k) is not None})
+        policies.get(str(cfg.policy)).make_params(int(cfg.n_pursuers), hp,
+                                                    presets.policy_overrides(row))
 
     def make_config(self, config: dict, n_max: int):
         common = {k: v for k, v in presets.PRESETS[DEFAULT_PRESET].items()
