@@ -233,6 +233,8 @@ def _check_gradient_args(args, need: int) -> None:
             "segment (each segment fits 6n start positions and velocities against 3n "
             "positions per sample; with K <= 2 the starts absorb the data and the gains are "
             "not identified; --fixed-initial needs >= 1)")
+    check_cap("steps", args.steps, "--steps")
+    check_cap("steps", args.polish, "--polish")
 
 
 @_guard
@@ -249,8 +251,6 @@ def run_gradient(args):
     _check_gradient_args(args, G.min_segment(not args.fixed_initial))
     if args.out is not None:
         check_out_dir(args.out)
-    check_cap("steps", args.steps, "--steps")
-    check_cap("steps", args.polish, "--polish")
     r = _radii(args)
     birds, dt, x_p, sm = _load(args)
     check_spacing(birds.x, r["R_safe"], ids=birds.ids, t=birds.t, name=args.tracks)

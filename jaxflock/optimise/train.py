@@ -305,6 +305,14 @@ def _load_ckpt(out: Path, h: str):
     try:
         with np.load(f, allow_pickle=False) as z:
             got = {k: z[k] for k in z.files}
+    except Exception:  # noqa: BLE001 - any unreadable checkpoint is damaged (below)
+        got = {}
+    if "spec_hash" in got and str(got["spec_hash"]) != h:  # another spec's, whole or not
+        raise ParameterError(f"{out} holds a checkpoint of a different spec; use another --out")
+    try:
+        if not got:
+            with np.load(f, allow_pickle=False) as z:
+                got = {k: z[k] for k in z.files}
         state = es.ESState(got["mean"], got["m"], got["v"], int(got["step"]))
         loaded = (state, int(got["gen"]), got["best_theta"], float(got["best_f"]),
                   [list(r) for r in got["hist"]])
