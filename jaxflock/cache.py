@@ -19,10 +19,17 @@ relaxed flock). Nothing is evicted: the folder grows by one set of files per new
 """
 from __future__ import annotations
 
+import contextlib
+import functools
+import hashlib
 import os
 import sys
+import tempfile
+import zipfile
+from typing import Any, Iterator
 
-__all__ = ["ENV_DIR", "ENV_OFF", "cache_dir", "configure", "active_dir"]
+__all__ = ["ENV_DIR", "ENV_OFF", "cache_dir", "configure", "configured", "active_dir",
+           "source_digest", "array_key", "load_arrays", "save_arrays"]
 
 ENV_DIR = "JAXFLOCK_CACHE_DIR"
 ENV_OFF = "JAXFLOCK_NO_CACHE"
@@ -69,6 +76,101 @@ def configure(no_cache: bool = False) -> str | None:
     return path
 
 
+@contextlib.contextmanager
+def configured(no_cache: bool = False) -> Iterator[str | None]:
+    """``configure`` for the length of a ``with`` block (one command); afterwards the flock
+    cache is back to its state before (off, for library use)."""
+    old = _ACTIVE["dir"]
+    try:
+        yield configure(no_cache)
+    finally:
+        _ACTIVE["dir"] = old
+
+
 def active_dir() -> str | None:
     """The folder ``configure`` chose (None: off, or not configured: library use)."""
     return _ACTIVE["dir"]
+
+
+@functools.lru_cache(maxsize=64)
+def source_digest(*modules: str) -> str:
+    """SHA-256 of the source files of these ``jaxflock`` modules (``"flocks"``,
+    ``"herding/world"``): a cached result computed by other code is never read back."""
+    h = hashlib.sha256()
+    root = os.path.dirname(os.path.abspath(__file__))
+    for name in modules:
+        with open(os.path.join(root, name + ".py"), "rb") as fh:
+            h.update(name.encode() + b"\0" + fh.read())
+    return h.hexdigest()
+
+
+def array_key(kind: str, *parts: Any, sources: tuple[str, ...] = ()) -> str | None:
+    """A key for a result that is a deterministic function of ``parts`` (numbers, strings,
+    arrays, pytrees of them) computed by the code of ``sources`` (module names as for
+    ``source_digest``) with this JAX on this device; None when a part is traced (inside
+    jit/vmap: nothing to cache) or the cache is off."""
+    if active_dir() is None:
+        return None
+    import platform
+
+    import jax
+    import jaxlib
+    import numpy as np
+
+    leaves, treedef = jax.tree_util.tree_flatten(list(parts))
+    if any(isinstance(a, jax.core.Tracer) for a in leaves):
+        return None
+    dev = jax.devices()[0]
+    h = hashlib.sha256()
+    h.update(repr((kind, str(treedef), bool(jax.config.jax_enable_x64), jax.__version__,
+                   jaxlib.__version__, dev.platform, dev.device_kind, platform.machine(),
+                   source_digest(*sources))).encode())
+    for a in leaves:
+        if isinstance(a, (str, bool, int, float, type(None))):
+            h.update(repr((type(a).__name__, a)).encode())
+            continue
+        a = np.asarray(a)
+        h.update(repr((a.dtype.str, a.shape)).encode())
+        h.update(np.ascontiguousarray(a).tobytes())
+    return h.hexdigest()[:32]
+
+
+def load_arrays(kind: str, key: str) -> dict[str, Any] | None:
+    """The arrays ``save_arrays(kind, key, ...)`` stored, or None (cache off, no entry, or an
+    unreadable one: the caller recomputes and overwrites it)."""
+    folder = active_dir()
+    if folder is None:
+        return None
+    path = os.path.join(folder, kind, key + ".npz")
+    try:
+        import numpy as np
+
+        with np.load(path, allow_pickle=False) as data:
+            return {k: data[k] for k in data.files}
+    except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile):
+        return None
+
+
+def save_arrays(kind: str, key: str, **arrays: Any) -> None:
+    """Store arrays under ``kind/key.npz`` in the cache folder (atomically; a cache that
+    cannot be written is skipped, never an error)."""
+    folder = active_dir()
+    if folder is None:
+        return
+    import numpy as np
+
+    d = os.path.join(folder, kind)
+    tmp = None
+    try:
+        os.makedirs(d, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=d, suffix=".tmp")
+        with os.fdopen(fd, "wb") as fh:
+            np.savez(fh, **{k: np.asarray(v) for k, v in arrays.items()})
+        os.replace(tmp, os.path.join(d, key + ".npz"))
+        tmp = None
+    except OSError:
+        pass
+    finally:
+        if tmp is not None:
+            with contextlib.suppress(OSError):
+                os.remove(tmp)

@@ -74,9 +74,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     name = args.command + (f" {args.fit_command}" if getattr(args, "fit_command", None) else "")
     debug = bool(getattr(args, "debug", False))
-    cache.configure(no_cache=bool(getattr(args, "no_cache", False)))
     try:
-        with validate.limits(enforce=not getattr(args, "no_limits", False)):
+        with validate.limits(enforce=not getattr(args, "no_limits", False)), \
+                cache.configured(no_cache=bool(getattr(args, "no_cache", False))):
             rc = func(args)
     except _known_errors() as exc:
         sys.stderr.write(f"jaxflock {name}: error: {error_line(exc)}\n")

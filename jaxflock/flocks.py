@@ -10,6 +10,7 @@ import numpy as np
 import jax
 import jax.numpy as jnp
 
+from jaxflock import cache
 from jaxflock.integrate import flock_rollout
 from jaxflock.metrics import centroid
 from jaxflock.params import FlockParams
@@ -81,12 +82,31 @@ def relax(x, mask, p: FlockParams, t: float = 200.0, dt: float = 0.05, graph="un
     Starts from velocities v_d, integrates for ``t`` seconds, re-centres the centroid to the
     origin and synchronises velocities to v_d (the co-moving equilibrium of eq. 7).
     Returns (x, v), each (n_max, 3); padded rows are zero.
+
+    The result is a deterministic function of its arguments: with the command line's cache on
+    (``jaxflock.cache``) it is stored once per key (the input bits, the parameters, ``t``,
+    ``dt``, ``graph``, the dtype, the JAX version and device, and the source of the modules
+    that compute it) and read back, bit for bit, by later runs.
     """
     x = jnp.asarray(x)
     mask = jnp.asarray(mask, bool)
+    steps = int(round(t / dt))
+    key = cache.array_key("relax", x, mask, p, steps, float(dt), str(graph),
+                          sources=RELAX_SOURCES)
+    if key is not None:
+        hit = cache.load_arrays("flocks", key)
+        if hit is not None and hit["x"].shape == x.shape and hit["x"].dtype == x.dtype:
+            return jnp.asarray(hit["x"]), jnp.asarray(hit["v"])
     v_d = jnp.asarray(p.v_d, dtype=x.dtype)
     v = jnp.where(mask[:, None], jnp.broadcast_to(v_d, x.shape), 0.0)
-    x1, _ = flock_rollout(x, v, p, steps=int(round(t / dt)), dt=dt, mask=mask, graph=graph)
+    x1, _ = flock_rollout(x, v, p, steps=steps, dt=dt, mask=mask, graph=graph)
     x1 = place(x1, mask, jnp.zeros(3, x.dtype))
     x1 = jnp.where(mask[:, None], x1, 0.0)
+    if key is not None:
+        cache.save_arrays("flocks", key, x=x1, v=v)
     return x1, v
+
+
+#: the modules whose code computes ``relax`` (a change to any of them changes its cache key)
+RELAX_SOURCES = ("flocks", "integrate", "dynamics", "metrics", "params", "response", "wind",
+                 "struct")

@@ -81,3 +81,62 @@ def test_progress_flag_alone_puts_a_host_callback_in_the_program():
     assert "callback" not in text
     text = herd_jit.lower(key, scen, cfg.replace(progress=True)).as_text()
     assert "callback" in text
+
+
+def test_start_flock_is_cached_bit_for_bit_and_keyed_on_its_inputs(monkeypatch, tmp_path):
+    import numpy as np
+
+    from jaxflock import flocks, presets
+
+    monkeypatch.setenv(cache.ENV_DIR, str(tmp_path))
+    monkeypatch.delenv(cache.ENV_OFF, raising=False)
+    fresh, _, _ = presets.build("paper-fig17", {"stride": 0})  # cache off: library use
+    assert cache.active_dir() is None
+    with cache.configured():
+        first, _, _ = presets.build("paper-fig17", {"stride": 0})
+        assert len(list((tmp_path / "flocks").iterdir())) == 2  # relaxed and placed flocks
+        # another start distance is another start flock (the same relaxed one, moved)
+        other, _, _ = presets.build("paper-fig17", {"stride": 0, "start_distance": 400.0})
+        assert len(list((tmp_path / "flocks").iterdir())) == 3
+
+        def no_relax(*a, **k):
+            raise AssertionError("relaxed again")
+
+        monkeypatch.setattr(flocks, "relax", no_relax)
+        second, _, _ = presets.build("paper-fig17", {"stride": 0})
+    for s in (first, second):
+        assert np.asarray(s.x0).tobytes() == np.asarray(fresh.x0).tobytes()
+    assert cache.active_dir() is None  # the block ends, the cache is off again
+    shift = np.asarray(other.x0)[fresh.mask] - np.asarray(fresh.x0)[fresh.mask]
+    assert np.allclose(shift, shift[0]) and abs(shift[0, 0] - 100.0) < 1e-9
+
+
+def test_compile_notes_name_each_first_compile_once(capsys):
+    import dataclasses
+
+    import numpy as np
+
+    from jaxflock.sweep import batch
+
+    @dataclasses.dataclass(frozen=True)
+    class Cfg:
+        n_max: int = 8
+
+    class Toy:
+        name = "toy"
+
+        @staticmethod
+        def run(key, x, cfg):
+            return {"y": 2.0 * x}
+
+    inputs = [np.float64(i) for i in range(6)]
+    with batch.compile_notes(total=1):
+        out = batch.evaluate(Toy, Cfg(), inputs, list(range(6)), 0, chunk_size=4, lanes=2)
+        again = batch.evaluate(Toy, Cfg(), inputs, list(range(6)), 0, chunk_size=4, lanes=2)
+    err = capsys.readouterr().err
+    lines = [ln for ln in err.splitlines() if ln]
+    assert len(lines) == 1, err
+    assert lines[0].startswith("compiling toy, bucket 8 (1 of 1) ... ") and lines[0].endswith(" s")
+    assert np.array_equal(out["y"], 2.0 * np.arange(6)) and np.array_equal(again["y"], out["y"])
+    batch.evaluate(Toy, Cfg(n_max=16), inputs, list(range(6)), 0, chunk_size=4, lanes=2)
+    assert capsys.readouterr().err == ""  # outside the block: silent

@@ -15,7 +15,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxflock import flocks, struct
+from jaxflock import cache, flocks, struct
 from jaxflock.params import FlockParams, ParameterError, StaticConfig
 
 __all__ = ["HerdParams", "HerdConfig", "Scenario", "make_scenario", "SHAPES", "SWITCHES",
@@ -335,6 +335,10 @@ class Scenario:
     obs: Any = None
 
 
+#: the modules whose code builds ``make_scenario``'s start flock (its cache key)
+START_SOURCES = flocks.RELAX_SOURCES + ("herding/scenario",)
+
+
 def make_scenario(flock_params: FlockParams, herd_params: HerdParams, *, n: int, shape: str,
                   start_distance: float, seed: int = 0, cfg: HerdConfig | None = None,
                   lateral_offset: float = 0.0, altitude: float = 0.0, spacing: float | None = None,
@@ -387,14 +391,25 @@ def make_scenario(flock_params: FlockParams, herd_params: HerdParams, *, n: int,
         direction = math.cos(a) * vp + math.sin(a) * vh
         x, mask = flocks.linear(n, sp, tuple(direction), 0.0, n_max)
         rt = 0.0 if relax_t is None else float(relax_t)
-    x = np.asarray(flocks.perturb(jax.random.PRNGKey(int(seed)), jnp.asarray(x), mask, sigma))
-    if rt > 0:
-        x, _ = flocks.relax(x, mask, flock_params, t=rt,
-                            graph="undirected" if cfg is None else cfg.graph)
-        x = np.asarray(x)
     cg = -float(start_distance) * vh + float(lateral_offset) * vp + np.array([0, 0, altitude])
-    x = np.asarray(flocks.place(x, mask, cg))
-    x = np.where(mask[:, None], x, 0.0)
+    graph = "undirected" if cfg is None else cfg.graph
+    # the start flock is a deterministic function of these: with the command line's cache on,
+    # a later run reads it back instead of compiling and running perturb, relax and place
+    key = cache.array_key("start", x, mask, int(seed), float(sigma), rt, str(graph), cg,
+                          flock_params, sources=START_SOURCES)
+    hit = cache.load_arrays("flocks", key) if key is not None else None
+    if hit is not None and hit["x"].shape == x.shape:
+        x = hit["x"]
+    else:
+        x = np.asarray(flocks.perturb(jax.random.PRNGKey(int(seed)), jnp.asarray(x), mask,
+                                      sigma))
+        if rt > 0:
+            x, _ = flocks.relax(x, mask, flock_params, t=rt, graph=graph)
+            x = np.asarray(x)
+        x = np.asarray(flocks.place(x, mask, cg))
+        x = np.where(mask[:, None], x, 0.0)
+        if key is not None:
+            cache.save_arrays("flocks", key, x=x)
     v = np.where(mask[:, None], v_d[None, :], 0.0)
     off = np.asarray(pursuer_offset, dtype=float)
     x_p0 = cg + off[0] * vh + off[1] * vp + np.array([0.0, 0.0, off[2]])

@@ -9,8 +9,11 @@ the padding of the last chunk, or the number of local devices the chunk is shard
 from __future__ import annotations
 
 import collections
+import contextlib
 import math
-from typing import Any, Callable, Sequence
+import sys
+import time
+from typing import Any, Callable, Iterator, Sequence
 
 import jax
 import numpy as np
@@ -18,11 +21,61 @@ import numpy as np
 from jaxflock.errors import ParameterError
 
 __all__ = ["TRACE_COUNT", "compiled", "make_mesh", "round_chunk", "evaluate", "dispatch",
-           "gather", "stack"]
+           "gather", "stack", "compile_notes"]
 
 #: Traces of each compiled batch function, keyed by (kind, cfg): the retrace guard reads it.
 TRACE_COUNT: collections.Counter = collections.Counter()
 _COMPILED: dict = {}
+#: the (program, shapes) already called in this process: a first call compiles (or loads the
+#: program from the persistent cache); ``compile_notes`` says so on stderr
+_CALLED: set = set()
+_NOTES: dict[str, Any] = {"write": None, "total": 0, "count": 0, "bar": None}
+
+
+@contextlib.contextmanager
+def compile_notes(total: int, bar=None) -> Iterator[None]:
+    """Inside the block, each first call of a compiled batch program writes one line to
+    stderr, ``compiling herding, bucket 16 (1 of 3) ... 12.3 s``: the wait before the first
+    results, named. ``total``: the programs the run expects (0: no count); ``bar``: a tqdm bar
+    on stderr, cleared for the line and drawn again after it."""
+    old = dict(_NOTES)
+    _NOTES.update(write=_stderr, total=int(total), count=0, bar=bar)
+    try:
+        yield
+    finally:
+        _NOTES.update(old)
+
+
+def _stderr(text: str) -> None:
+    sys.stderr.write(text)
+    sys.stderr.flush()
+
+
+def _call(fn, key, root, ids, batch):
+    """``fn(root, ids, batch)``, with a compile note the first time these shapes are seen."""
+    sig = (key, ids.shape, str(jax.tree_util.tree_structure(batch)),
+           tuple(np.shape(a) for a in jax.tree_util.tree_leaves(batch)))
+    write = _NOTES["write"]
+    if write is None or sig in _CALLED:
+        _CALLED.add(sig)
+        return fn(root, ids, batch)
+    _CALLED.add(sig)
+    _NOTES["count"] += 1
+    kind, cfg, _ = key
+    of = f" ({_NOTES['count']} of {_NOTES['total']})" if _NOTES["total"] else ""
+    bucket = getattr(cfg, "n_max", None)
+    bar = _NOTES["bar"]
+    if bar is not None:
+        bar.clear()
+    write(f"compiling {kind}{f', bucket {bucket}' if bucket is not None else ''}{of} ...")
+    t0 = time.perf_counter()
+    try:
+        out = fn(root, ids, batch)  # traces and compiles now; the run itself is asynchronous
+    finally:
+        write(f" {time.perf_counter() - t0:.1f} s\n")
+        if bar is not None:
+            bar.refresh()
+    return out
 
 
 def compiled(kind, cfg, lanes: int) -> Callable:
@@ -125,7 +178,8 @@ def dispatch(kind, cfg, inputs: Sequence[Any], ids: Sequence[int], root_seed: in
             id_arr = np.asarray(cid[j * per:(j + 1) * per], dtype=np.uint32)
             if d is not None:
                 batch, id_arr = jax.device_put((batch, id_arr), d)
-            parts.append(fn(roots[j], id_arr, batch))  # asynchronous
+            parts.append(_call(fn, (kind.name, cfg, int(lanes)), roots[j], id_arr,
+                               batch))  # asynchronous
         pending.append((real, parts))
         if depth is not None:
             in_flight = [i for i, p in enumerate(pending) if not isinstance(p, dict)]

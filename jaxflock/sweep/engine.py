@@ -10,6 +10,7 @@ of local devices the chunk is sharded over, or whether it ran in a Dask worker.
 from __future__ import annotations
 
 import collections
+import contextlib
 import dataclasses
 import os
 import sys
@@ -22,8 +23,8 @@ import pandas as pd
 import jaxflock
 from jaxflock.errors import ParameterError
 from jaxflock.sweep import cluster
-from jaxflock.sweep.batch import (TRACE_COUNT, compiled, dispatch, evaluate, gather, make_mesh,
-                                  round_chunk)
+from jaxflock.sweep.batch import (TRACE_COUNT, compile_notes, compiled, dispatch, evaluate,
+                                  gather, make_mesh, round_chunk)
 from jaxflock.sweep.dpmin import dpmin_search
 from jaxflock.sweep.registry import DEFAULT_KIND, KINDS
 from jaxflock.sweep.spec import scenario_table
@@ -194,13 +195,17 @@ def _run_in_store(store, spec, table, manifest, out, chunk_size, devices, schedu
             results = _pipelined(tasks)
         else:
             results = cluster.run_tasks_dask(tasks, scheduler, run_task)
-        for task, df in results:
-            store.write_part(df, task.bucket)
-            completed += len(df)
-            bar.update(len(df))
-            if time.monotonic() - last > consolidate_every_s:
-                store.consolidate()
-                last = time.monotonic()
+        # one line before each bucket's compile (in this process; Dask workers compile apart)
+        notes = (compile_notes(len({t.bucket for t in tasks}), bar)
+                 if progress and scheduler is None else contextlib.nullcontext())
+        with notes:
+            for task, df in results:
+                store.write_part(df, task.bucket)
+                completed += len(df)
+                bar.update(len(df))
+                if time.monotonic() - last > consolidate_every_s:
+                    store.consolidate()
+                    last = time.monotonic()
     finally:
         bar.close()
     df = store.consolidate()

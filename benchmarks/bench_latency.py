@@ -1,0 +1,171 @@
+"""Time to first answer: how long the command line takes before it answers.
+
+Measures, each in fresh interpreters (the way a user meets them):
+
+- ``jaxflock --help``, ``jaxflock simulate --no-such-option`` (an argument error) and, as the
+  reference for the machine's speed, ``python -c "import jax"``;
+- ``jaxflock simulate --preset paper-fig17 --json``: **cold** (an empty cache folder) and **warm**
+  (the second run into the same folder), with the number of XLA compilations, the seconds inside
+  XLA's backend compiler, in tracing and in lowering, and the persistent-cache hits;
+
+and prints them with their conditions (load average before and after, cores, JAX version).
+``--against PATH`` repeats every figure for another source tree (e.g. a checkout of main) in the
+same run, interleaved, so the ratios hold however loaded the machine is; that tree's cold/warm
+runs get ``JAX_COMPILATION_CACHE_DIR`` (its own cache switch, if it has none).
+
+    python benchmarks/bench_latency.py [--repeats 3] [--against /path/to/other/checkout] [--json]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+#: runs ``jaxflock.cli.main(argv)`` and prints one JSON line of compile statistics on stderr
+_PROBE = r"""
+import collections, json, sys, time
+t0 = time.perf_counter()
+try:
+    from jaxflock import cache as _cache
+    _cache.configure("--no-cache" in sys.argv)
+except ImportError:
+    pass
+import jax
+from jax import monitoring
+n = collections.Counter(); s = collections.defaultdict(float)
+monitoring.register_event_listener(lambda e, **k: n.update([e]))
+def _d(e, d, **k):
+    n[e] += 1; s[e] += d
+monitoring.register_event_duration_secs_listener(_d)
+from jaxflock.cli import main
+rc = main(sys.argv[1:])
+p = "/jax/core/compile/"
+sys.stderr.write("\nLATENCY " + json.dumps(dict(
+    wall_s=time.perf_counter() - t0, compiles=n[p + "backend_compile_duration"],
+    backend_s=s[p + "backend_compile_duration"], trace_s=s[p + "jaxpr_trace_duration"],
+    lower_s=s[p + "jaxpr_to_mlir_module_duration"],
+    cache_hits=n["/jax/compilation_cache/cache_hits"])) + "\n")
+sys.exit(rc)
+"""
+
+SIMULATE = ["simulate", "--preset", "paper-fig17", "--json"]
+
+
+def _env(tree: str, cache: str | None) -> dict:
+    env = {k: v for k, v in os.environ.items()
+           if not k.startswith(("JAX_COMPILATION_CACHE", "JAX_PERSISTENT_CACHE", "JAXFLOCK_"))}
+    env["PYTHONPATH"] = tree
+    if cache is not None:
+        env["JAXFLOCK_CACHE_DIR"] = cache
+        env["JAX_COMPILATION_CACHE_DIR"] = os.path.join(cache, "jit")  # a tree with no switch
+    return env
+
+
+def _wall(cmd: list[str], env: dict) -> float:
+    t = time.perf_counter()
+    subprocess.run(cmd, env=env, cwd=ROOT, capture_output=True, check=False)
+    return time.perf_counter() - t
+
+
+def _simulate(tree: str, cache: str) -> dict:
+    t = time.perf_counter()
+    proc = subprocess.run([sys.executable, "-c", _PROBE, *SIMULATE], env=_env(tree, cache),
+                          cwd=ROOT, capture_output=True, text=True)
+    wall = time.perf_counter() - t
+    line = [ln for ln in proc.stderr.splitlines() if ln.startswith("LATENCY ")]
+    if proc.returncode != 0 or not line:
+        raise SystemExit(f"simulate failed in {tree}:\n{proc.stderr[-2000:]}")
+    out = json.loads(line[-1][len("LATENCY "):])
+    out.update(wall_s=wall, result=json.loads(proc.stdout))
+    return out
+
+
+def measure(trees: list[str], repeats: int) -> dict:
+    py = sys.executable
+    res: dict = {t: {"help": [], "error": [], "cold": [], "warm": []} for t in trees}
+    ref = []
+    for _ in range(repeats):
+        ref.append(_wall([py, "-c", "import jax"], _env(ROOT, None)))
+        for tree in trees:
+            res[tree]["help"].append(_wall([py, "-m", "jaxflock", "--help"], _env(tree, None)))
+            res[tree]["error"].append(_wall([py, "-m", "jaxflock", "simulate", "--no-such-option"],
+                                            _env(tree, None)))
+    for _ in range(repeats):
+        for tree in trees:
+            folder = tempfile.mkdtemp(prefix="jaxflock-bench-cache-")
+            try:
+                res[tree]["cold"].append(_simulate(tree, folder))
+                res[tree]["warm"].append(_simulate(tree, folder))
+            finally:
+                shutil.rmtree(folder, ignore_errors=True)
+    res["import_jax_s"] = ref
+    return res
+
+
+def _med(xs):
+    return statistics.median(xs)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--repeats", type=int, default=2, help="runs of each figure (median)")
+    ap.add_argument("--against", default=None, metavar="PATH",
+                    help="another source tree to measure in the same run (e.g. main)")
+    ap.add_argument("--json", action="store_true", help="print the raw figures as JSON")
+    args = ap.parse_args(argv)
+    trees = [ROOT] + ([os.path.abspath(args.against)] if args.against else [])
+    load0 = os.getloadavg()
+    t0 = time.time()
+    res = measure(trees, args.repeats)
+    load1 = os.getloadavg()
+    import jax
+
+    cond = dict(date_utc=time.strftime("%Y-%m-%d %H:%M", time.gmtime(t0)), cores=os.cpu_count(),
+                load_before=[round(x, 2) for x in load0], load_after=[round(x, 2) for x in load1],
+                jax=jax.__version__, device=jax.devices()[0].device_kind, repeats=args.repeats,
+                import_jax_s=round(_med(res["import_jax_s"]), 2))
+    if args.json:
+        print(json.dumps(dict(conditions=cond, trees=trees,
+                              figures={t: res[t] for t in trees}), default=str, indent=1))
+        return 0
+    print(f"conditions: {cond['date_utc']} UTC, {cond['cores']} cores, load average "
+          f"{cond['load_before']} before, {cond['load_after']} after; jax {cond['jax']} "
+          f"({cond['device']}); 'python -c \"import jax\"' {cond['import_jax_s']:.2f} s; "
+          f"medians of {args.repeats}")
+    for tree in trees:
+        r = res[tree]
+        cold, warm = r["cold"], r["warm"]
+        c = {k: _med([x[k] for x in cold]) for k in cold[0] if k != "result"}
+        w = {k: _med([x[k] for x in warm]) for k in warm[0] if k != "result"}
+        same = all(x["result"] == cold[0]["result"] for x in cold + warm)
+        print(f"\n{tree}")
+        print(f"  jaxflock --help                          {_med(r['help']):6.2f} s")
+        print(f"  jaxflock simulate --no-such-option       {_med(r['error']):6.2f} s")
+        print(f"  simulate --preset paper-fig17 --json")
+        print(f"    cold  {c['wall_s']:6.2f} s  {c['compiles']:3.0f} compilations, backend "
+              f"{c['backend_s']:5.2f} s, tracing {c['trace_s']:4.2f} s, lowering "
+              f"{c['lower_s']:4.2f} s, cache hits {c['cache_hits']:.0f}")
+        print(f"    warm  {w['wall_s']:6.2f} s  {w['compiles']:3.0f} compilations, backend "
+              f"{w['backend_s']:5.2f} s, tracing {w['trace_s']:4.2f} s, lowering "
+              f"{w['lower_s']:4.2f} s, cache hits {w['cache_hits']:.0f}")
+        print(f"    warm / cold {w['wall_s'] / c['wall_s']:.2f}; every run's JSON identical: {same}")
+    if len(trees) == 2:
+        a, b = (res[t] for t in trees)
+        print("\nratios (this tree / the other, same run): "
+              f"--help {_med(a['help']) / _med(b['help']):.2f}, "
+              f"cold {_med([x['wall_s'] for x in a['cold']]) / _med([x['wall_s'] for x in b['cold']]):.2f}, "
+              f"warm {_med([x['wall_s'] for x in a['warm']]) / _med([x['wall_s'] for x in b['warm']]):.2f}; "
+              f"same JSON: {a['cold'][0]['result'] == b['cold'][0]['result']}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
