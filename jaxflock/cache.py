@@ -65,6 +65,13 @@ def configure(no_cache: bool = False) -> str | None:
     the caller's own and stay as they are; only the flock cache follows ``no_cache``.
     """
     path = cache_dir(no_cache)
+    if path is not None:
+        try:
+            os.makedirs(os.path.join(path, "jit"), exist_ok=True)
+        except OSError as exc:  # a read-only home, a file in the way: run without it
+            sys.stderr.write(f"jaxflock: cannot use the cache folder {path} "
+                             f"({exc.strerror or type(exc).__name__}); running without a cache\n")
+            path = None
     _ACTIVE["dir"] = path
     if "jax" in sys.modules:
         return path

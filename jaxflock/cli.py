@@ -27,7 +27,8 @@ def _command_modules() -> list[str]:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = Parser(prog="jaxflock", description=(
+    # global options are never abbreviated: a command's own --n is not an ambiguous --no-...
+    parser = Parser(prog="jaxflock", allow_abbrev=False, description=(
         "JAX batch simulator of robotic herding of bird flocks "
         "(Paranjape, Chung, Kim & Shim, IEEE T-RO 2018)."))
     parser.add_argument("--version", action="version", version=f"jaxflock {jaxflock.__version__}")

@@ -140,3 +140,14 @@ def test_compile_notes_name_each_first_compile_once(capsys):
     assert np.array_equal(out["y"], 2.0 * np.arange(6)) and np.array_equal(again["y"], out["y"])
     batch.evaluate(Toy, Cfg(n_max=16), inputs, list(range(6)), 0, chunk_size=4, lanes=2)
     assert capsys.readouterr().err == ""  # outside the block: silent
+
+
+def test_unusable_cache_folder_is_one_line_and_no_cache(monkeypatch, tmp_path, capsys):
+    blocker = tmp_path / "a-file"
+    blocker.write_text("not a folder")
+    monkeypatch.setenv(cache.ENV_DIR, str(blocker))
+    monkeypatch.delenv(cache.ENV_OFF, raising=False)
+    with cache.configured() as folder:
+        assert folder is None and cache.active_dir() is None
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "cannot use the cache folder" in err[0]

@@ -57,11 +57,12 @@ def test_command_help_imports_no_jax(command):
 
 
 def test_argument_errors_are_fast_and_one_line():
-    for argv in (("simulate", "--no-such-option"), ("no-such-command",), ("dpmin", "--lanes")):
+    for argv in (("simulate", "--no-such-option"), ("no-such-command",), ("dpmin", "--lanes"),
+                 ("stability", "--n")):  # --n: the command's own, not a prefix of --no-cache
         proc, loaded = _probe(*argv)
         assert proc.returncode == 2
         lines = [ln for ln in proc.stderr.strip().splitlines() if ln and not ln.startswith("LOADED")]
-        assert len(lines) == 1 and "error" in lines[0], proc.stderr
+        assert len(lines) == 1 and "error" in lines[0] and "ambiguous" not in lines[0], proc.stderr
         assert loaded == [], f"jaxflock {' '.join(argv)} imported {loaded}"
 
 
