@@ -27,6 +27,7 @@ def _command_modules() -> list[str]:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    # global options are never abbreviated: a command's own --n is not an ambiguous --no-...
     parser = Parser(prog="jaxflock", allow_abbrev=False, description=(
         "JAX batch simulator of robotic herding of bird flocks "
         "(Paranjape, Chung, Kim & Shim, IEEE T-RO 2018)."))
@@ -74,9 +75,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     name = args.command + (f" {args.fit_command}" if getattr(args, "fit_command", None) else "")
     debug = bool(getattr(args, "debug", False))
-    cache.configure(no_cache=bool(getattr(args, "no_cache", False)))
     try:
-        with validate.limits(enforce=not getattr(args, "no_limits", False)):
+        with validate.limits(enforce=not getattr(args, "no_limits", False)), \
+                cache.configured(no_cache=bool(getattr(args, "no_cache", False))):
             rc = func(args)
     except _known_errors() as exc:
         sys.stderr.write(f"jaxflock {name}: error: {error_line(exc)}\n")
