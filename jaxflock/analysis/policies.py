@@ -390,6 +390,9 @@ def analyse(folders: Sequence[str] | None = None, table=None, B: int = 2000, see
     from jaxflock.fsio import atomic_write_text, write_json
 
     df = collect(folders) if table is None else table
+    if table is not None:  # a policy_study.csv: the columns the study reads
+        common.require_columns(df, list(_KEY) + ["seed", "dpmin_m", "dpmin_status",
+                                                 "bracket_m"], "policy study table")
     summ = summarise(df, B, seed)
     res = dict(rows=int(len(df)), summary=summ, pursuer_value=pursuer_value(df, B, seed),
                versus_mwaypoint=versus(df, "mwaypoint", B, seed),

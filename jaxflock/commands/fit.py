@@ -353,8 +353,10 @@ def run_synthetic(args):
         if args.n < 1 or not args.duration > 1:
             raise UsageError("--n must be >= 1 and --duration > 1 s")
         steps = args.duration / 0.01  # flock_tracks: 10 fine steps per 0.1 s sample
+        check_run("fit synthetic", steps=steps)
         check_run("fit synthetic", steps=steps,
-                  bytes_=estimate_run_bytes(args.n, records=int(args.duration / 0.1) + 1))
+                  bytes_=estimate_run_bytes(args.n,
+                                            records=int(min(args.duration / 0.1, 1e15)) + 1))
     os.makedirs(args.out, exist_ok=True)
     if args.kind == "egret":
         if not args.k_g > 0:
