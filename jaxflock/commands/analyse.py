@@ -230,6 +230,10 @@ def _check_out_file(path: str | None, flag: str) -> None:
 
 def run_ratios(args):
     _check(args)
+    check_cap("seeds", len(args.seeds), "--seeds")
+    for s_ in args.seeds:
+        if not 0 <= s_ < 2**31:
+            raise UsageError(f"--seeds must be integers in [0, 2^31), got {s_}")
     _check_out_file(args.out, "--out")  # before the minutes-long study, not after it
     _check_out_file(args.plot, "--plot")
     if args.results is not None:

@@ -333,6 +333,9 @@ def check_folder(spec: dict, out) -> None:
     out = Path(check_out_dir(out))
     if not out.is_dir():
         return
+    if (out / "manifest.json").exists() or (out / "parts").is_dir():
+        raise ParameterError(f"{out} holds a sweep's results (manifest.json, parts/); use "
+                             "another --out")
     if _load_ckpt(out, spec_hash(spec)) is not None:
         return
     if (out / POLICY_FILE).exists():

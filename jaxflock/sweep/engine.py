@@ -157,6 +157,9 @@ def run_sweep(spec, out: str, chunk_size: int | None = None, devices: int = 1,
     else:
         cluster.probe_scheduler(scheduler)  # before the manifest is touched
     check_out_dir(out)
+    if os.path.exists(os.path.join(out, "policy.json")):
+        raise ParameterError(f"--out {out} holds a trained policy (policy.json); use a new "
+                             "--out folder")
     rounded = round_chunk(chunk_size, spec.lanes, devices if scheduler is None else 1)
     if rounded != chunk_size and progress:
         print(f"jaxflock sweep: chunk size {chunk_size} rounded up to {rounded} "
