@@ -7,16 +7,18 @@ bad input into one clear line on stderr with exit code 2 (no traceback).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import pkgutil
 import sys
+import warnings
 from typing import Callable, Sequence
 
 import jaxflock
 import jaxflock.commands
 from jaxflock import validate
-from jaxflock.commands._shared import (Parser, UsageError, common_parent, emit,  # noqa: F401
-                                       global_options, jsonable, parse_sets)
+from jaxflock.commands._shared import (Parser, UsageError, apply_precision,  # noqa: F401
+                                       common_parent, emit, global_options, jsonable, parse_sets)
 from jaxflock.params import ParameterError
 
 __all__ = ["main", "UsageError", "emit", "jsonable", "parse_sets", "common_parent"]
@@ -74,8 +76,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     name = args.command + (f" {args.fit_command}" if getattr(args, "fit_command", None) else "")
     debug = bool(getattr(args, "debug", False))
+    x64_before = apply_precision(args)  # --precision: before any JAX computation
     try:
-        with validate.limits(enforce=not getattr(args, "no_limits", False)):
+        with validate.limits(enforce=not getattr(args, "no_limits", False)), _quiet(debug):
             rc = func(args)
     except _known_errors() as exc:
         sys.stderr.write(f"jaxflock {name}: error: {error_line(exc)}\n")
@@ -92,7 +95,34 @@ def main(argv: Sequence[str] | None = None) -> int:
         sys.stderr.write(f"jaxflock {name}: unexpected error: {type(exc).__name__}: {text} "
                          "(rerun with --debug for the traceback)\n")
         return 1
+    finally:
+        if x64_before is not None:  # a Python caller of main() gets its own setting back
+            import jax
+
+            jax.config.update("jax_enable_x64", x64_before)
     return int(rc or 0)
+
+
+@contextlib.contextmanager
+def _quiet(debug: bool):
+    """Warnings of the libraries (JAX, NumPy, pandas, matplotlib) kept off stderr unless
+    --debug; jaxflock's own messages are printed, not warned."""
+    if debug:
+        yield
+        return
+    import logging
+
+    loggers = [logging.getLogger(n) for n in ("jax", "absl", "matplotlib")]
+    levels = [lg.level for lg in loggers]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        for lg in loggers:
+            lg.setLevel(logging.ERROR)
+        try:
+            yield
+        finally:
+            for lg, level in zip(loggers, levels):
+                lg.setLevel(level)
 
 
 if __name__ == "__main__":  # pragma: no cover

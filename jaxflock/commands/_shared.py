@@ -10,16 +10,48 @@ from typing import Any, Sequence
 
 from jaxflock.encode import dumps, jsonable
 
-__all__ = ["Parser", "UsageError", "emit", "jsonable", "parse_sets", "common_parent", "global_options"]
+__all__ = ["Parser", "HelpFormatter", "UsageError", "emit", "human_lines", "jsonable", "parse_sets",
+           "common_parent", "global_options", "apply_precision", "wants_x64", "PRECISIONS"]
+
+#: the arithmetic a command may run in (``--precision``)
+PRECISIONS = ("float32", "float64")
 
 
 class UsageError(Exception):
     """Bad input on the command line: printed as one line, exit code 2."""
 
 
+class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Shows each option's default, except where there is nothing to show (a flag, no default)."""
+
+    def _get_help_string(self, action):
+        help_ = action.help or ""
+        if action.default in (None, False, [], argparse.SUPPRESS) or "%(default)" in help_:
+            return help_
+        return super()._get_help_string(action)
+
+
 class Parser(argparse.ArgumentParser):
+    def __init__(self, *args, **kwargs):
+        kwargs.setdefault("formatter_class", HelpFormatter)
+        super().__init__(*args, **kwargs)
+
     def error(self, message: str):  # one line, exit 2 (argparse's own convention too)
-        self.exit(2, f"{self.prog}: error: {message}\n")
+        self.exit(2, f"{self.prog}: error: {message}{did_you_mean(message)}\n")
+
+
+def did_you_mean(message: str) -> str:
+    """``"; did you mean 'simulate'?"`` for argparse's "invalid choice: 'simulat' (choose from
+    ...)" where a choice is close (difflib), else ``""``."""
+    import difflib
+    import re
+
+    m = re.search(r"invalid choice: '([^']*)' \(choose from (.*)\)", message)
+    if not m:
+        return ""
+    choices = re.findall(r"'([^']*)'", m.group(2)) or [c.strip() for c in m.group(2).split(",")]
+    close = difflib.get_close_matches(m.group(1), choices, n=1, cutoff=0.6)
+    return f"; did you mean {close[0]!r}?" if close else ""
 
 
 def global_options(parser: argparse.ArgumentParser, default: Any) -> None:
@@ -39,7 +71,31 @@ def common_parent() -> argparse.ArgumentParser:
                         help="print exactly one JSON object on stdout (logs go to stderr)")
     parent.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
                         help="override a parameter, e.g. --set k_p=20 (repeatable)")
+    parent.add_argument("--precision", choices=PRECISIONS, default=None,
+                        help="arithmetic of the computation (default: float32, or float64 where "
+                             "JAX_ENABLE_X64=1; fit, stability, theory and analyse ratios compute "
+                             "in float64 unless given float32)")
     return parent
+
+
+def apply_precision(args: argparse.Namespace):
+    """Set JAX's x64 flag from ``--precision`` (before any JAX computation); returns the
+    previous value to restore, or None where the option was not given (nothing changed)."""
+    precision = getattr(args, "precision", None)
+    if precision is None:
+        return None
+    import jax
+
+    before = bool(jax.config.read("jax_enable_x64"))
+    jax.config.update("jax_enable_x64", precision == "float64")
+    return before
+
+
+def wants_x64(args: argparse.Namespace, default: bool = True) -> bool:
+    """Whether a command whose own default is float64 (fit, stability, theory, analyse ratios)
+    runs in float64: yes unless ``--precision float32`` was given."""
+    precision = getattr(args, "precision", None)
+    return default if precision is None else precision == "float64"
 
 
 def _parse_value(text: str) -> Any:
@@ -82,13 +138,58 @@ def parse_sets(sets: Sequence[str]) -> dict[str, Any]:
     return out
 
 
+def _number(v: float) -> str:
+    if abs(v) >= 1e308:
+        return "inf" if v > 0 else "-inf"
+    return f"{v:.4g}"
+
+
+def fmt_value(v: Any) -> str:
+    """One value for people: floats to 4 significant digits, lists as ``a, b, c`` (numbers)
+    or ``[lo, hi]`` (an interval: a key ending in ``ci``)."""
+    if isinstance(v, bool) or v is None:
+        return str(v).lower() if isinstance(v, bool) else "n/a"
+    if isinstance(v, float):
+        return _number(v)
+    if isinstance(v, (list, tuple)):
+        return ", ".join("n/a" if x is None else fmt_value(x) for x in v)
+    return str(v)
+
+
+def human_lines(result: dict[str, Any], indent: str = "") -> list[str]:
+    """``key  value`` lines of a (``jsonable``) result: None (not applicable, or NaN) hidden,
+    floats to 4 significant digits, an interval (key ending in ``ci``) as ``[lo, hi]``, a list
+    of strings one per line, a table (dict) indented beneath its key."""
+    shown = {k: v for k, v in result.items() if v is not None and v != {} and v != []}
+    width = max((len(k) for k in shown), default=0)
+    lines = []
+    for k, v in shown.items():
+        if isinstance(v, dict):
+            lines.append(f"{indent}{k}")
+            lines += human_lines(v, indent + "  ")
+        elif isinstance(v, list) and v and all(isinstance(x, str) for x in v) and (
+                len(v) > 3 or max(len(x) for x in v) > 30):
+            lines.append(f"{indent}{k:<{width}}  {v[0]}")
+            lines += [f"{indent}{'':<{width}}  {x}" for x in v[1:]]
+        elif isinstance(v, list) and v and all(isinstance(x, dict) for x in v):
+            lines.append(f"{indent}{k}")
+            for x in v:
+                lines.append(f"{indent}  -")
+                lines += human_lines(x, indent + "    ")
+        elif isinstance(v, list) and (k.endswith("ci") or k.endswith("_ci")) and len(v) == 2:
+            lines.append(f"{indent}{k:<{width}}  [{fmt_value(v)}]")
+        else:
+            lines.append(f"{indent}{k:<{width}}  {fmt_value(v)}")
+    return lines
+
+
 def emit(result: dict[str, Any], args: argparse.Namespace) -> None:
-    """Print a command's result: one JSON object with --json, else ``key: value`` lines."""
+    """Print a command's result: one JSON object with --json (full precision), else readable
+    ``key  value`` lines (``human_lines``)."""
     result = jsonable(result)
     if getattr(args, "json", False):
         sys.stdout.write(dumps(result, sort_keys=False) + "\n")
     else:
-        width = max((len(k) for k in result), default=0)
-        for k, v in result.items():
-            sys.stdout.write(f"{k:<{width}}  {v}\n")
+        for line in human_lines(result):
+            sys.stdout.write(line + "\n")
     sys.stdout.flush()

@@ -15,7 +15,7 @@ import jax
 
 from jaxflock.analysis import (behaviour, common, law, policies, ratios, region, remark1,
                                robustness, theorem2)
-from jaxflock.commands._shared import UsageError, emit
+from jaxflock.commands._shared import UsageError, emit, wants_x64
 from jaxflock.fsio import write_json
 from jaxflock.validate import check_out_dir
 
@@ -79,7 +79,8 @@ def register(sub, parents):
                    help="Fig. 18 line angle, deg (90: in file, the preset; 0: abreast)")
     a.add_argument("--out", help="write the result as JSON to this file")
     a.add_argument("--plot", help="write the figure to this PNG")
-    a.add_argument("--float32", action="store_true", help="run in float32 (default float64)")
+    a.add_argument("--float32", action="store_true",
+                   help="run in float32 (the same as --precision float32; default float64)")
     a.set_defaults(func=run_ratios)
 
     a = kinds.add_parser("region", parents=parents, help="the success region of a 2-D sweep",
@@ -238,7 +239,7 @@ def run_ratios(args):
             raise common.AnalysisError(f"{args.results} is not the JSON of `analyse ratios "
                                        f"--out` ({type(exc).__name__}: {exc})") from None
     else:
-        if not args.float32:
+        if not args.float32 and wants_x64(args):
             jax.config.update("jax_enable_x64", True)
         out = ratios.study(args.graphs, args.seeds, fig18_angle_deg=args.fig18_angle,
                            progress=lambda s: print(s, file=sys.stderr, flush=True))

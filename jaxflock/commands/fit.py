@@ -16,7 +16,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxflock.commands._shared import UsageError, emit, parse_sets
+from jaxflock.commands._shared import UsageError, emit, parse_sets, wants_x64
 from jaxflock.fsio import write_json
 from jaxflock.identify.lstsq import engaged_samples, fit_lstsq_arrays
 from jaxflock.identify.step_response import fit_step_response, is_egret_case, paper_egret
@@ -129,8 +129,8 @@ def _no_sets(args, name):
                          "no --set; see --help for its options)")
 
 
-def _x64():
-    jax.config.update("jax_enable_x64", True)
+def _x64(args):
+    jax.config.update("jax_enable_x64", wants_x64(args))  # float64 unless --precision float32
 
 
 def _radii(args):
@@ -209,7 +209,7 @@ def run_lstsq(args):
 
 @_guard
 def run_gradient(args):
-    _x64()
+    _x64(args)
 
     if args.steps < 0 or args.segment < 1 or args.substeps < 1 or args.polish < 0:
         raise UsageError("--steps, --polish must be >= 0 and --segment, --substeps >= 1")
@@ -339,7 +339,7 @@ def run_synthetic(args):
                      v_par=list(synthetic.EGRET["v_par"]), t_engage=synthetic.EGRET["t_engage"])
         emit(dict(files=[path], truth=truth), args)
         return 0
-    _x64()
+    _x64(args)
     if args.n < 1 or not args.duration > 1:
         raise UsageError("--n must be >= 1 and --duration > 1 s")
     f = synthetic.flock_tracks(seed=args.seed, n=args.n, duration=args.duration,

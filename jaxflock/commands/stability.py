@@ -7,7 +7,7 @@ import sys
 
 import jax
 
-from jaxflock.commands._shared import UsageError, emit
+from jaxflock.commands._shared import UsageError, emit, wants_x64
 from jaxflock.commands.theory import load_flock_params, preset_flock
 from jaxflock.fsio import write_json
 from jaxflock.params import parse_graph
@@ -44,7 +44,7 @@ def register(sub, parents):
 
 
 def run(args):
-    with jax.enable_x64(True):  # a zero count needs float64 Jacobians
+    with jax.enable_x64(wants_x64(args)):  # a zero count needs float64 Jacobians
         return _run(args)
 
 

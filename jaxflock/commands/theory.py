@@ -11,7 +11,7 @@ import jax
 import numpy as np
 
 from jaxflock import presets, theory
-from jaxflock.commands._shared import UsageError, emit, parse_sets
+from jaxflock.commands._shared import UsageError, emit, parse_sets, wants_x64
 from jaxflock.params import FlockParams
 from jaxflock.validate import finite_float
 
@@ -69,7 +69,7 @@ def register(sub, parents):
 
 
 def run(args):
-    with jax.enable_x64(True):  # closed forms in float64 (the CLI prints full precision)
+    with jax.enable_x64(wants_x64(args)):  # closed forms in float64 (the CLI prints full precision)
         return _run(args)
 
 
