@@ -15,8 +15,17 @@ from jaxflock.herding import (  # noqa: E402
     HerdParams, HerdConfig, Scenario, make_scenario, herd, herd_batch,
 )
 
+
+
+def load(path):
+    """A sweep's results as a pandas DataFrame: ``jaxflock.analysis.summary.load``."""
+    from jaxflock.analysis.summary import load as _load
+
+    return _load(path)
+
+
 __all__ = [
-    "FlockParams", "SimConfig", "ParameterError", "acceleration", "flock_rollout", "rollout",
+    "load", "FlockParams", "SimConfig", "ParameterError", "acceleration", "flock_rollout", "rollout",
     "Trajectory", "herding", "presets", "identify", "HerdParams", "HerdConfig", "Scenario", "make_scenario",
     "herd", "herd_batch", "dynamics", "integrate", "metrics", "flocks", "theory", "stability", "__version__",
 ]

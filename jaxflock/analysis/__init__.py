@@ -7,12 +7,13 @@
 - ``ratios``: the Figs. 16-18 herding-distance ratios on several neighbour graphs (a study that
   runs its own herding).
 - ``region``: the success region of a simulate-mode sweep over two parameters.
+- ``summary``: any sweep's success rates, medians and counts by any columns; ``load``.
 
 Every bad input is one ``AnalysisError`` (a ``ParameterError``: the CLI exits 2 on it). The
-command line is ``jaxflock analyse law|theorem2|remark1|ratios|region``; the scripts in the
+command line is ``jaxflock analyse law|theorem2|remark1|ratios|region|summary``; the scripts in the
 repository's ``analysis/`` folder are thin studies over these modules.
 """
 from jaxflock.analysis.common import AnalysisError
-from jaxflock.analysis import common, law, ratios, region, remark1, theorem2
+from jaxflock.analysis import common, law, ratios, region, remark1, summary, theorem2
 
-__all__ = ["AnalysisError", "common", "law", "ratios", "region", "remark1", "theorem2"]
+__all__ = ["AnalysisError", "common", "law", "ratios", "region", "remark1", "summary", "theorem2"]

@@ -10,8 +10,25 @@ import numpy as np
 
 from jaxflock.params import ParameterError
 
-__all__ = ["AnalysisError", "read_table", "require_columns", "bootstrap_ci", "quantiles",
-           "fmt", "fmt_ci", "save_figure", "md_table"]
+__all__ = ["AnalysisError", "read_table", "require_columns", "numeric_column", "column_label",
+           "bootstrap_ci", "quantiles", "fmt", "fmt_ci", "save_figure", "md_table"]
+
+#: axis labels of the columns that have a name in the paper; any other column is labelled by
+#: its own name, with the unit its suffix says (``_m``: m, ``_s``: s, ``_rad``: rad)
+LABELS = {"n": "flock size n (birds)", "dpmin_m": "D_p,min (m)",
+          "dpmin_theorem2_m": "eq. (20) D_p,min (m)", "herding_distance_m": "herding distance (m)",
+          "start_distance": "start distance (m)", "k_p": "k_p", "R_agg": "R_agg (m)"}
+_UNITS = {"_m": "m", "_s": "s", "_rad": "rad", "_deg": "deg"}
+
+
+def column_label(col: str) -> str:
+    """The axis label of a results column: ``herding_distance_m`` -> ``herding distance (m)``."""
+    if col in LABELS:
+        return LABELS[col]
+    for suffix, unit in _UNITS.items():
+        if col.endswith(suffix) and len(col) > len(suffix):
+            return f"{col[:-len(suffix)].replace('_', ' ')} ({unit})"
+    return col
 
 
 class AnalysisError(ParameterError):
@@ -40,6 +57,18 @@ def require_columns(df, cols: Sequence[str], path: str = "table") -> None:
         if c not in df.columns:
             raise AnalysisError(f"{path} has no column {c!r} (columns: "
                                 f"{', '.join(map(str, df.columns))})")
+
+
+def numeric_column(df, col: str, what: str = "column", path: str = "results"):
+    """``df[col]`` as float, or AnalysisError (one line) when the column is missing or is not
+    numbers (strings, bools)."""
+    import pandas as pd
+
+    require_columns(df, (col,), path)
+    s = df[col]
+    if s.dtype.kind == "b" or s.dtype.kind not in "iuf":
+        raise AnalysisError(f"{what} {col!r} is not a numeric column ({s.dtype})")
+    return pd.to_numeric(s).to_numpy(float)
 
 
 def bootstrap_ci(stat: Callable[[np.ndarray], np.ndarray], x: np.ndarray, B: int = 2000,

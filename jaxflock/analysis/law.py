@@ -44,7 +44,8 @@ from typing import Any
 import numpy as np
 
 from jaxflock import paper
-from jaxflock.analysis.common import AnalysisError, read_table, require_columns, save_figure
+from jaxflock.analysis.common import (AnalysisError, column_label, numeric_column, read_table,
+                                      require_columns, save_figure)
 
 
 
@@ -202,6 +203,10 @@ def load_rows(path: str, x: str = "n", y: str = "dpmin_m", drop_nan: bool = Fals
 
     df = read_table(path)
     require_columns(df, (x, y), path)
+    numeric_column(df, x, "--x", path)
+    numeric_column(df, y, "--y", path)
+    if x == y:
+        raise AnalysisError(f"--x and --y are the same column ({x!r})")
     notes: list[str] = []
     keep = np.ones(len(df), bool)
     if "dpmin_status" in df.columns and y == "dpmin_m":
@@ -244,33 +249,40 @@ def law_from_table(path: str, model: str = "both", B: int = 1000, seed: int = 0,
                 notes=notes)
 
 
-def plot_law(n, d, fits: dict[str, dict], path: str, title: str | None = None) -> str:
-    """Scatter of (n, D_p,min) with per-size medians, the fitted laws and the paper's
-    max(150, 17 n); written to ``path`` (PNG)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
+def plot_law(n, d, fits: dict[str, dict], path: str | None = None, title: str | None = None,
+             x: str = "n", y: str = "dpmin_m", ax=None):
+    """Scatter of (n, D_p,min) with per-size medians, the fitted laws and (for D_p,min against
+    n) the paper's max(150, 17 n). The axes are labelled after the columns ``x`` and ``y``.
+    Written to ``path`` (PNG; returns the path); without ``path`` returns the Figure (drawn on
+    ``ax`` where given)."""
     import matplotlib.pyplot as plt
 
     n = np.asarray(n, float)
     d = np.asarray(d, float)
-    fig, ax = plt.subplots(figsize=(6.4, 4.2))
+    fig, ax = plt.subplots(figsize=(6.4, 4.2)) if ax is None else (ax.figure, ax)
     ax.scatter(n, d, s=10, alpha=0.35, color="0.4", label="scenarios")
     sizes = np.unique(n)
-    ax.plot(sizes, [np.median(d[n == s]) for s in sizes], "ko", ms=4, label="median per n")
+    ax.plot(sizes, [np.median(d[n == s]) for s in sizes], "ko", ms=4, label=f"median per {x}")
     grid = np.linspace(sizes.min(), sizes.max(), 400)
     styles = {"hinge": ("C0", "-"), "paper": ("C1", "--")}
     for name, fit in fits.items():
         c, ls = styles.get(name, ("C2", "-"))
-        lab = (f"{name}: c0={fit['c0_m']:.0f} m, slope={fit['slope_m_per_bird']:.1f} m/bird, "
+        lab = (f"{name}: c0={fit['c0_m']:.4g}, slope={fit['slope_m_per_bird']:.3g}, "
+               f"breakpoint={fit['n_star']:.3g}" if (x, y) != ("n", "dpmin_m") else
+               f"{name}: c0={fit['c0_m']:.0f} m, slope={fit['slope_m_per_bird']:.1f} m/bird, "
                f"n*={fit['n_star']:.1f}")
         ax.plot(grid, predict(fit, grid), color=c, ls=ls, label=lab)
-    ax.plot(grid, np.maximum(PAPER["c0_m"], PAPER["slope_m_per_bird"] * grid), color="C3",
-            ls=":", label="paper: max(150 m, 17 n)")
-    ax.set_xlabel("flock size n (birds)")
-    ax.set_ylabel("D_p,min (m)")
-    ax.set_title(title or "Least herding start distance against flock size")
+    if (x, y) == ("n", "dpmin_m"):
+        ax.plot(grid, np.maximum(PAPER["c0_m"], PAPER["slope_m_per_bird"] * grid), color="C3",
+                ls=":", label="paper: max(150 m, 17 n)")
+    ax.set_xlabel(column_label(x))
+    ax.set_ylabel(column_label(y))
+    ax.set_title(title or ("Least herding start distance against flock size"
+                           if (x, y) == ("n", "dpmin_m") else
+                           f"{column_label(y)} against {column_label(x)}"))
     ax.legend(fontsize=7)
+    if path is None:
+        return fig
     return save_figure(fig, path)
 
 

@@ -30,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from jaxflock.analysis.common import AnalysisError, save_figure
+from jaxflock.analysis.common import AnalysisError, column_label, numeric_column, save_figure
 
 
 
@@ -47,6 +47,13 @@ def success_region(df, x: str = "k_p", y: str = "R_agg") -> dict[str, Any]:
                          f"over {x} and {y} is needed)")
     if len(df) == 0:
         raise AnalysisError("results are empty")
+    if x == y:
+        raise AnalysisError(f"--x and --y are the same column ({x!r})")
+    for c, flag in ((x, "--x"), (y, "--y")):
+        vals = numeric_column(df, c, flag)
+        if not np.isfinite(vals).all():
+            raise AnalysisError(f"{flag} {c!r} has missing or non-finite values")
+    numeric_column(df, "herding_distance_m")
     ok = df["success"].astype(bool)
     cells = []
     for (xv, yv), g in df.groupby([x, y]):
@@ -77,7 +84,11 @@ def success_region(df, x: str = "k_p", y: str = "R_agg") -> dict[str, Any]:
                 if not (c["push"] <= lo) and not (c["push"] >= hi)]
         out["threshold"] = dict(push_all_fail_max=lo, push_all_ok_min=hi, band=band)
     s = df[ok & (df["herding_distance_m"] > 0)]
-    if len(s) >= 3 and s[x].nunique() > 1 and s[y].nunique() > 1:
+    # the log-log fit D ~ x^a y^b needs positive x and y (a seed of 0, a negative offset: none)
+    positive = bool((s[x].to_numpy(float) > 0).all() and (s[y].to_numpy(float) > 0).all())
+    if not positive:
+        out["notes"] = [f"no log-log fit of the herding distance: {x} or {y} is not positive"]
+    if positive and len(s) >= 3 and s[x].nunique() > 1 and s[y].nunique() > 1:
         X = np.column_stack([np.ones(len(s)), np.log(s[x].to_numpy(float)),
                              np.log(s[y].to_numpy(float))])
         yv = np.log(s["herding_distance_m"].to_numpy(float))
@@ -89,10 +100,10 @@ def success_region(df, x: str = "k_p", y: str = "R_agg") -> dict[str, Any]:
     return out
 
 
-def plot_success_region(out: dict, path: str) -> str:
-    import matplotlib
-
-    matplotlib.use("Agg")
+def plot_success_region(out: dict, path: str | None = None, ax=None):
+    """Heat maps of the success rate and the median herding distance per cell. Written to
+    ``path`` (PNG; returns the path); without ``path`` returns the Figure. ``ax``: a pair of
+    Axes to draw on (None: a new figure)."""
     import matplotlib.pyplot as plt
 
     xs = sorted({c["x"] for c in out["cells"]})
@@ -102,7 +113,11 @@ def plot_success_region(out: dict, path: str) -> str:
     for c in out["cells"]:
         i, j = ys.index(c["y"]), xs.index(c["x"])
         R[i, j], D[i, j] = c["success_rate"], c["herding_median_m"]
-    fig, (a, b) = plt.subplots(1, 2, figsize=(11, 4.4))
+    if ax is None:
+        fig, (a, b) = plt.subplots(1, 2, figsize=(11, 4.4))
+    else:
+        a, b = ax
+        fig = a.figure
     im = a.imshow(R, origin="lower", cmap="RdYlGn", vmin=0, vmax=1, aspect="auto")
     fig.colorbar(im, ax=a, label="success rate")
     im2 = b.imshow(D, origin="lower", cmap="viridis", aspect="auto")
@@ -110,14 +125,16 @@ def plot_success_region(out: dict, path: str) -> str:
     for ax, M, fmt in ((a, R, "{:.2f}"), (b, D, "{:.0f}")):
         ax.set_xticks(range(len(xs)), [f"{v:g}" for v in xs])
         ax.set_yticks(range(len(ys)), [f"{v:g}" for v in ys])
-        ax.set_xlabel(out["x"])
-        ax.set_ylabel(out["y"])
+        ax.set_xlabel(column_label(out["x"]))
+        ax.set_ylabel(column_label(out["y"]))
         for i in range(len(ys)):
             for j in range(len(xs)):
                 if np.isfinite(M[i, j]):
                     ax.text(j, i, fmt.format(M[i, j]), ha="center", va="center", fontsize=7)
     a.set_title("herding success over seeds")
     b.set_title("herding distance of the successful runs")
+    if path is None:
+        return fig
     return save_figure(fig, path)
 
 

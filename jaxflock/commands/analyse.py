@@ -14,7 +14,7 @@ import sys
 import jax
 
 from jaxflock.analysis import (behaviour, common, law, policies, ratios, region, remark1,
-                               robustness, theorem2)
+                               robustness, summary, theorem2)
 from jaxflock.commands._shared import UsageError, emit, wants_x64
 from jaxflock.fsio import write_json
 from jaxflock.validate import check_out_dir
@@ -85,7 +85,7 @@ def register(sub, parents):
 
     a = kinds.add_parser("region", parents=parents, help="the success region of a 2-D sweep",
                          description=region.__doc__.split("\n\n")[0])
-    a.add_argument("results", help="results.parquet of a simulate-mode sweep")
+    a.add_argument("results", help="a simulate-mode sweep's folder or its results.parquet")
     a.add_argument("--x", default="k_p", help="the first swept parameter")
     a.add_argument("--y", default="R_agg", help="the second swept parameter")
     a.add_argument("--plot", help="write the heat maps to this PNG")
@@ -118,6 +118,25 @@ def register(sub, parents):
                    help="folder of the study's dpmin sweep outputs (sweeps/robustness_dpmin/)")
     a.set_defaults(func=run_robustness)
 
+    a = kinds.add_parser("summary", parents=parents,
+                         help="success rates, medians and counts of any sweep, by any columns",
+                         description=summary.__doc__.split("\n\n")[0])
+    a.add_argument("results", help="a sweep's output folder, or its results.parquet (or .csv)")
+    a.add_argument("--by", type=_columns_arg, default=None, metavar="COL,...",
+                   help="columns to group by (default: the sweep's swept keys, at most 2)")
+    a.add_argument("--metric", type=_columns_arg, default=None, metavar="COL,...",
+                   help="numeric columns to take medians of (default: those of "
+                        f"{', '.join(summary.DEFAULT_METRICS)} the results have)")
+    a.add_argument("--bootstrap", default=1000, **_BOOT)
+    a.add_argument("--seed", type=int, default=0, help="seed of the resampling")
+    a.add_argument("--level", type=float, default=0.95, help="level of the intervals")
+    a.add_argument("--format", choices=("md", "csv"), default="md",
+                   help="table printed on stdout (--json prints the JSON object instead)")
+    a.add_argument("--out", default=None,
+                   help="folder for summary.md, summary.csv, summary.json and summary.png")
+    a.add_argument("--plot", default=None, help="write the figure to this PNG")
+    a.set_defaults(func=run_summary)
+
     a = kinds.add_parser("behaviour", parents=parents,
                          help="what policies do: where they push from, how long, how often",
                          description=behaviour.__doc__.split("\n\n")[0])
@@ -133,6 +152,44 @@ def register(sub, parents):
                    help="steps between records (a multiple of the block, 40)")
     a.add_argument("--out", default=None, help="folder for behaviour.json/.md/.png")
     a.set_defaults(func=run_behaviour)
+
+
+def _columns_arg(text: str) -> list[str]:
+    """``"n,start_distance"`` -> ``["n", "start_distance"]`` (``""``: no columns)."""
+    return [c.strip() for c in text.split(",") if c.strip()]
+
+
+def run_summary(args):
+    _check(args)
+    if not 0 < args.level < 1:
+        raise UsageError(f"--level must be in (0, 1), got {args.level}")
+    if args.out:
+        check_out_dir(args.out, "--out")
+    _check_out_file(args.plot, "--plot")
+    df = summary.load(args.results)
+    out = summary.summarise(df, by=args.by, metrics=args.metric, B=args.bootstrap,
+                            seed=args.seed, level=args.level)
+    out["results"] = args.results
+    if args.out:
+        out["files"] = summary.write_outputs(out, args.out)
+    if args.plot:
+        import matplotlib.pyplot as plt
+
+        fig = summary.plot_summary(out)
+        fig.savefig(args.plot, dpi=120)
+        plt.close(fig)
+        out["figure"] = args.plot
+    if args.json:
+        emit(out, args)
+        return 0
+    if args.format == "csv":
+        sys.stdout.write(summary.to_frame(out).to_csv(index=False))
+    else:
+        print(summary.markdown(out))
+    files = list((out.get("files") or {}).values()) + ([args.plot] if args.plot else [])
+    for path in files:
+        print(f"wrote {path}", file=sys.stderr if args.format == "csv" else sys.stdout)
+    return 0
 
 
 def _check(args) -> None:
@@ -156,14 +213,17 @@ def run_law(args):
     if args.plot or args.out:
         n, d, _ = law.load_rows(args.results, args.x, args.y, args.drop_nan)
     if args.plot:
-        out["figure"] = law.plot_law(n, d, out["fits"], args.plot)
+        out["figure"] = law.plot_law(n, d, out["fits"], args.plot, x=args.x, y=args.y)
     if args.out:
         os.makedirs(args.out, exist_ok=True)
-        fig = law.plot_law(n, d, out["fits"], os.path.join(args.out, "dpmin_law.png"))
-        table = law.dpmin_table(common.read_table(args.results))
-        files = law.write_by_n(table, args.out, out["fits"].get("hinge"))
-        out["files"] = dict(figure=fig, by_n_csv=files[0], by_n_md=files[1],
-                            json=os.path.join(args.out, "law.json"))
+        dpmin = (args.x, args.y) == ("n", "dpmin_m")
+        fig = law.plot_law(n, d, out["fits"], os.path.join(
+            args.out, "dpmin_law.png" if dpmin else f"law_{args.y}.png"), x=args.x, y=args.y)
+        out["files"] = dict(figure=fig, json=os.path.join(args.out, "law.json"))
+        if dpmin:  # the per-size table of D_p,min (medians, quartiles, eq. 20)
+            table = law.dpmin_table(common.read_table(args.results))
+            files = law.write_by_n(table, args.out, out["fits"].get("hinge"))
+            out["files"].update(by_n_csv=files[0], by_n_md=files[1])
         write_json(out["files"]["json"], out)
     if args.json:
         emit(out, args)
@@ -257,7 +317,8 @@ def run_ratios(args):
 
 def run_region(args):
     _check(args)
-    out = region.success_region(common.read_table(args.results), args.x, args.y)
+    out = region.success_region(summary.load(args.results), args.x, args.y)
+    _note("region", out.get("notes", []))
     if args.plot:
         out["figure"] = region.plot_success_region(out, args.plot)
     if args.json:
