@@ -38,14 +38,15 @@ def test_json_summary_and_outputs(tmp_path, capsys):
     saved = json.loads((out_dir / "summary.json").read_text())
     assert saved["herding_distance_m"] == pytest.approx(res["herding_distance_m"])
     tr = pd.read_parquet(out_dir / "trajectory.parquet")
-    assert list(tr.columns[:8]) == ["t", "id", "x", "y", "z", "vx", "vy", "vz"]
+    assert list(tr.columns[:8]) == ["t", "id", "north", "east", "up", "v_north", "v_east",
+                                    "v_up"]
     assert sorted(tr["id"].unique()) == list(range(5))
     assert tr["t"].max() == pytest.approx(res["sim_time_s"], abs=1.01)
     # the CG of the last record sits on the chosen locus' line (east: R_div = 30 m)
     last = tr[tr["t"] == tr["t"].max()]
-    assert abs(last["y"].mean() - 30.0) < 1.5
+    assert abs(last["east"].mean() - 30.0) < 1.5
     pu = pd.read_parquet(out_dir / "pursuer.parquet")
-    assert {"t", "x", "y", "z", "mode"} <= set(pu.columns)
+    assert {"t", "north", "east", "up", "mode"} <= set(pu.columns)
     assert set(pu["mode"]) <= {"FLY", "ENGAGE"} and "ENGAGE" in set(pu["mode"])
 
 

@@ -42,7 +42,8 @@ def register(sub, parents):
                       "first-order step response of the centroid velocity",
                       description="Fit v_cg(t) = v_par + (v_d - v_par) exp(-k_g (t - t0)) "
                                   "(as positions) to a centroid track t, x, y, z.")
-    s.add_argument("track", help="centroid track, CSV or Parquet (t, x, y, z)")
+    s.add_argument("track", help="centroid track, CSV or Parquet (t, north, east, up; or t, x, "
+                                 "y, z)")
     s.add_argument("--pursuer-distance", type=finite_float, default=None, metavar="D",
                    help="distance D (m) between the pursuer and the engaged birds (for k_p)")
     s.add_argument("--engaged-fraction", type=finite_float, default=1.0, metavar="F",
@@ -110,8 +111,10 @@ def _no_method(p):
 
 
 def _track_args(p):
-    p.add_argument("tracks", help="bird tracks, CSV or Parquet (t, id, x, y, z [, vx, vy, vz])")
-    p.add_argument("--pursuer", default=None, help="pursuer track, CSV or Parquet (t, x, y, z)")
+    p.add_argument("tracks", help="bird tracks, CSV or Parquet (t, id, north, east, up [, v_north, "
+                                  "v_east, v_up]; or t, id, x, y, z [, vx, vy, vz])")
+    p.add_argument("--pursuer", default=None,
+                   help="pursuer track, CSV or Parquet (t, north, east, up; or t, x, y, z)")
     p.add_argument("--graph", default="undirected", help="undirected, knn:K or sknn:K")
     p.add_argument("--smooth", type=int, default=None, metavar="W",
                    help="Savitzky-Golay window (odd, samples) before differencing; default: "

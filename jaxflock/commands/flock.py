@@ -75,8 +75,9 @@ def run(args):
     )
     if args.out is not None:
         os.makedirs(args.out, exist_ok=True)
-        result["figures"] = [flock_figure(traj.t, traj.x, mask, os.path.join(args.out, "flock.png"),
-                                          R_F=R_F, title=f"{n} birds, no pursuer")]
+        fig = os.path.join(args.out, "flock.png")
+        flock_figure(traj, mask=mask, path=fig, R_F=R_F, title=f"{n} birds, no pursuer")
+        result["figures"] = [fig]
         write_json(os.path.join(args.out, "summary.json"), result, indent=2)
     emit(result, args)
     return 0

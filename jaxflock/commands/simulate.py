@@ -1,8 +1,8 @@
 """``jaxflock simulate``: one herding run of a preset (Section VIII, Figs. 16-18).
 
-Prints CONTRACT.md's summary; with ``--out DIR`` writes summary.json, trajectory.parquet (birds,
-long form t, id, x, y, z, vx, vy, vz), pursuer.parquet (t, x, y, z, mode), fig.png (Fig. 16 style)
-and, with ``--animate``, anim.gif.
+Prints the run's summary; with ``--out DIR`` writes summary.json, trajectory.parquet (birds,
+long form: t, id, north, east, up, v_north, v_east, v_up), pursuer.parquet (t, north, east, up,
+mode, pursuer), fig.png (Fig. 16 style) and, with ``--animate``, anim.gif (docs/output.md).
 """
 from __future__ import annotations
 
@@ -150,14 +150,15 @@ def _write_outputs(args, scen, cfg, info, summary, traj, result):
     x = traj["x"][valid][:, mask]
     v = traj["v"][valid][:, mask]
     R, n = x.shape[:2]
+    # axes north-east-up, named so (plotting east against north gives the top view)
     birds = pd.DataFrame(dict(
         t=np.repeat(t, n), id=np.tile(np.arange(n), R),
-        x=x[..., 0].ravel(), y=x[..., 1].ravel(), z=x[..., 2].ravel(),
-        vx=v[..., 0].ravel(), vy=v[..., 1].ravel(), vz=v[..., 2].ravel()))
+        north=x[..., 0].ravel(), east=x[..., 1].ravel(), up=x[..., 2].ravel(),
+        v_north=v[..., 0].ravel(), v_east=v[..., 1].ravel(), v_up=v[..., 2].ravel()))
     xp = traj["x_ps"][valid]  # (R, k, 3): one row per (t, pursuer)
     k_p = xp.shape[1]
-    purs = pd.DataFrame(dict(t=np.repeat(t, k_p), x=xp[..., 0].ravel(), y=xp[..., 1].ravel(),
-                             z=xp[..., 2].ravel(),
+    purs = pd.DataFrame(dict(t=np.repeat(t, k_p), north=xp[..., 0].ravel(),
+                             east=xp[..., 1].ravel(), up=xp[..., 2].ravel(),
                              mode=np.repeat(np.where(traj["mode"][valid] == 1, "ENGAGE", "FLY"),
                                             k_p),
                              pursuer=np.tile(np.arange(k_p), len(t))))
@@ -171,17 +172,16 @@ def _write_outputs(args, scen, cfg, info, summary, traj, result):
     birds.to_parquet(path("trajectory.parquet"), index=False)
     if not args.no_pursuer:
         purs.to_parquet(path("pursuer.parquet"), index=False)
-    kw = dict(R_PZ=float(info["R_PZ"]), R_div=float(info["R_PZ"] + info["s"]),
-              side=float(summary["side"]), v_d=np.asarray(scen.flock.v_d, float))
+    kw = dict(summary=summary, R_PZ=float(info["R_PZ"]), R_div=float(info["R_PZ"] + info["s"]))
     shown = traj if not args.no_pursuer else dict(traj, x_p=np.full_like(traj["x_p"], np.nan),
                                                   x_ps=np.full_like(traj["x_ps"], np.nan))
     hd = result["herding_distance_m"]
     title = (f"{args.preset}{' (no pursuer)' if args.no_pursuer else ''}, n={info['n']}"
              + (f", herding distance {hd:.0f} m" if hd == hd else ""))
-    plot.herding_figure(shown, mask, path("fig.png"), title=title, **kw)
+    plot.herding_figure(shown, scen, path("fig.png"), title=title, **kw)
     if args.animate:
         print("jaxflock simulate: writing anim.gif", file=sys.stderr)
-        plot.herding_animation(shown, mask, path("anim.gif"), **kw)
+        plot.herding_animation(shown, scen, path("anim.gif"), title=title, **kw)
     summary_path = path("summary.json")
 
     body = dict(result, settings=jsonable(info))

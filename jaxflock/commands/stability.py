@@ -75,7 +75,8 @@ def _run(args):
         print(f"jaxflock stability: {line}", file=sys.stderr)
     if args.out is not None:
         os.makedirs(args.out, exist_ok=True)
-        fig = plot.plot_spectrum(report, os.path.join(args.out, "spectrum.png"))
+        fig = os.path.join(args.out, "spectrum.png")
+        plot.plot_spectrum(report, fig)
         full = dict(out)
         full.update(report.as_dict(spectrum=True))
         write_json(os.path.join(args.out, "stability.json"), full, indent=1)

@@ -106,7 +106,8 @@ def read_table(path: str):
 def _require(df, cols, name):
     missing = [c for c in cols if c not in df.columns]
     if missing:
-        raise TrackError(f"{name}: missing column(s) {', '.join(missing)} (have: "
+        hint = " (positions: north, east, up, or x, y, z)" if set(missing) & {"x", "y", "z"} else ""
+        raise TrackError(f"{name}: missing column(s) {', '.join(missing)}{hint} (have: "
                          f"{', '.join(map(str, df.columns)) or 'none'})")
 
 
@@ -135,8 +136,24 @@ def _check_times(t, name, min_samples):
                          f"after t[{k}] = {t[k]:.6g})")
 
 
+#: the column names ``jaxflock simulate`` writes (north-east-up) and the older x, y, z they
+#: are read as (x = north, y = east, z = up); files with either set are read
+NEU_COLUMNS = {"north": "x", "east": "y", "up": "z", "v_north": "vx", "v_east": "vy",
+               "v_up": "vz"}
+
+
+def _neu_as_xyz(df):
+    """``df`` with north/east/up (and v_north/v_east/v_up) renamed x/y/z (vx/vy/vz) where the
+    file has no x/y/z columns of its own."""
+    if all(c in df.columns for c in ("north", "east", "up")) and "x" not in df.columns:
+        return df.rename(columns={k: v for k, v in NEU_COLUMNS.items() if v not in df.columns})
+    return df
+
+
 def point_from_frame(df, name: str = "track", min_samples: int = MIN_SAMPLES) -> PointTrack:
-    """A pursuer or centroid track from a DataFrame with columns t, x, y, z."""
+    """A pursuer or centroid track from a DataFrame with columns t, north, east, up (or the
+    older t, x, y, z)."""
+    df = _neu_as_xyz(df)
     _require(df, ["t", "x", "y", "z"], name)
     a = _numeric(df, ["t", "x", "y", "z"], name)
     t = a["t"]
@@ -145,7 +162,9 @@ def point_from_frame(df, name: str = "track", min_samples: int = MIN_SAMPLES) ->
 
 
 def birds_from_frame(df, name: str = "tracks", min_samples: int = MIN_SAMPLES) -> BirdTracks:
-    """Bird tracks from a long-form DataFrame (t, id, x, y, z [, vx, vy, vz])."""
+    """Bird tracks from a long-form DataFrame (t, id, north, east, up [, v_north, v_east,
+    v_up]; or the older t, id, x, y, z [, vx, vy, vz])."""
+    df = _neu_as_xyz(df)
     _require(df, ["t", "id", "x", "y", "z"], name)
     has_v = all(c in df.columns for c in ("vx", "vy", "vz"))
     cols = ["t", "x", "y", "z"] + (["vx", "vy", "vz"] if has_v else [])

@@ -43,10 +43,9 @@ def section_herding(ctx) -> Section:
         R_div = float(info["R_PZ"] + info["s"])
         hd = float(summ["herding_distance_m"])
         title = f"{name} (Fig. {fig}), n={info['n']}, herding distance {hd:.0f} m"
-        path = plot.herding_figure(traj, np.asarray(scen.mask, bool),
-                                   os.path.join(fig_dir, f"fig{fig}.png"), R_PZ=float(info["R_PZ"]),
-                                   R_div=R_div, side=float(summ["side"]),
-                                   v_d=np.asarray(scen.flock.v_d, float), title=title)
+        path = os.path.join(fig_dir, f"fig{fig}.png")
+        plot.herding_figure(traj, scen, path, summary=summ, R_PZ=float(info["R_PZ"]),
+                            R_div=R_div, title=title)
         s.figures.append(dict(
             path=path, caption=f"Fig. {fig} reproduced: {name}, {info['n']} birds, approach "
                                f"bound {float(info['R_min']):g} m",

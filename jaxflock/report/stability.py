@@ -14,7 +14,9 @@ def section_stability(ctx) -> Section:
     s = Section("stability", TITLES["stability"])
     out = ctx["out"]
     rep = stability.certify(16, FlockParams.paper(), "undirected", "3d", seed=0, t_relax=1000.0)
-    fig = plot.plot_spectrum(rep, os.path.join(out, "fig", "spectrum.png"))
+    fig = os.path.join(out, "fig", "spectrum.png")
+    os.makedirs(os.path.dirname(fig), exist_ok=True)
+    plot.plot_spectrum(rep, fig)
     s.figures.append(dict(path=fig, caption="eigenvalues of G (eq. 9) at the relaxed 3-D "
                                             "16-bird equilibrium (symlog real axis)",
                           command="jaxflock stability --preset paper --n 16 --out DIR "
