@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import importlib
+import os
 import pkgutil
 import sys
 import warnings
@@ -77,6 +78,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     name = args.command + (f" {args.fit_command}" if getattr(args, "fit_command", None) else "")
     debug = bool(getattr(args, "debug", False))
     x64_before = apply_precision(args)  # --precision: before any JAX computation
+    _agg_backend()
     try:
         with validate.limits(enforce=not getattr(args, "no_limits", False)), _quiet(debug):
             rc = func(args)
@@ -101,6 +103,17 @@ def main(argv: Sequence[str] | None = None) -> int:
 
             jax.config.update("jax_enable_x64", x64_before)
     return int(rc or 0)
+
+
+def _agg_backend() -> None:
+    """The command line draws into files only: matplotlib's non-interactive Agg backend (the
+    plotting functions never choose one, so figures show inline in Jupyter)."""
+    if "matplotlib" in sys.modules:
+        import matplotlib
+
+        matplotlib.use("Agg")
+    else:
+        os.environ["MPLBACKEND"] = "Agg"
 
 
 @contextlib.contextmanager

@@ -129,8 +129,9 @@ def _scenario(policy, preset, n, seed, start, stride, sets):
 
 def run(policies, preset, start, seeds=4, seed0=1000, n=None, stride=40, sets=None,
         progress=None):
-    """Every policy on seeds seed0..seed0+seeds-1 from ``start`` m: {policy: {"runs": [stats],
-    "median": {key: median over seeds}, "series": series of the first seed}}."""
+    """Every policy on seeds seed0..seed0+seeds-1 (``seeds`` a count) or on the list ``seeds``,
+    from ``start`` m: {policy: {"runs": [stats], "median": {key: median over seeds}, "series":
+    series of the first seed}}."""
     import jax
 
     from jaxflock.herding import herd_jit
@@ -138,7 +139,7 @@ def run(policies, preset, start, seeds=4, seed0=1000, n=None, stride=40, sets=No
     out = {}
     for pol in policies:
         runs, first = [], None
-        for s in range(seed0, seed0 + seeds):
+        for s in (seeds if isinstance(seeds, (list, tuple)) else range(seed0, seed0 + seeds)):
             scen, cfg, info = _scenario(pol, preset, n, s, start, stride, sets)
             summ, traj = herd_jit(jax.random.PRNGKey(int(info["seed"])), scen, cfg)
             summ = jax.tree_util.tree_map(np.asarray, summ)
@@ -205,9 +206,6 @@ def markdown(res) -> str:
 def figure(res, path, title=None):
     """Per policy: the station cloud (flight frame, coloured by the lateral push) and the
     lateral push against time (first seed)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     from jaxflock.analysis.common import save_figure

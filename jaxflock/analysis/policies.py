@@ -289,9 +289,6 @@ def _label(policy: str, strict: bool) -> str:
 def plot(summary: list[dict], path: str, title: str = "") -> str:
     """D_p,min against k (left, n = 16 or the most common n) and against n (right), medians with
     their bootstrap intervals, one line per policy and bound."""
-    import matplotlib
-
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4.2))

@@ -144,9 +144,6 @@ def study(graphs: Sequence[str] = GRAPHS, seeds: Sequence[int] = (0, 1, 2),
 
 
 def plot_study(out: dict, path: str) -> str:
-    import matplotlib
-
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     fig, (a, b) = plt.subplots(1, 2, figsize=(11, 4.6))

@@ -306,9 +306,6 @@ def remark1_table(path: str, split: Any = "auto", B: int = 2000, seed: int = 0,
 def plot_remark1(out: dict[str, Any], path: str, title: str | None = None) -> str:
     """(a) D_p,min against n on log-log axes with the power laws fitted in each range and
     reference slopes 0 and 1; (b) D_p,min / n against n (flat where D is proportional)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     n = np.asarray(out["data"]["n"], float)

@@ -186,9 +186,6 @@ def grace(rows) -> dict[str, dict[str, Any]]:
 
 
 def _plot_axis(rows, axis: str, path: str) -> str | None:
-    import matplotlib
-
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     pols = sorted({r["policy"] for r in rows})

@@ -326,9 +326,6 @@ def plot_check(out: dict[str, Any], path: str, title: str | None = None) -> str:
     measured tau_f / tau_e; crosses: eq. 20 divided by the lag factor L), (b) the ratio against
     L (y = x: the first-order lag explains the whole disagreement; colour: measured theta).
     PNG at ``path``."""
-    import matplotlib
-
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     d = out["table"]

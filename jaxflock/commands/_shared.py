@@ -11,7 +11,8 @@ from typing import Any, Sequence
 from jaxflock.encode import dumps, jsonable
 
 __all__ = ["Parser", "HelpFormatter", "UsageError", "emit", "human_lines", "jsonable", "parse_sets",
-           "common_parent", "global_options", "apply_precision", "wants_x64", "PRECISIONS"]
+           "common_parent", "global_options", "apply_precision", "wants_x64", "PRECISIONS",
+           "seeds_arg", "seed_list"]
 
 #: the arithmetic a command may run in (``--precision``)
 PRECISIONS = ("float32", "float64")
@@ -126,6 +127,37 @@ def _parse_value(text: str) -> Any:
     return t
 
 
+def seeds_arg(text: str):
+    """``--seeds``, the same as a sweep spec's ``seeds``: ``8`` is a count (8 seeds from the
+    first), ``3,7,11`` a list of seeds. Returns the count (int) or the list."""
+    t = str(text).strip()
+    try:
+        if "," in t:
+            seeds = [int(s) for s in t.strip("[]").split(",") if s.strip()]
+            if not seeds:
+                raise ValueError
+        else:
+            count = int(t)
+            if count < 1:
+                raise argparse.ArgumentTypeError(
+                    f"a count of seeds must be >= 1, got {t} (one seed S: --seeds S,)")
+            return count
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a count (8) or a list (3,7,11), got {t!r}") from None
+    if any(not 0 <= s < 2 ** 31 for s in seeds):
+        raise argparse.ArgumentTypeError(f"seeds must be in [0, 2^31), got {t}")
+    if len(set(seeds)) != len(seeds):
+        raise argparse.ArgumentTypeError(f"seeds must not repeat, got {t}")
+    return seeds
+
+
+def seed_list(seeds, first: int = 0) -> list[int]:
+    """``seeds_arg``'s value as a list: a count N is ``first .. first + N - 1``."""
+    if isinstance(seeds, (list, tuple)):
+        return [int(s) for s in seeds]
+    return list(range(int(first), int(first) + int(seeds)))
+
+
 def parse_sets(sets: Sequence[str]) -> dict[str, Any]:
     """``["k_p=20", "v_d=[1,0,0]"]`` -> ``{"k_p": 20, "v_d": [1.0, 0.0, 0.0]}``."""
     out: dict[str, Any] = {}
@@ -159,7 +191,7 @@ def fmt_value(v: Any) -> str:
 def human_lines(result: dict[str, Any], indent: str = "") -> list[str]:
     """``key  value`` lines of a (``jsonable``) result: None (not applicable, or NaN) hidden,
     floats to 4 significant digits, an interval (key ending in ``ci``) as ``[lo, hi]``, a list
-    of strings one per line, a table (dict) indented beneath its key."""
+    of files (or of many strings) one per line, a table (dict) indented beneath its key."""
     shown = {k: v for k, v in result.items() if v is not None and v != {} and v != []}
     width = max((len(k) for k in shown), default=0)
     lines = []
@@ -168,7 +200,7 @@ def human_lines(result: dict[str, Any], indent: str = "") -> list[str]:
             lines.append(f"{indent}{k}")
             lines += human_lines(v, indent + "  ")
         elif isinstance(v, list) and v and all(isinstance(x, str) for x in v) and (
-                len(v) > 3 or max(len(x) for x in v) > 30):
+                len(v) > 3 or sum(len(x) for x in v) > 60 or any("/" in x for x in v)):
             lines.append(f"{indent}{k:<{width}}  {v[0]}")
             lines += [f"{indent}{'':<{width}}  {x}" for x in v[1:]]
         elif isinstance(v, list) and v and all(isinstance(x, dict) for x in v):

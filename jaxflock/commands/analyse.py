@@ -15,7 +15,7 @@ import jax
 
 from jaxflock.analysis import (behaviour, common, law, policies, ratios, region, remark1,
                                robustness, summary, theorem2)
-from jaxflock.commands._shared import UsageError, emit, wants_x64
+from jaxflock.commands._shared import UsageError, emit, seed_list, seeds_arg, wants_x64
 from jaxflock.fsio import write_json
 from jaxflock.validate import check_out_dir
 
@@ -37,7 +37,8 @@ def register(sub, parents):
     a = kinds.add_parser("law", parents=parents, help="the D_p,min(n) law with intervals",
                          description=law.__doc__.split("\n\n")[0])
     a.add_argument("results", help="a dpmin sweep's results.parquet (or .csv): n, dpmin_m")
-    a.add_argument("--model", default="both", choices=law.MODELS + ("both",))
+    a.add_argument("--model", default="both", choices=law.MODELS + ("both",),
+                   help="law to fit: hinge (constant, then linear), paper (max(c0, k n)) or both")
     a.add_argument("--bootstrap", default=1000, **_BOOT)
     a.add_argument("--seed", type=int, default=0, help="seed of the resampling")
     a.add_argument("--x", default="n", help="flock-size column")
@@ -73,8 +74,10 @@ def register(sub, parents):
                          "an earlier run (--out) to summarise again; without it the study runs.")
     a.add_argument("results", nargs="?", default=None,
                    help="JSON written by an earlier `analyse ratios --out` (optional)")
-    a.add_argument("--graphs", nargs="+", default=list(ratios.GRAPHS))
-    a.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
+    a.add_argument("--graphs", nargs="+", default=list(ratios.GRAPHS),
+                   help="neighbour graphs to herd on: undirected, knn:K, sknn:K")
+    a.add_argument("--seeds", nargs="+", type=seeds_arg, default=[3], metavar="SEEDS",
+                   help="a count N (seeds 0..N-1) or a list, 3,7,11 (or 3 7 11)")
     a.add_argument("--fig18-angle", type=float, default=None,
                    help="Fig. 18 line angle, deg (90: in file, the preset; 0: abreast)")
     a.add_argument("--out", help="write the result as JSON to this file")
@@ -143,10 +146,11 @@ def register(sub, parents):
     a.add_argument("policies", nargs="+", metavar="POLICY",
                    help="registered policy names (mwaypoint, hold, drive) or trained policy "
                         "folders, run on the same scenarios")
-    a.add_argument("--preset", default="paper-fig17")
+    a.add_argument("--preset", default="paper-fig17", help="named scenario (jaxflock.presets)")
     a.add_argument("--start", type=float, required=True, help="start distance, m")
     a.add_argument("--n", type=int, default=None, help="number of birds (default: the preset's)")
-    a.add_argument("--seeds", type=int, default=4, help="number of seeds K")
+    a.add_argument("--seeds", type=seeds_arg, default=4, metavar="K|S1,S2,...",
+                   help="seeds: a count K (seeds S..S+K-1, S = --seed0) or a list 3,7,11")
     a.add_argument("--seed0", type=int, default=1000, help="first seed S")
     a.add_argument("--stride", type=int, default=40,
                    help="steps between records (a multiple of the block, 40)")
@@ -301,7 +305,7 @@ def run_ratios(args):
     else:
         if not args.float32 and wants_x64(args):
             jax.config.update("jax_enable_x64", True)
-        out = ratios.study(args.graphs, args.seeds, fig18_angle_deg=args.fig18_angle,
+        out = ratios.study(args.graphs, _ratio_seeds(args.seeds), fig18_angle_deg=args.fig18_angle,
                            progress=lambda s: print(s, file=sys.stderr, flush=True))
     if args.out:
         os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
@@ -313,6 +317,19 @@ def run_ratios(args):
     else:
         print(ratios.markdown_table(out))
     return 0
+
+
+def _ratio_seeds(values) -> list[int]:
+    """``--seeds`` of ratios: one value is a count or a list (``seeds_arg``); several values
+    (``--seeds 3 7 11``) are the seeds themselves."""
+    if len(values) == 1:
+        return seed_list(values[0])
+    seeds = []
+    for v in values:
+        seeds += v if isinstance(v, list) else [v]
+    if len(set(seeds)) != len(seeds):
+        raise UsageError(f"--seeds must not repeat, got {seeds}")
+    return seeds
 
 
 def run_region(args):
@@ -414,8 +431,8 @@ def run_behaviour(args):
         raise UsageError(f"unknown preset {args.preset!r}; choose from {', '.join(presets.names())}")
     if not args.start > 0:
         raise UsageError(f"--start must be > 0 m, got {args.start}")
-    if args.seeds < 1 or (args.n is not None and args.n < 2) or args.stride < 1:
-        raise UsageError("need --seeds >= 1, --n >= 2, --stride >= 1")
+    if (args.n is not None and args.n < 2) or args.stride < 1:
+        raise UsageError("need --n >= 2, --stride >= 1")
     if args.out:
         check_out_dir(args.out, "--out")
     sets = parse_sets(args.sets)
@@ -423,13 +440,15 @@ def run_behaviour(args):
         if k in sets:
             raise UsageError(f"--set {k}: behaviour sets it itself (use --seed0, --start, POLICY, "
                              "--stride)")
-    res = behaviour.run(args.policies, args.preset, args.start, args.seeds, args.seed0, args.n,
+    res = behaviour.run(args.policies, args.preset, args.start, seed_list(args.seeds, args.seed0),
+                        args.seed0, args.n,
                         args.stride, sets,
                         progress=lambda p, s: print(f"analyse behaviour: {p} seed {s} done",
                                                     file=sys.stderr))
     body = {p: dict(median=r["median"], runs=r["runs"], R_min=r["R_min"]) for p, r in res.items()}
-    body = dict(preset=args.preset, start_distance_m=args.start, n=args.n, seeds=args.seeds,
-                seed0=args.seed0, policies=body)
+    body = dict(preset=args.preset, start_distance_m=args.start, n=args.n,
+                seeds=len(seed_list(args.seeds, args.seed0)),
+                seed_list=seed_list(args.seeds, args.seed0), seed0=args.seed0, policies=body)
     if args.out:
         from jaxflock.fsio import atomic_write_text
 
@@ -437,7 +456,8 @@ def run_behaviour(args):
         write_json(os.path.join(args.out, "behaviour.json"), body, indent=1)
         atomic_write_text(os.path.join(args.out, "behaviour.md"), behaviour.markdown(res) + "\n")
         behaviour.figure(res, os.path.join(args.out, "behaviour.png"),
-                         title=f"{args.preset}, start {args.start:g} m, seed {args.seed0}")
+                         title=f"{args.preset}, start {args.start:g} m, seed "
+                               f"{seed_list(args.seeds, args.seed0)[0]}")
     if args.json:
         emit(body, args)
         return 0

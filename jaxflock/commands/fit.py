@@ -76,7 +76,8 @@ def register(sub, parents):
     g.add_argument("--segment", type=int, default=20,
                    help="samples per shooting segment (default 20)")
     g.add_argument("--substeps", type=int, default=4, help="model steps per sample (default 4)")
-    g.add_argument("--integrator", choices=("euler", "rk4"), default="euler")
+    g.add_argument("--integrator", choices=("euler", "rk4"), default="euler",
+                   help="integrator of the simulated segments")
     g.add_argument("--polish", type=int, default=8,
                    help="Levenberg-Marquardt iterations after Adam (default 8)")
     g.add_argument("--fixed-initial", action="store_true",
@@ -94,10 +95,11 @@ def register(sub, parents):
                        help="write synthetic tracks with known gains",
                        description="Egret-like centroid track (Section VII-A) or a simulated "
                                    "flock with a scripted pursuer (known, non-default gains).")
-    sy.add_argument("--kind", choices=("egret", "flock"), default="flock")
+    sy.add_argument("--kind", choices=("egret", "flock"), default="flock",
+                    help="egret: a centroid track (Section VII-A); flock: bird tracks")
     sy.add_argument("--out", required=True, help="output folder")
     sy.add_argument("--noise", type=finite_float, default=0.0, help="position noise sigma, m")
-    sy.add_argument("--seed", type=seed_int, default=0)
+    sy.add_argument("--seed", type=seed_int, default=0, help="seed of the flock and the noise")
     sy.add_argument("--n", type=int, default=16, help="birds (flock)")
     sy.add_argument("--duration", type=finite_float, default=60.0, help="s (flock)")
     sy.add_argument("--no-pursuer", action="store_true", help="the pursuer never engages")

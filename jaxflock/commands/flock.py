@@ -17,7 +17,12 @@ from jaxflock.validate import finite_float, seed_int
 from jaxflock.wind import WindParams, velocity as wind_velocity
 
 
-SHAPES = {"dense16": ("dense", 16), "dense5": ("dense", 5), "linear5": ("linear", 5)}
+#: flock presets: the flocks of the herding presets (the same names as every other command's
+#: --preset) and the shorter names of a flock alone; (shape, n, line direction)
+SHAPES = {"paper-fig16": ("dense", 16, None), "paper-fig17": ("dense", 16, None),
+          "paper-fig18": ("linear", 5, (1.0, 0.0, 0.0)), "paper": ("dense", 16, None),
+          "dense16": ("dense", 16, None), "dense5": ("dense", 5, None),
+          "linear5": ("linear", 5, (0.0, 1.0, 0.0))}
 
 
 def register(sub, parents):
@@ -26,11 +31,14 @@ def register(sub, parents):
                                    "without a pursuer; writes flock.png and summary.json. "
                                    "--set takes FlockParams fields and wind.speed, "
                                    "wind.heading_deg (final_v_cg is air-relative).")
-    p.add_argument("--preset", default="dense16", help=f"flock shape: {', '.join(SHAPES)}")
+    p.add_argument("--preset", default="paper-fig17",
+                   help="the flock of a herding preset (paper-fig16, paper-fig17, paper: 16 "
+                        "birds, dense; paper-fig18: 5 birds in a line along v_d), or dense16 "
+                        "(= paper-fig17), dense5, linear5 (5 birds in a line abreast)")
     p.add_argument("--n", type=int, default=None, help="number of birds (overrides the preset)")
     p.add_argument("--t", type=finite_float, default=120.0, help="simulated time, s")
     p.add_argument("--dt", type=finite_float, default=0.05, help="time step, s")
-    p.add_argument("--seed", type=seed_int, default=0)
+    p.add_argument("--seed", type=seed_int, default=0, help="seed of the start-shape jitter")
     p.add_argument("--out", default=None, help="output folder (figure, summary.json)")
     p.set_defaults(func=run)
 
@@ -44,7 +52,7 @@ def run(args):
 
     if not (args.dt > 0 and np.isfinite(args.dt)):
         raise UsageError(f"--dt must be a positive number of seconds, got {args.dt}")
-    shape, n = SHAPES[args.preset]
+    shape, n, direction = SHAPES[args.preset]
     n = args.n if args.n is not None else n
     if n < 1:
         raise UsageError(f"--n must be >= 1, got {n}")
@@ -55,7 +63,8 @@ def run(args):
     w = WindParams.calm(**wind_sets)
     p = FlockParams.paper(**sets)
     check_run("flock", steps=args.t / args.dt, bytes_=estimate_run_bytes(n, records=201))
-    x0, mask = flocks.dense(n, p.R_safe) if shape == "dense" else flocks.linear(n, 8.0)
+    x0, mask = (flocks.dense(n, p.R_safe) if shape == "dense"
+                else flocks.linear(n, 8.0, direction=direction))
     x0 = flocks.perturb(jax.random.PRNGKey(args.seed), x0, mask, sigma=0.5)
     v0 = np.where(mask[:, None], np.asarray(p.v_d)[None, :], 0.0)
     steps = max(1, int(round(args.t / args.dt)))

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import sys
 
-from jaxflock.commands._shared import UsageError, emit, parse_sets
+from jaxflock.commands._shared import UsageError, emit, parse_sets, seed_list, seeds_arg
 
 
 def register(sub, parents):
@@ -24,14 +24,18 @@ def register(sub, parents):
                                      "on seeds S..S+K-1, success rates at m-waypoint's median "
                                      "D_p,min (Wilson intervals), bootstrap intervals.")
     e.add_argument("folder", help="a trained policy's folder (policy.json)")
-    e.add_argument("--preset", default="paper-fig17")
+    e.add_argument("--preset", default="paper-fig17", help="named scenario (jaxflock.presets)")
     e.add_argument("--n", type=int, default=None, help="number of birds (default: the preset's)")
-    e.add_argument("--seeds", type=int, default=8, help="number of seeds K")
+    e.add_argument("--seeds", type=seeds_arg, default=8, metavar="K|S1,S2,...",
+                   help="seeds: a count K (seeds S..S+K-1, S = --seed0) or a list 3,7,11")
     e.add_argument("--seed0", type=int, default=1000, help="first seed S (held out: >= 1000)")
-    e.add_argument("--lo", type=float, default=25.0)
-    e.add_argument("--hi", type=float, default=600.0)
-    e.add_argument("--candidates", type=int, default=8)
-    e.add_argument("--tol", type=float, default=5.0)
+    e.add_argument("--lo", type=float, default=25.0,
+                   help="least candidate start distance of the D_p,min search, m")
+    e.add_argument("--hi", type=float, default=600.0,
+                   help="largest candidate start distance of the D_p,min search, m")
+    e.add_argument("--candidates", type=int, default=8,
+                   help="start distances evaluated together in each round of the search")
+    e.add_argument("--tol", type=float, default=5.0, help="bracket width to stop at, m")
     e.set_defaults(func=run_eval)
 
 
@@ -44,6 +48,12 @@ def run_train(args):
     return 0
 
 
+def _seeds_text(seeds: list[int]) -> str:
+    if len(seeds) > 2 and seeds == list(range(seeds[0], seeds[0] + len(seeds))):
+        return f"{seeds[0]}..{seeds[-1]}"
+    return ", ".join(map(str, seeds))
+
+
 def run_eval(args):
     from jaxflock import presets
     from jaxflock.optimise.evaluate import evaluate_policy
@@ -51,16 +61,15 @@ def run_eval(args):
 
     if args.preset not in presets.names():
         raise UsageError(f"unknown preset {args.preset!r}; choose from {', '.join(presets.names())}")
-    if args.seeds < 1:
-        raise UsageError(f"--seeds must be >= 1, got {args.seeds}")
     if args.n is not None and args.n < 1:
         raise UsageError(f"--n must be >= 1, got {args.n}")
     if not (args.candidates >= 2 and 0 < args.lo < args.hi and args.tol > 0):
         raise UsageError("need --candidates >= 2, 0 < --lo < --hi, --tol > 0")
     rec = load(args.folder)
     print(f"jaxflock policy eval: {rec['policy']} from {args.folder} vs mwaypoint, "
-          f"{args.preset}, seeds {args.seed0}..{args.seed0 + args.seeds - 1}", file=sys.stderr)
-    res = evaluate_policy(rec, args.preset, args.n, args.seeds, args.seed0, args.lo, args.hi,
+          f"{args.preset}, seeds {_seeds_text(seed_list(args.seeds, args.seed0))}", file=sys.stderr)
+    res = evaluate_policy(rec, args.preset, args.n, seed_list(args.seeds, args.seed0), args.seed0,
+                          args.lo, args.hi,
                           args.candidates, args.tol, sets=parse_sets(args.sets))
     emit(res, args)
     return 0

@@ -73,7 +73,7 @@ def split_sets(sets: dict | None) -> tuple[dict, dict]:
     return rows, config
 
 
-def evaluate_policy(rec: dict, preset: str, n: int | None, seeds: int, seed0: int,
+def evaluate_policy(rec: dict, preset: str, n: int | None, seeds, seed0: int,
                     lo: float = 25.0, hi: float = 600.0, candidates: int = 8, tol: float = 5.0,
                     lanes: int = 4, sets: dict | None = None) -> dict:
     """The eval result (see the module docstring). ``rec``: a policy folder's record."""
@@ -91,7 +91,10 @@ def evaluate_policy(rec: dict, preset: str, n: int | None, seeds: int, seed0: in
     if n is not None:
         base["n"] = int(n)
     settings = SimpleNamespace(lo=lo, hi=hi, candidates=candidates, tol=tol)
-    seeds_ = list(range(seed0, seed0 + seeds))
+    # seeds: a count (seed0 .. seed0 + seeds - 1) or the list of seeds itself
+    seeds_ = ([int(s) for s in seeds] if isinstance(seeds, (list, tuple))
+              else list(range(seed0, seed0 + seeds)))
+    seeds = len(seeds_)
     out, rows_of = {}, {}
     for who, extra in (("policy", {"policy.theta": [float(t) for t in rec["theta"]]}),
                        ("mwaypoint", {})):

@@ -255,9 +255,6 @@ def _write_policy(out: Path, spec, theta, best_f, gen, hist):
 
 
 def _figure(out: Path, hist):
-    import matplotlib
-
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     h = np.asarray(hist)

@@ -67,9 +67,6 @@ def section_identification(ctx) -> Section:
 
 
 def _plot_step(tracks, fits, path):
-    import matplotlib
-
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, len(tracks), figsize=(11, 4.0), squeeze=False)

@@ -9,7 +9,7 @@ FlockParams, herder parameters, initial condition: ``n``, ``shape``, ``start_dis
     kind = "herding"          # or "flock"
     mode = "simulate"         # or "dpmin"
     seed = 0                  # root seed: keys are fold_in(PRNGKey(seed), scenario_id)
-    repeats = 4               # initial-condition seeds 0..3 (or: seeds = [3, 7])
+    repeats = 4               # initial-condition seeds 0..3 (or: seeds = 4, seeds = [3, 7])
     buckets = [8, 16, 32, 64] # n is padded up to the smallest bucket >= n
     chunk_size = 16           # default scenarios per compiled call (--chunk-size wins)
     lanes = 4                 # vmap width inside the compiled program (chunk: a multiple)
@@ -206,8 +206,13 @@ def parse_spec(data: Mapping[str, Any], source: str = "<spec>",
         raise _err(src, "[sweep] seeds", "give either seeds or repeats, not both")
     if "seeds" in sw:
         seeds = sw["seeds"]
+        if isinstance(seeds, int) and not isinstance(seeds, bool):  # a count, as --seeds 8
+            if seeds < 1:
+                raise _err(src, "[sweep] seeds", f"a count of seeds must be >= 1, got {seeds}")
+            seeds = list(range(seeds))
         if not isinstance(seeds, list) or not seeds:
-            raise _err(src, "[sweep] seeds", "must be a non-empty list of integers")
+            raise _err(src, "[sweep] seeds", "must be a count (8) or a non-empty list of "
+                                             "integers ([3, 7, 11])")
         if not all(isinstance(s, int) and not isinstance(s, bool) and 0 <= s < 2**31
                    for s in seeds):
             raise _err(src, "[sweep] seeds", f"must be integers in [0, 2^31), got {seeds!r}")
@@ -401,7 +406,8 @@ def _raw_count(data: Mapping[str, Any]) -> int:
     if isinstance(rnd, dict) and _is_number(rnd.get("samples")):
         n *= max(int(rnd["samples"]), 1)
     if "seeds" in sw:
-        n *= length(sw["seeds"])
+        seeds = sw["seeds"]
+        n *= max(int(seeds), 1) if _is_number(seeds) else length(seeds)
     elif _is_number(sw.get("repeats")):
         n *= max(int(sw["repeats"]), 1)
     return n
