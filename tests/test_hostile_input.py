@@ -519,7 +519,7 @@ def test_analyse_ratios_bad_out_exits_2_before_the_study(tmp_path, monkeypatch, 
     monkeypatch.setattr(ratios, "study", study)
     (tmp_path / "f").write_text("keep")
     bad = {"under_a_file": tmp_path / "f" / "r.json", "a_folder": tmp_path, "empty": ""}[where]
-    rc, out, err = run(["analyse", "ratios", "--graphs", "undirected", "--seeds", "0", flag, bad])
+    rc, out, err = run(["analyse", "ratios", "--graphs", "undirected", "--seeds", "1", flag, bad])
     assert rc == 2, err
     assert err.count("\n") == 1 and flag in err, err
     assert (tmp_path / "f").read_text() == "keep"

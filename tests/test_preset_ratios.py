@@ -102,7 +102,7 @@ def test_best_push_ratio_predicts_distance_ratio(study):
 
 
 def test_cli_bad_graph_exits_2():
-    proc = subprocess.run([sys.executable, _PATH, "--graphs", "knn:x", "--seeds", "0"],
+    proc = subprocess.run([sys.executable, _PATH, "--graphs", "knn:x", "--seeds", "1"],
                           capture_output=True, text=True, timeout=300)
     assert proc.returncode == 2
     lines = [ln for ln in proc.stderr.strip().splitlines() if ln.strip()]

@@ -205,14 +205,10 @@ def parse_spec(data: Mapping[str, Any], source: str = "<spec>",
     if "seeds" in sw and "repeats" in sw:
         raise _err(src, "[sweep] seeds", "give either seeds or repeats, not both")
     if "seeds" in sw:
-        seeds = sw["seeds"]
-        if isinstance(seeds, int) and not isinstance(seeds, bool):  # a count, as --seeds 8
-            if seeds < 1:
-                raise _err(src, "[sweep] seeds", f"a count of seeds must be >= 1, got {seeds}")
-            seeds = list(range(seeds))
+        seeds = sw["seeds"]  # a count (as --seeds 8) or a list
+        seeds = list(range(seeds)) if type(seeds) is int else seeds
         if not isinstance(seeds, list) or not seeds:
-            raise _err(src, "[sweep] seeds", "must be a count (8) or a non-empty list of "
-                                             "integers ([3, 7, 11])")
+            raise _err(src, "[sweep] seeds", "must be a count >= 1 or a non-empty list")
         if not all(isinstance(s, int) and not isinstance(s, bool) and 0 <= s < 2**31
                    for s in seeds):
             raise _err(src, "[sweep] seeds", f"must be integers in [0, 2^31), got {seeds!r}")
@@ -406,8 +402,7 @@ def _raw_count(data: Mapping[str, Any]) -> int:
     if isinstance(rnd, dict) and _is_number(rnd.get("samples")):
         n *= max(int(rnd["samples"]), 1)
     if "seeds" in sw:
-        seeds = sw["seeds"]
-        n *= max(int(seeds), 1) if _is_number(seeds) else length(seeds)
+        n *= max(int(sw["seeds"]), 1) if _is_number(sw["seeds"]) else length(sw["seeds"])
     elif _is_number(sw.get("repeats")):
         n *= max(int(sw["repeats"]), 1)
     return n
