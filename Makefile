@@ -16,12 +16,25 @@ $(STAMP): pyproject.toml
 install: $(STAMP)
 
 # The flagship demo: the Fig. 17 herding run, then a quick D_p,min(n) study (a few minutes on
-# 2 cores; rerunning resumes it) with its plot and table. Everything lands under $(OUT)/.
+# 2 cores; rerunning resumes it) with its plot and table. Everything lands under $(OUT)/; each
+# command's full result is in $(OUT)/*.json. It ends with three lines: what it did, the
+# headline numbers, where the figures are.
+RUN_SUMMARY = import json, sys; o = sys.argv[1]; f = json.load(open(o + "/fig17.json")); \
+  law = json.load(open(o + "/law.json")); n, d = law["sizes"], law["median_dpmin_m"]; \
+  birds, start, hd, seeds = f["n"], f["start_distance_m"], f["herding_distance_m"], law["rows"] // len(n); \
+  x64 = json.load(open(o + "/dpmin_quick/manifest.json"))["x64"]; prec = "float64" if x64 else "float32"; \
+  print(f"make run: herded the Fig. 17 flock ({birds} birds from {start:.0f} m, {prec}) and " \
+        f"searched D_p,min for {len(n)} flock sizes x {seeds} seeds"); \
+  print(f"Fig. 17 herding distance {hd:.1f} m (paper: about 270 m); median D_p,min {d[0]:.0f} m " \
+        f"at n = {n[0]:.0f} to {d[-1]:.0f} m at n = {n[-1]:.0f} (paper: max(150 m, 17 n))"); \
+  print(f"figures: {o}/fig17/fig.png, {o}/dpmin_quick/dpmin_law.png (table: {o}/dpmin_quick/dpmin_by_n.md)")
+
 run: $(STAMP)
-	$(VENV)/bin/jaxflock simulate --preset paper-fig17 --out $(OUT)/fig17
-	$(VENV)/bin/jaxflock sweep sweeps/dpmin_quick.toml --out $(OUT)/dpmin_quick
-	$(VENV)/bin/jaxflock analyse law $(OUT)/dpmin_quick/results.parquet --out $(OUT)/dpmin_quick
-	@echo "figures: $(OUT)/fig17/ and $(OUT)/dpmin_quick/"
+	@mkdir -p $(OUT)
+	$(VENV)/bin/jaxflock simulate --preset paper-fig17 --out $(OUT)/fig17 --json > $(OUT)/fig17.json
+	$(VENV)/bin/jaxflock sweep sweeps/dpmin_quick.toml --out $(OUT)/dpmin_quick --json > $(OUT)/dpmin_quick.json
+	$(VENV)/bin/jaxflock analyse law $(OUT)/dpmin_quick/results.parquet --out $(OUT)/dpmin_quick --json > $(OUT)/law.json
+	@$(PY) -c '$(RUN_SUMMARY)' $(OUT)
 
 # A full paper-reproduction page (<= 15 min on 2 cores): $(OUT)/report/index.*
 report: $(STAMP)
