@@ -15,7 +15,8 @@ import jax
 
 from jaxflock.analysis import (behaviour, common, law, policies, ratios, region, remark1,
                                robustness, summary, theorem2)
-from jaxflock.commands._shared import UsageError, emit, seed_list, seeds_arg, wants_x64
+from jaxflock.commands._shared import (UsageError, emit, fmt_value, seed_list, seeds_arg,
+                                       wants_x64)
 from jaxflock.fsio import write_json
 from jaxflock.validate import check_out_dir
 
@@ -233,10 +234,10 @@ def run_law(args):
         emit(out, args)
         return 0
     for name, fit in out["fits"].items():
-        ci = fit.get("ci", {})
-        print(f"{name}: c0 = {fit['c0_m']:.1f} m {ci.get('c0_m')}, slope = "
-              f"{fit['slope_m_per_bird']:.2f} m/bird {ci.get('slope_m_per_bird')}, n* = "
-              f"{fit['n_star']:.2f} {ci.get('n_star')}, rmse = {fit['rmse_m']:.1f} m")
+        ci = {k: f" [{fmt_value(v)}]" if v else "" for k, v in (fit.get("ci") or {}).items()}
+        print(f"{name}: c0 = {fit['c0_m']:.4g} m{ci.get('c0_m', '')}, slope = "
+              f"{fit['slope_m_per_bird']:.4g} m/bird{ci.get('slope_m_per_bird', '')}, n* = "
+              f"{fit['n_star']:.4g}{ci.get('n_star', '')}, rmse = {fit['rmse_m']:.4g} m")
     print(f"paper: c0 = {law.PAPER['c0_m']:g} m, slope = {law.PAPER['slope_m_per_bird']:g} "
           f"m/bird, n* = {law.PAPER['n_star']:.2f}")
     for path in (out.get("files") or {}).values():
