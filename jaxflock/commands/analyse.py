@@ -25,13 +25,14 @@ _BOOT = dict(type=int, help="bootstrap resamples of the intervals (0: none)")
 
 def register(sub, parents):
     p = sub.add_parser(
-        "analyse", help="analyse a sweep's results (the law, Theorem 2, Remark 1, ...)",
+        "analyse", help="analyse a sweep's results (a summary, the law, Theorem 2, ...)",
         description="Turn a sweep's results.parquet into the laws and checks of the paper: "
                     "law (D_p,min(n) with bootstrap intervals), theorem2 (eq. 20 against the "
                     "simulated D_p,min), remark1 (elasticity of D_p,min in n), ratios (the "
                     "Figs. 16-18 herding-distance ratios on several neighbour graphs), region "
-                    "(the success region of a two-parameter sweep), robustness (issue 14: "
-                    "success rates of each policy against model, belief, noise and wind).")
+                    "(the success region of a two-parameter sweep), robustness (success rates "
+                    "of each policy against model, belief, noise and wind), summary (success "
+                    "rates, medians and counts of any sweep, by any columns).")
     kinds = p.add_subparsers(dest="analysis", metavar="ANALYSIS", required=True,
                              parser_class=type(p))
 
