@@ -1,5 +1,7 @@
 """Any sweep's results at a glance: success rates with Wilson intervals, medians with bootstrap
-intervals and counts, grouped by any columns; and ``load``, a sweep's results as a DataFrame.
+intervals and counts, grouped by any columns.
+
+``load`` reads a sweep's results as a pandas DataFrame (also ``jaxflock.load``).
 
 Python::
 

@@ -27,7 +27,8 @@ class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
 
     def _get_help_string(self, action):
         help_ = action.help or ""
-        if action.default in (None, False, [], argparse.SUPPRESS) or "%(default)" in help_:
+        d = action.default
+        if d is None or d is False or d is argparse.SUPPRESS or d == [] or "%(default)" in help_:
             return help_
         return super()._get_help_string(action)
 
