@@ -17,10 +17,10 @@ from typing import Callable, Sequence
 
 import jaxflock
 import jaxflock.commands
-from jaxflock import validate
+from jaxflock import cache, validate
 from jaxflock.commands._shared import (Parser, UsageError, apply_precision,  # noqa: F401
                                        common_parent, emit, global_options, jsonable, parse_sets)
-from jaxflock.params import ParameterError
+from jaxflock.errors import ParameterError
 
 __all__ = ["main", "UsageError", "emit", "jsonable", "parse_sets", "common_parent"]
 
@@ -77,6 +77,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     name = args.command + (f" {args.fit_command}" if getattr(args, "fit_command", None) else "")
     debug = bool(getattr(args, "debug", False))
+    cache.configure(no_cache=bool(getattr(args, "no_cache", False)))
     x64_before = apply_precision(args)  # --precision: before any JAX computation
     _agg_backend()
     try:

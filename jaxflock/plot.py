@@ -25,6 +25,8 @@ import os
 
 import numpy as np
 
+from jaxflock.fsio import save_figure
+
 __all__ = ["flock_figure", "herding_figure", "herding_animation", "plot_spectrum"]
 
 
@@ -42,7 +44,7 @@ def _finish(fig, path, dpi):
         return fig
     plt = _pyplot()
     os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-    fig.savefig(path, dpi=dpi)
+    save_figure(fig, path, dpi=dpi)  # atomically: a killed run leaves no half-written PNG
     plt.close(fig)
     return fig
 

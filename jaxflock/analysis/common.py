@@ -1,14 +1,16 @@
-"""Shared helpers of the analyses: the one error type, table loading, bootstrap intervals,
-number formatting (also the report's) and the figure-save tail."""
+"""Shared helpers of the analyses: the one error type, table loading (bootstrap intervals:
+``jaxflock.stats``), number formatting (also the report's) and the figure-save tail."""
 from __future__ import annotations
 
 import math
 import os
-from typing import Any, Callable, Sequence
+from typing import Any, Sequence
 
 import numpy as np
 
-from jaxflock.params import ParameterError
+from jaxflock.errors import ParameterError
+from jaxflock.fsio import save_figure as _save_atomically
+from jaxflock.stats import bootstrap_ci
 
 __all__ = ["AnalysisError", "read_table", "require_columns", "numeric_column", "column_label",
            "bootstrap_ci", "quantiles", "fmt", "fmt_ci", "save_figure", "md_table"]
@@ -71,48 +73,6 @@ def numeric_column(df, col: str, what: str = "column", path: str = "results"):
     return pd.to_numeric(s).to_numpy(float)
 
 
-def bootstrap_ci(stat: Callable[[np.ndarray], np.ndarray], x: np.ndarray, B: int = 2000,
-                 seed: int = 0, level: float = 0.95, strata: np.ndarray | None = None):
-    """Percentile bootstrap interval of ``stat`` over the rows of ``x``.
-
-    Args:
-      stat: maps a (B, N, ...) array of resamples to (B,) statistics (vectorised), or, when
-        ``strata`` is given, is called once per resample on an (N, ...) array.
-      x: (N, ...) data.
-      B: resamples (0: no interval, returns None).
-      seed: seed of the resampling (numpy default_rng).
-      level: interval level in (0, 1).
-      strata: (N,) labels; resample within each label (a stratified bootstrap: every stratum
-        keeps its size), e.g. the flock size of a designed sweep.
-
-    Returns:
-      [lo, hi] or None when B == 0.
-    """
-    if not 0 < level < 1:
-        raise AnalysisError(f"level must be in (0, 1), got {level}")
-    if B < 0:
-        raise AnalysisError(f"bootstrap count must be >= 0, got {B}")
-    if B == 0:
-        return None
-    x = np.asarray(x)
-    rng = np.random.default_rng(seed)
-    if strata is None:
-        idx = rng.integers(0, len(x), (int(B), len(x)))
-        vals = np.asarray(stat(x[idx]), float)
-    else:
-        strata = np.asarray(strata)
-        groups = [np.flatnonzero(strata == s) for s in np.unique(strata)]
-        vals = np.empty(int(B))
-        for b in range(int(B)):
-            idx = np.concatenate([g[rng.integers(0, g.size, g.size)] for g in groups])
-            vals[b] = float(stat(x[idx]))
-    vals = vals[np.isfinite(vals)]
-    if vals.size == 0:
-        return None
-    q = [(1 - level) / 2 * 100, (1 + level) / 2 * 100]
-    return [float(v) for v in np.percentile(vals, q)]
-
-
 def quantiles(x: np.ndarray) -> dict[str, float]:
     """Median, quartiles, IQR, min and max of a 1-D sample."""
     x = np.asarray(x, float)
@@ -130,7 +90,7 @@ def save_figure(fig, path: str, title: str | None = None) -> str:
         fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-    fig.savefig(path, dpi=120)
+    _save_atomically(fig, path, dpi=120)
     plt.close(fig)
     return path
 

@@ -8,17 +8,16 @@ Each prints one JSON object with --json (the CLI's encoder), else readable lines
 from __future__ import annotations
 
 import json
+import math
 import os
 import sys
-
-import jax
 
 from jaxflock.analysis import (behaviour, common, law, policies, ratios, region, remark1,
                                robustness, summary, theorem2)
 from jaxflock.commands._shared import (UsageError, emit, fmt_value, seed_list, seeds_arg,
                                        wants_x64)
 from jaxflock.fsio import write_json
-from jaxflock.validate import check_out_dir
+from jaxflock.validate import check_cap, check_out_dir
 
 _BOOT = dict(type=int, help="bootstrap resamples of the intervals (0: none)")
 
@@ -203,6 +202,10 @@ def _check(args) -> None:
         raise UsageError("analyse takes no --set")
     if getattr(args, "bootstrap", 0) < 0:
         raise UsageError(f"--bootstrap must be >= 0, got {args.bootstrap}")
+    check_cap("bootstrap", getattr(args, "bootstrap", 0), "--bootstrap")
+    seed = getattr(args, "seed", 0)
+    if not 0 <= seed < 2**31:
+        raise UsageError(f"--seed must be an integer in [0, 2^31), got {seed}")
 
 
 def _note(name: str, notes) -> None:
@@ -306,6 +309,8 @@ def run_ratios(args):
                                        f"--out` ({type(exc).__name__}: {exc})") from None
     else:
         if not args.float32 and wants_x64(args):
+            import jax
+
             jax.config.update("jax_enable_x64", True)
         out = ratios.study(args.graphs, _ratio_seeds(args.seeds), fig18_angle_deg=args.fig18_angle,
                            progress=lambda s: print(s, file=sys.stderr, flush=True))
@@ -325,6 +330,8 @@ def _ratio_seeds(values) -> list[int]:
     """``--seeds`` of ratios: one value is a count or a list (``seeds_arg``); several values
     (``--seeds 3 7 11``) are the seeds themselves."""
     if len(values) == 1:
+        if not isinstance(values[0], list):
+            check_cap("seeds", values[0], "--seeds")
         return seed_list(values[0])
     seeds = []
     for v in values:
@@ -433,8 +440,18 @@ def run_behaviour(args):
         raise UsageError(f"unknown preset {args.preset!r}; choose from {', '.join(presets.names())}")
     if not args.start > 0:
         raise UsageError(f"--start must be > 0 m, got {args.start}")
+    count = len(args.seeds) if isinstance(args.seeds, list) else args.seeds
     if (args.n is not None and args.n < 2) or args.stride < 1:
         raise UsageError("need --n >= 2, --stride >= 1")
+    check_cap("seeds", count, "--seeds")
+    if not (math.isfinite(args.start) and (isinstance(args.seeds, list)
+                                           or 0 <= args.seed0 < 2**31 - count)):
+        raise UsageError(f"need a finite --start and seeds --seed0 .. --seed0 + --seeds - 1 in "
+                         f"[0, 2^31), got --start {args.start}, --seed0 {args.seed0}")
+    for pol in args.policies:  # every policy (a name or a trained policy's folder) first
+        from jaxflock.herding.policies.store import resolve_policy
+
+        resolve_policy(pol)
     if args.out:
         check_out_dir(args.out, "--out")
     sets = parse_sets(args.sets)

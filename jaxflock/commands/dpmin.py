@@ -5,13 +5,8 @@ from __future__ import annotations
 
 import sys
 
-from jaxflock import presets
+from jaxflock import settings
 from jaxflock.commands._shared import UsageError, emit, parse_sets
-from jaxflock.sweep.cluster import ensure_cpu_devices
-from jaxflock.sweep.engine import run_task, scenario_table_for, sweep_tasks
-from jaxflock.sweep.herding_kind import resolve
-from jaxflock.sweep.registry import KINDS
-from jaxflock.sweep.spec import DEFAULT_BUCKETS, parse_spec
 from jaxflock.validate import finite_float, seed_int
 
 
@@ -39,20 +34,19 @@ def register(sub, parents):
 def dpmin_spec(preset: str, seed: int, sets: dict, lo: float, hi: float, candidates: int,
                tol: float, lanes: int = 4) -> dict:
     """The one-scenario dpmin-mode sweep spec (a dict) of a preset with overrides."""
+    from jaxflock import presets
+    from jaxflock.sweep.herding_kind import resolve
+    from jaxflock.sweep.spec import DEFAULT_BUCKETS
+
     presets.get(preset)
-    base: dict = {"preset": preset}
-    config: dict = {}
-    for k, v in sets.items():
-        if k == "seed":
-            raise UsageError("use --seed, not --set seed=...")
-        if k in ("start_distance",):
-            raise UsageError("start_distance is what dpmin searches; use --lo/--hi")
-        if k in presets.CONFIG_KEYS or k == "t_max":
-            if k in ("n_max", "stride"):
-                continue  # fixed by the engine: one bucket of size n, nothing recorded
-            config[k] = v
-        else:
-            base[k] = v
+    params, config = settings.split(sets)
+    if "seed" in params:
+        raise UsageError("use --seed, not --set seed=...")
+    if "start_distance" in params:
+        raise UsageError("start_distance is what dpmin searches; use --lo/--hi")
+    for k in ("n_max", "stride"):  # fixed by the engine: one bucket of size n, nothing recorded
+        config.pop(k, None)
+    base: dict = {"preset": preset, **params}
     n = resolve(base)["n"]
     if isinstance(n, bool) or not isinstance(n, int) or n < 1:
         raise UsageError(f"n must be an integer >= 1, got {n!r}")
@@ -66,6 +60,11 @@ def dpmin_spec(preset: str, seed: int, sets: dict, lo: float, hi: float, candida
 
 
 def run(args):
+    from jaxflock.sweep.cluster import ensure_cpu_devices
+    from jaxflock.sweep.engine import run_task, scenario_table_for, sweep_tasks
+    from jaxflock.sweep.registry import KINDS
+    from jaxflock.sweep.spec import parse_spec
+
     if args.devices < 1:
         raise UsageError(f"--devices must be >= 1, got {args.devices}")
     if args.lanes < 1:

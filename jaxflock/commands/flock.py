@@ -4,17 +4,10 @@ from __future__ import annotations
 import os
 import sys
 
-import jax
-import numpy as np
-
+from jaxflock import settings
 from jaxflock.commands._shared import UsageError, emit, parse_sets
 from jaxflock.fsio import write_json
-from jaxflock.integrate import rollout
-from jaxflock.params import FlockParams, SimConfig
-from jaxflock.plot import flock_figure
-from jaxflock import flocks, metrics
 from jaxflock.validate import finite_float, seed_int
-from jaxflock.wind import WindParams, velocity as wind_velocity
 
 
 #: flock presets: the flocks of the herding presets (the same names as every other command's
@@ -44,6 +37,15 @@ def register(sub, parents):
 
 
 def run(args):
+    import jax
+    import numpy as np
+
+    from jaxflock import flocks, metrics
+    from jaxflock.integrate import rollout
+    from jaxflock.params import FlockParams, SimConfig
+    from jaxflock.plot import flock_figure
+    from jaxflock.wind import WindParams, velocity as wind_velocity
+
     if args.preset not in SHAPES:
         raise UsageError(f"unknown preset {args.preset!r}; choose from {', '.join(SHAPES)}")
     if not (args.t > 0 and np.isfinite(args.t)):
@@ -58,11 +60,20 @@ def run(args):
         raise UsageError(f"--n must be >= 1, got {n}")
     if args.out is not None:
         check_out_dir(args.out)
-    sets = parse_sets(args.sets)
-    wind_sets = {k[len("wind."):]: sets.pop(k) for k in list(sets) if k.startswith("wind.")}
+    sets = {settings.normalise(k): v for k, v in parse_sets(args.sets).items()}
+    for k, v in sets.items():
+        if settings.lookup(k).group not in ("flock", "wind"):
+            raise UsageError(f"--set {k}: this command takes the flock's and the wind's keys "
+                             "only (`jaxflock keys flock`, `jaxflock keys wind`)")
+        sets[k] = settings.check(k, v)
+    wind_sets = settings.fields_of(sets, "WindParams")
     w = WindParams.calm(**wind_sets)
-    p = FlockParams.paper(**sets)
+    p = FlockParams.paper(**settings.fields_of(sets, "FlockParams"))
     check_run("flock", steps=args.t / args.dt, bytes_=estimate_run_bytes(n, records=201))
+    from jaxflock.validate import check_step
+
+    check_step("flock", args.dt, n=n, k_s=float(p.k_s), k_a=float(p.k_a), k_g=float(p.k_g),
+               R_safe=float(p.R_safe), R_com=float(p.R_com))
     x0, mask = (flocks.dense(n, p.R_safe) if shape == "dense"
                 else flocks.linear(n, 8.0, direction=direction))
     x0 = flocks.perturb(jax.random.PRNGKey(args.seed), x0, mask, sigma=0.5)
@@ -74,6 +85,10 @@ def run(args):
                          wind=None if not wind_sets else np.asarray(wind_velocity(w)))
     R_F = np.asarray(jax.vmap(lambda xx: metrics.radius(xx, mask))(traj.x))
     comps = np.asarray(jax.vmap(lambda xx: metrics.n_components(xx, p.R_com, mask))(traj.x))
+    from jaxflock.validate import check_finite_state
+
+    check_finite_state("flock", np.asarray(traj.x)[:, mask], radius=float(R_F.max()),
+                       dt=args.dt, v=np.asarray(traj.v)[:, mask], v_d=np.asarray(p.v_d))
     v_cg = np.asarray(traj.v[-1][mask].mean(0))
     result = dict(
         n=n, sim_time_s=float(traj.t[-1]), initial_radius_m=float(R_F[0]),
@@ -83,10 +98,12 @@ def run(args):
         wind=np.asarray(wind_velocity(w)).tolist(),
     )
     if args.out is not None:
-        os.makedirs(args.out, exist_ok=True)
-        fig = os.path.join(args.out, "flock.png")
-        flock_figure(traj, mask=mask, path=fig, R_F=R_F, title=f"{n} birds, no pursuer")
-        result["figures"] = [fig]
-        write_json(os.path.join(args.out, "summary.json"), result, indent=2)
+        from jaxflock.fsio import staged_folder
+
+        with staged_folder(args.out) as stage:  # the figure and summary committed together
+            flock_figure(traj, mask=mask, path=os.path.join(stage, "flock.png"), R_F=R_F,
+                         title=f"{n} birds, no pursuer")
+            result["figures"] = [os.path.join(args.out, "flock.png")]
+            write_json(os.path.join(stage, "summary.json"), result, indent=2)
     emit(result, args)
     return 0

@@ -5,6 +5,7 @@ from __future__ import annotations
 import sys
 
 from jaxflock.commands._shared import UsageError, emit, parse_sets, seed_list, seeds_arg
+from jaxflock.validate import finite_float, seed_int
 
 
 def register(sub, parents):
@@ -28,14 +29,14 @@ def register(sub, parents):
     e.add_argument("--n", type=int, default=None, help="number of birds (default: the preset's)")
     e.add_argument("--seeds", type=seeds_arg, default=8, metavar="K|S1,S2,...",
                    help="seeds: a count K (seeds S..S+K-1, S = --seed0) or a list 3,7,11")
-    e.add_argument("--seed0", type=int, default=1000, help="first seed S (held out: >= 1000)")
-    e.add_argument("--lo", type=float, default=25.0,
+    e.add_argument("--seed0", type=seed_int, default=1000, help="first seed S (held out: >= 1000)")
+    e.add_argument("--lo", type=finite_float, default=25.0,
                    help="least candidate start distance of the D_p,min search, m")
-    e.add_argument("--hi", type=float, default=600.0,
+    e.add_argument("--hi", type=finite_float, default=600.0,
                    help="largest candidate start distance of the D_p,min search, m")
     e.add_argument("--candidates", type=int, default=8,
                    help="start distances evaluated together in each round of the search")
-    e.add_argument("--tol", type=float, default=5.0, help="bracket width to stop at, m")
+    e.add_argument("--tol", type=finite_float, default=5.0, help="bracket width to stop at, m")
     e.set_defaults(func=run_eval)
 
 
@@ -57,7 +58,7 @@ def _seeds_text(seeds: list[int]) -> str:
 def run_eval(args):
     from jaxflock import presets
     from jaxflock.optimise.evaluate import evaluate_policy
-    from jaxflock.optimise.store import load
+    from jaxflock.herding.policies.store import load
 
     if args.preset not in presets.names():
         raise UsageError(f"unknown preset {args.preset!r}; choose from {', '.join(presets.names())}")
@@ -65,11 +66,26 @@ def run_eval(args):
         raise UsageError(f"--n must be >= 1, got {args.n}")
     if not (args.candidates >= 2 and 0 < args.lo < args.hi and args.tol > 0):
         raise UsageError("need --candidates >= 2, 0 < --lo < --hi, --tol > 0")
+    from jaxflock.validate import check_cap, check_run
+
+    count = len(args.seeds) if isinstance(args.seeds, list) else args.seeds
+    check_cap("seeds", count, "--seeds")
+    if not isinstance(args.seeds, list) and not 0 <= args.seed0 < 2**31 - count:
+        raise UsageError(f"seeds --seed0 .. --seed0 + --seeds - 1 must lie in [0, 2^31), got "
+                         f"--seed0 {args.seed0}")
+    seeds = seed_list(args.seeds, args.seed0)
+    check_cap("candidates", args.candidates, "--candidates")
+    from jaxflock.validate import estimate_run_bytes
+
+    # the flight time grows with --hi: about 1.5 hi / ||v_d|| s (1 m/s) at 0.05 s steps; every
+    # seed's candidates are held at once
+    n_est = args.n or int(presets.get(args.preset).get("n", 16))
+    check_run("policy eval", steps=1.5 * args.hi / 0.05, bytes_=estimate_run_bytes(
+        n_est, lanes=args.candidates, scenarios=count * args.candidates))
     rec = load(args.folder)
     print(f"jaxflock policy eval: {rec['policy']} from {args.folder} vs mwaypoint, "
-          f"{args.preset}, seeds {_seeds_text(seed_list(args.seeds, args.seed0))}", file=sys.stderr)
-    res = evaluate_policy(rec, args.preset, args.n, seed_list(args.seeds, args.seed0), args.seed0,
-                          args.lo, args.hi,
+          f"{args.preset}, seeds {_seeds_text(seeds)}", file=sys.stderr)
+    res = evaluate_policy(rec, args.preset, args.n, seeds, args.seed0, args.lo, args.hi,
                           args.candidates, args.tol, sets=parse_sets(args.sets))
     emit(res, args)
     return 0

@@ -20,7 +20,7 @@ import jax
 import pandas as pd
 
 import jaxflock
-from jaxflock.params import ParameterError
+from jaxflock.errors import ParameterError
 from jaxflock.sweep import cluster
 from jaxflock.sweep.batch import (TRACE_COUNT, compiled, dispatch, evaluate, gather, make_mesh,
                                   round_chunk)
@@ -155,7 +155,7 @@ def run_sweep(spec, out: str, chunk_size: int | None = None, devices: int = 1,
     if scheduler is None:
         make_mesh(devices)  # fail early with one line if there are too few devices
     else:
-        cluster.check_scheduler(scheduler)  # before the manifest is touched
+        cluster.probe_scheduler(scheduler)  # before the manifest is touched
     check_out_dir(out)
     rounded = round_chunk(chunk_size, spec.lanes, devices if scheduler is None else 1)
     if rounded != chunk_size and progress:
@@ -166,9 +166,27 @@ def run_sweep(spec, out: str, chunk_size: int | None = None, devices: int = 1,
                     spec=spec.canonical(), scenarios=int(len(table)),
                     jaxflock_version=jaxflock.__version__, jax_version=jax.__version__,
                     x64=bool(jax.config.read("jax_enable_x64")))
+    manifest.update(_policy_record(spec.source))
     with ResultStore(out, manifest) as store:
         return _run_in_store(store, spec, table, manifest, out, chunk_size, devices, scheduler,
                              progress, consolidate_every_s)
+
+
+def _policy_record(source: str) -> dict[str, Any]:
+    """The trained policy's folder and theta digest of a spec whose ``[config] policy`` is a
+    folder (``herding.policies.store.describe``), else {}."""
+    from jaxflock.herding.policies.store import describe
+
+    try:
+        import tomllib
+    except ImportError:  # pragma: no cover - Python 3.10
+        import tomli as tomllib
+    try:
+        with open(source, "rb") as fh:
+            pol = tomllib.load(fh).get("config", {}).get("policy")
+    except (OSError, ValueError, AttributeError):
+        return {}
+    return describe(pol) if isinstance(pol, str) else {}
 
 
 def _run_in_store(store, spec, table, manifest, out, chunk_size, devices, scheduler, progress,
