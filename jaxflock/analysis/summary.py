@@ -35,6 +35,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from jaxflock.analysis.common import AnalysisError, bootstrap_ci, md_table, read_table
+from jaxflock.stats import wilson
 
 __all__ = ["load", "summarise", "wilson_ci", "markdown", "to_frame", "plot_summary",
            "write_outputs", "DEFAULT_METRICS"]
@@ -106,12 +107,7 @@ def wilson_ci(successes: int, runs: int, level: float = 0.95) -> list[float] | N
     """Wilson score interval of a success rate ``successes / runs`` (None for no runs)."""
     if runs <= 0:
         return None
-    z = NormalDist().inv_cdf((1 + level) / 2)
-    p = successes / runs
-    den = 1 + z * z / runs
-    centre = (p + z * z / (2 * runs)) / den
-    half = z / den * math.sqrt(p * (1 - p) / runs + z * z / (4 * runs * runs))
-    return [max(0.0, centre - half), min(1.0, centre + half)]
+    return list(wilson(successes, runs, NormalDist().inv_cdf((1 + level) / 2)))
 
 
 def _no_column(df, c: str, what: str) -> AnalysisError:

@@ -122,6 +122,12 @@ def register(sub, parents):
                    help="folder of the study's dpmin sweep outputs (sweeps/robustness_dpmin/)")
     a.set_defaults(func=run_robustness)
 
+    _add_summary(kinds, parents)
+    _add_behaviour(kinds, parents)
+
+
+def _add_summary(kinds, parents):
+    """``analyse summary``: any sweep's success rates, medians and counts."""
     a = kinds.add_parser("summary", parents=parents,
                          help="success rates, medians and counts of any sweep, by any columns",
                          description=summary.__doc__.split("\n\n")[0])
@@ -141,6 +147,9 @@ def register(sub, parents):
     a.add_argument("--plot", default=None, help="write the figure to this PNG")
     a.set_defaults(func=run_summary)
 
+
+def _add_behaviour(kinds, parents):
+    """``analyse behaviour``: what each pursuer policy does, on its own runs."""
     a = kinds.add_parser("behaviour", parents=parents,
                          help="what policies do: where they push from, how long, how often",
                          description=behaviour.__doc__.split("\n\n")[0])
