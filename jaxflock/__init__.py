@@ -33,8 +33,17 @@ _LAZY: dict[str, tuple[str, str | None]] = {
 _SUBMODULES = ("dynamics", "integrate", "metrics", "flocks", "theory", "stability", "herding",
                "presets", "identify")
 
+
+
+def load(path):
+    """A sweep's results as a pandas DataFrame: ``jaxflock.analysis.summary.load``."""
+    from jaxflock.analysis.summary import load as _load
+
+    return _load(path)
+
+
 __all__ = [
-    "FlockParams", "SimConfig", "ParameterError", "acceleration", "flock_rollout", "rollout",
+    "load", "FlockParams", "SimConfig", "ParameterError", "acceleration", "flock_rollout", "rollout",
     "Trajectory", "herding", "presets", "identify", "HerdParams", "HerdConfig", "Scenario", "make_scenario",
     "herd", "herd_batch", "dynamics", "integrate", "metrics", "flocks", "theory", "stability", "__version__",
 ]

@@ -13,8 +13,9 @@ import os
 import sys
 
 from jaxflock.analysis import (behaviour, common, law, policies, ratios, region, remark1,
-                               robustness, theorem2)
-from jaxflock.commands._shared import UsageError, emit
+                               robustness, summary, theorem2)
+from jaxflock.commands._shared import (UsageError, emit, fmt_value, seed_list, seeds_arg,
+                                       wants_x64)
 from jaxflock.fsio import write_json
 from jaxflock.validate import check_cap, check_out_dir
 
@@ -23,20 +24,22 @@ _BOOT = dict(type=int, help="bootstrap resamples of the intervals (0: none)")
 
 def register(sub, parents):
     p = sub.add_parser(
-        "analyse", help="analyse a sweep's results (the law, Theorem 2, Remark 1, ...)",
+        "analyse", help="analyse a sweep's results (a summary, the law, Theorem 2, ...)",
         description="Turn a sweep's results.parquet into the laws and checks of the paper: "
                     "law (D_p,min(n) with bootstrap intervals), theorem2 (eq. 20 against the "
                     "simulated D_p,min), remark1 (elasticity of D_p,min in n), ratios (the "
                     "Figs. 16-18 herding-distance ratios on several neighbour graphs), region "
-                    "(the success region of a two-parameter sweep), robustness (issue 14: "
-                    "success rates of each policy against model, belief, noise and wind).")
+                    "(the success region of a two-parameter sweep), robustness (success rates "
+                    "of each policy against model, belief, noise and wind), summary (success "
+                    "rates, medians and counts of any sweep, by any columns).")
     kinds = p.add_subparsers(dest="analysis", metavar="ANALYSIS", required=True,
                              parser_class=type(p))
 
     a = kinds.add_parser("law", parents=parents, help="the D_p,min(n) law with intervals",
                          description=law.__doc__.split("\n\n")[0])
     a.add_argument("results", help="a dpmin sweep's results.parquet (or .csv): n, dpmin_m")
-    a.add_argument("--model", default="both", choices=law.MODELS + ("both",))
+    a.add_argument("--model", default="both", choices=law.MODELS + ("both",),
+                   help="law to fit: hinge (constant, then linear), paper (max(c0, k n)) or both")
     a.add_argument("--bootstrap", default=1000, **_BOOT)
     a.add_argument("--seed", type=int, default=0, help="seed of the resampling")
     a.add_argument("--x", default="n", help="flock-size column")
@@ -72,18 +75,21 @@ def register(sub, parents):
                          "an earlier run (--out) to summarise again; without it the study runs.")
     a.add_argument("results", nargs="?", default=None,
                    help="JSON written by an earlier `analyse ratios --out` (optional)")
-    a.add_argument("--graphs", nargs="+", default=list(ratios.GRAPHS))
-    a.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
+    a.add_argument("--graphs", nargs="+", default=list(ratios.GRAPHS),
+                   help="neighbour graphs to herd on: undirected, knn:K, sknn:K")
+    a.add_argument("--seeds", nargs="+", type=seeds_arg, default=[3], metavar="SEEDS",
+                   help="a count N (seeds 0..N-1) or a list, 3,7,11 (or 3 7 11)")
     a.add_argument("--fig18-angle", type=float, default=None,
                    help="Fig. 18 line angle, deg (90: in file, the preset; 0: abreast)")
     a.add_argument("--out", help="write the result as JSON to this file")
     a.add_argument("--plot", help="write the figure to this PNG")
-    a.add_argument("--float32", action="store_true", help="run in float32 (default float64)")
+    a.add_argument("--float32", action="store_true",
+                   help="run in float32 (the same as --precision float32; default float64)")
     a.set_defaults(func=run_ratios)
 
     a = kinds.add_parser("region", parents=parents, help="the success region of a 2-D sweep",
                          description=region.__doc__.split("\n\n")[0])
-    a.add_argument("results", help="results.parquet of a simulate-mode sweep")
+    a.add_argument("results", help="a simulate-mode sweep's folder or its results.parquet")
     a.add_argument("--x", default="k_p", help="the first swept parameter")
     a.add_argument("--y", default="R_agg", help="the second swept parameter")
     a.add_argument("--plot", help="write the heat maps to this PNG")
@@ -116,21 +122,88 @@ def register(sub, parents):
                    help="folder of the study's dpmin sweep outputs (sweeps/robustness_dpmin/)")
     a.set_defaults(func=run_robustness)
 
+    _add_summary(kinds, parents)
+    _add_behaviour(kinds, parents)
+
+
+def _add_summary(kinds, parents):
+    """``analyse summary``: any sweep's success rates, medians and counts."""
+    a = kinds.add_parser("summary", parents=parents,
+                         help="success rates, medians and counts of any sweep, by any columns",
+                         description=summary.__doc__.split("\n\n")[0])
+    a.add_argument("results", help="a sweep's output folder, or its results.parquet (or .csv)")
+    a.add_argument("--by", type=_columns_arg, default=None, metavar="COL,...",
+                   help="columns to group by (default: the sweep's swept keys, at most 2)")
+    a.add_argument("--metric", type=_columns_arg, default=None, metavar="COL,...",
+                   help="numeric columns to take medians of (default: those of "
+                        f"{', '.join(summary.DEFAULT_METRICS)} the results have)")
+    a.add_argument("--bootstrap", default=1000, **_BOOT)
+    a.add_argument("--seed", type=int, default=0, help="seed of the resampling")
+    a.add_argument("--level", type=float, default=0.95, help="level of the intervals")
+    a.add_argument("--format", choices=("md", "csv"), default="md",
+                   help="table printed on stdout (--json prints the JSON object instead)")
+    a.add_argument("--out", default=None,
+                   help="folder for summary.md, summary.csv, summary.json and summary.png")
+    a.add_argument("--plot", default=None, help="write the figure to this PNG")
+    a.set_defaults(func=run_summary)
+
+
+def _add_behaviour(kinds, parents):
+    """``analyse behaviour``: what each pursuer policy does, on its own runs."""
     a = kinds.add_parser("behaviour", parents=parents,
                          help="what policies do: where they push from, how long, how often",
                          description=behaviour.__doc__.split("\n\n")[0])
     a.add_argument("policies", nargs="+", metavar="POLICY",
                    help="registered policy names (mwaypoint, hold, drive) or trained policy "
                         "folders, run on the same scenarios")
-    a.add_argument("--preset", default="paper-fig17")
+    a.add_argument("--preset", default="paper-fig17", help="named scenario (jaxflock.presets)")
     a.add_argument("--start", type=float, required=True, help="start distance, m")
     a.add_argument("--n", type=int, default=None, help="number of birds (default: the preset's)")
-    a.add_argument("--seeds", type=int, default=4, help="number of seeds K")
+    a.add_argument("--seeds", type=seeds_arg, default=4, metavar="K|S1,S2,...",
+                   help="seeds: a count K (seeds S..S+K-1, S = --seed0) or a list 3,7,11")
     a.add_argument("--seed0", type=int, default=1000, help="first seed S")
     a.add_argument("--stride", type=int, default=40,
                    help="steps between records (a multiple of the block, 40)")
     a.add_argument("--out", default=None, help="folder for behaviour.json/.md/.png")
     a.set_defaults(func=run_behaviour)
+
+
+def _columns_arg(text: str) -> list[str]:
+    """``"n,start_distance"`` -> ``["n", "start_distance"]`` (``""``: no columns)."""
+    return [c.strip() for c in text.split(",") if c.strip()]
+
+
+def run_summary(args):
+    _check(args)
+    if not 0 < args.level < 1:
+        raise UsageError(f"--level must be in (0, 1), got {args.level}")
+    if args.out:
+        check_out_dir(args.out, "--out")
+    _check_out_file(args.plot, "--plot")
+    df = summary.load(args.results)
+    out = summary.summarise(df, by=args.by, metrics=args.metric, B=args.bootstrap,
+                            seed=args.seed, level=args.level)
+    out["results"] = args.results
+    if args.out:
+        out["files"] = summary.write_outputs(out, args.out)
+    if args.plot:
+        import matplotlib.pyplot as plt
+
+        fig = summary.plot_summary(out)
+        fig.savefig(args.plot, dpi=120)
+        plt.close(fig)
+        out["figure"] = args.plot
+    if args.json:
+        emit(out, args)
+        return 0
+    if args.format == "csv":
+        sys.stdout.write(summary.to_frame(out).to_csv(index=False))
+    else:
+        print(summary.markdown(out))
+    files = list((out.get("files") or {}).values()) + ([args.plot] if args.plot else [])
+    for path in files:
+        print(f"wrote {path}", file=sys.stderr if args.format == "csv" else sys.stdout)
+    return 0
 
 
 def _check(args) -> None:
@@ -158,23 +231,26 @@ def run_law(args):
     if args.plot or args.out:
         n, d, _ = law.load_rows(args.results, args.x, args.y, args.drop_nan)
     if args.plot:
-        out["figure"] = law.plot_law(n, d, out["fits"], args.plot)
+        out["figure"] = law.plot_law(n, d, out["fits"], args.plot, x=args.x, y=args.y)
     if args.out:
         os.makedirs(args.out, exist_ok=True)
-        fig = law.plot_law(n, d, out["fits"], os.path.join(args.out, "dpmin_law.png"))
-        table = law.dpmin_table(common.read_table(args.results))
-        files = law.write_by_n(table, args.out, out["fits"].get("hinge"))
-        out["files"] = dict(figure=fig, by_n_csv=files[0], by_n_md=files[1],
-                            json=os.path.join(args.out, "law.json"))
+        dpmin = (args.x, args.y) == ("n", "dpmin_m")
+        fig = law.plot_law(n, d, out["fits"], os.path.join(
+            args.out, "dpmin_law.png" if dpmin else f"law_{args.y}.png"), x=args.x, y=args.y)
+        out["files"] = dict(figure=fig, json=os.path.join(args.out, "law.json"))
+        if dpmin:  # the per-size table of D_p,min (medians, quartiles, eq. 20)
+            table = law.dpmin_table(common.read_table(args.results))
+            files = law.write_by_n(table, args.out, out["fits"].get("hinge"))
+            out["files"].update(by_n_csv=files[0], by_n_md=files[1])
         write_json(out["files"]["json"], out)
     if args.json:
         emit(out, args)
         return 0
     for name, fit in out["fits"].items():
-        ci = fit.get("ci", {})
-        print(f"{name}: c0 = {fit['c0_m']:.1f} m {ci.get('c0_m')}, slope = "
-              f"{fit['slope_m_per_bird']:.2f} m/bird {ci.get('slope_m_per_bird')}, n* = "
-              f"{fit['n_star']:.2f} {ci.get('n_star')}, rmse = {fit['rmse_m']:.1f} m")
+        ci = {k: f" [{fmt_value(v)}]" if v else "" for k, v in (fit.get("ci") or {}).items()}
+        print(f"{name}: c0 = {fit['c0_m']:.4g} m{ci.get('c0_m', '')}, slope = "
+              f"{fit['slope_m_per_bird']:.4g} m/bird{ci.get('slope_m_per_bird', '')}, n* = "
+              f"{fit['n_star']:.4g}{ci.get('n_star', '')}, rmse = {fit['rmse_m']:.4g} m")
     print(f"paper: c0 = {law.PAPER['c0_m']:g} m, slope = {law.PAPER['slope_m_per_bird']:g} "
           f"m/bird, n* = {law.PAPER['n_star']:.2f}")
     for path in (out.get("files") or {}).values():
@@ -245,11 +321,11 @@ def run_ratios(args):
             raise common.AnalysisError(f"{args.results} is not the JSON of `analyse ratios "
                                        f"--out` ({type(exc).__name__}: {exc})") from None
     else:
-        if not args.float32:
+        if not args.float32 and wants_x64(args):
             import jax
 
             jax.config.update("jax_enable_x64", True)
-        out = ratios.study(args.graphs, args.seeds, fig18_angle_deg=args.fig18_angle,
+        out = ratios.study(args.graphs, _ratio_seeds(args.seeds), fig18_angle_deg=args.fig18_angle,
                            progress=lambda s: print(s, file=sys.stderr, flush=True))
     if args.out:
         os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
@@ -263,9 +339,25 @@ def run_ratios(args):
     return 0
 
 
+def _ratio_seeds(values) -> list[int]:
+    """``--seeds`` of ratios: one value is a count or a list (``seeds_arg``); several values
+    (``--seeds 3 7 11``) are the seeds themselves."""
+    if len(values) == 1:
+        if not isinstance(values[0], list):
+            check_cap("seeds", values[0], "--seeds")
+        return seed_list(values[0])
+    seeds = []
+    for v in values:
+        seeds += v if isinstance(v, list) else [v]
+    if len(set(seeds)) != len(seeds):
+        raise UsageError(f"--seeds must not repeat, got {seeds}")
+    return seeds
+
+
 def run_region(args):
     _check(args)
-    out = region.success_region(common.read_table(args.results), args.x, args.y)
+    out = region.success_region(summary.load(args.results), args.x, args.y)
+    _note("region", out.get("notes", []))
     if args.plot:
         out["figure"] = region.plot_success_region(out, args.plot)
     if args.json:
@@ -361,12 +453,14 @@ def run_behaviour(args):
         raise UsageError(f"unknown preset {args.preset!r}; choose from {', '.join(presets.names())}")
     if not args.start > 0:
         raise UsageError(f"--start must be > 0 m, got {args.start}")
-    if args.seeds < 1 or (args.n is not None and args.n < 2) or args.stride < 1:
-        raise UsageError("need --seeds >= 1, --n >= 2, --stride >= 1")
-    if not (math.isfinite(args.start) and 0 <= args.seed0 < 2**31 - args.seeds):
+    count = len(args.seeds) if isinstance(args.seeds, list) else args.seeds
+    if (args.n is not None and args.n < 2) or args.stride < 1:
+        raise UsageError("need --n >= 2, --stride >= 1")
+    check_cap("seeds", count, "--seeds")
+    if not (math.isfinite(args.start) and (isinstance(args.seeds, list)
+                                           or 0 <= args.seed0 < 2**31 - count)):
         raise UsageError(f"need a finite --start and seeds --seed0 .. --seed0 + --seeds - 1 in "
                          f"[0, 2^31), got --start {args.start}, --seed0 {args.seed0}")
-    check_cap("seeds", args.seeds, "--seeds")
     for pol in args.policies:  # every policy (a name or a trained policy's folder) first
         from jaxflock.herding.policies.store import resolve_policy
 
@@ -378,13 +472,15 @@ def run_behaviour(args):
         if k in sets:
             raise UsageError(f"--set {k}: behaviour sets it itself (use --seed0, --start, POLICY, "
                              "--stride)")
-    res = behaviour.run(args.policies, args.preset, args.start, args.seeds, args.seed0, args.n,
+    res = behaviour.run(args.policies, args.preset, args.start, seed_list(args.seeds, args.seed0),
+                        args.seed0, args.n,
                         args.stride, sets,
                         progress=lambda p, s: print(f"analyse behaviour: {p} seed {s} done",
                                                     file=sys.stderr))
     body = {p: dict(median=r["median"], runs=r["runs"], R_min=r["R_min"]) for p, r in res.items()}
-    body = dict(preset=args.preset, start_distance_m=args.start, n=args.n, seeds=args.seeds,
-                seed0=args.seed0, policies=body)
+    body = dict(preset=args.preset, start_distance_m=args.start, n=args.n,
+                seeds=len(seed_list(args.seeds, args.seed0)),
+                seed_list=seed_list(args.seeds, args.seed0), seed0=args.seed0, policies=body)
     if args.out:
         from jaxflock.fsio import atomic_write_text
 
@@ -392,7 +488,8 @@ def run_behaviour(args):
         write_json(os.path.join(args.out, "behaviour.json"), body, indent=1)
         atomic_write_text(os.path.join(args.out, "behaviour.md"), behaviour.markdown(res) + "\n")
         behaviour.figure(res, os.path.join(args.out, "behaviour.png"),
-                         title=f"{args.preset}, start {args.start:g} m, seed {args.seed0}")
+                         title=f"{args.preset}, start {args.start:g} m, seed "
+                               f"{seed_list(args.seeds, args.seed0)[0]}")
     if args.json:
         emit(body, args)
         return 0

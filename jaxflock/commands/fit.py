@@ -12,7 +12,7 @@ import math
 import os
 import sys
 
-from jaxflock.commands._shared import UsageError, emit, parse_sets
+from jaxflock.commands._shared import UsageError, emit, parse_sets, wants_x64
 from jaxflock.errors import ParameterError
 from jaxflock.fsio import atomic_write, write_json
 from jaxflock.paper import TABLE_I as PAPER_TABLE_I
@@ -35,7 +35,8 @@ def register(sub, parents):
                       "first-order step response of the centroid velocity",
                       description="Fit v_cg(t) = v_par + (v_d - v_par) exp(-k_g (t - t0)) "
                                   "(as positions) to a centroid track t, x, y, z.")
-    s.add_argument("track", help="centroid track, CSV or Parquet (t, x, y, z)")
+    s.add_argument("track", help="centroid track, CSV or Parquet (t, north, east, up; or t, x, "
+                                 "y, z)")
     s.add_argument("--pursuer-distance", type=finite_float, default=None, metavar="D",
                    help="distance D (m) between the pursuer and the engaged birds (for k_p)")
     s.add_argument("--engaged-fraction", type=finite_float, default=1.0, metavar="F",
@@ -68,7 +69,8 @@ def register(sub, parents):
     g.add_argument("--segment", type=int, default=20,
                    help="samples per shooting segment (default 20)")
     g.add_argument("--substeps", type=int, default=4, help="model steps per sample (default 4)")
-    g.add_argument("--integrator", choices=("euler", "rk4"), default="euler")
+    g.add_argument("--integrator", choices=("euler", "rk4"), default="euler",
+                   help="integrator of the simulated segments")
     g.add_argument("--polish", type=int, default=8,
                    help="Levenberg-Marquardt iterations after Adam (default 8)")
     g.add_argument("--fixed-initial", action="store_true",
@@ -86,10 +88,11 @@ def register(sub, parents):
                        help="write synthetic tracks with known gains",
                        description="Egret-like centroid track (Section VII-A) or a simulated "
                                    "flock with a scripted pursuer (known, non-default gains).")
-    sy.add_argument("--kind", choices=("egret", "flock"), default="flock")
+    sy.add_argument("--kind", choices=("egret", "flock"), default="flock",
+                    help="egret: a centroid track (Section VII-A); flock: bird tracks")
     sy.add_argument("--out", required=True, help="output folder")
     sy.add_argument("--noise", type=finite_float, default=0.0, help="position noise sigma, m")
-    sy.add_argument("--seed", type=seed_int, default=0)
+    sy.add_argument("--seed", type=seed_int, default=0, help="seed of the flock and the noise")
     sy.add_argument("--n", type=int, default=16, help="birds (flock)")
     sy.add_argument("--duration", type=finite_float, default=60.0, help="s (flock)")
     sy.add_argument("--no-pursuer", action="store_true", help="the pursuer never engages")
@@ -105,8 +108,10 @@ def _no_method(p):
 
 
 def _track_args(p):
-    p.add_argument("tracks", help="bird tracks, CSV or Parquet (t, id, x, y, z [, vx, vy, vz])")
-    p.add_argument("--pursuer", default=None, help="pursuer track, CSV or Parquet (t, x, y, z)")
+    p.add_argument("tracks", help="bird tracks, CSV or Parquet (t, id, north, east, up [, v_north, "
+                                  "v_east, v_up]; or t, id, x, y, z [, vx, vy, vz])")
+    p.add_argument("--pursuer", default=None,
+                   help="pursuer track, CSV or Parquet (t, north, east, up; or t, x, y, z)")
     p.add_argument("--graph", default="undirected", help="undirected, knn:K or sknn:K")
     p.add_argument("--smooth", type=int, default=None, metavar="W",
                    help="Savitzky-Golay window (odd, samples) before differencing; default: "
@@ -124,10 +129,10 @@ def _no_sets(args, name):
                          "no --set; see --help for its options)")
 
 
-def _x64():
+def _x64(args):
     import jax
 
-    jax.config.update("jax_enable_x64", True)
+    jax.config.update("jax_enable_x64", wants_x64(args))  # float64 unless --precision float32
 
 
 def _radii(args):
@@ -239,7 +244,7 @@ def _check_gradient_args(args, need: int) -> None:
 
 @_guard
 def run_gradient(args):
-    _x64()
+    _x64(args)
     import jax
     import jax.numpy as jnp
     import numpy as np
@@ -391,7 +396,7 @@ def run_synthetic(args):
                      v_par=list(synthetic.EGRET["v_par"]), t_engage=synthetic.EGRET["t_engage"])
         emit(dict(files=[path], truth=truth), args)
         return 0
-    _x64()
+    _x64(args)
     if args.n < 1 or not args.duration > 1:
         raise UsageError("--n must be >= 1 and --duration > 1 s")
     f = synthetic.flock_tracks(seed=args.seed, n=args.n, duration=args.duration,

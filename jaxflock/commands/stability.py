@@ -6,7 +6,7 @@ import os
 import sys
 
 from jaxflock.catalog import STABILITY_SHAPES as SHAPES
-from jaxflock.commands._shared import UsageError, emit
+from jaxflock.commands._shared import UsageError, emit, wants_x64
 from jaxflock.commands.theory import load_flock_params, preset_flock
 from jaxflock.fsio import write_json
 from jaxflock.validate import check_out_dir, check_run, finite_float, seed_int
@@ -42,7 +42,7 @@ def register(sub, parents):
 def run(args):
     import jax
 
-    with jax.enable_x64(True):  # a zero count needs float64 Jacobians
+    with jax.enable_x64(wants_x64(args)):  # a zero count needs float64 Jacobians
         return _run(args)
 
 
@@ -76,7 +76,8 @@ def _run(args):
         print(f"jaxflock stability: {line}", file=sys.stderr)
     if args.out is not None:
         os.makedirs(args.out, exist_ok=True)
-        fig = plot.plot_spectrum(report, os.path.join(args.out, "spectrum.png"))
+        fig = os.path.join(args.out, "spectrum.png")
+        plot.plot_spectrum(report, fig)
         full = dict(out)
         full.update(report.as_dict(spectrum=True))
         write_json(os.path.join(args.out, "stability.json"), full, indent=1)

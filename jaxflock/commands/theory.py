@@ -9,7 +9,7 @@ import math
 
 from jaxflock.catalog import PRESET_NAMES
 from jaxflock import settings
-from jaxflock.commands._shared import UsageError, emit, parse_sets
+from jaxflock.commands._shared import UsageError, emit, parse_sets, wants_x64
 from jaxflock.validate import finite_float
 
 
@@ -76,7 +76,7 @@ def register(sub, parents):
 def run(args):
     import jax
 
-    with jax.enable_x64(True):  # closed forms in float64 (the CLI prints full precision)
+    with jax.enable_x64(wants_x64(args)):  # closed forms in float64
         return _run(args)
 
 
