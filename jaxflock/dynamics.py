@@ -1,6 +1,6 @@
 """The flock model: neighbourhoods (eqs. 1-2), bird acceleration (eq. 4), evasion (eq. 5).
 
-Public functions take positions and velocities as ``(n, 3)`` arrays, as CONTRACT.md says.
+Public functions take positions and velocities as ``(n, 3)`` arrays (birds first).
 Internally everything runs on the birds-last layout ``(3, n)`` (``*_T`` functions), which the
 rollout keeps through its whole scan. For the default metric graph the pair sums of eq. (4) run
 partner by partner (one elementwise pass over (3, n) per partner j, no (n, n) temporary); a
@@ -72,7 +72,7 @@ def evasion_T(xT, vT, x_p, v_p, p: FlockParams, mask=None):
     """Eq. (5), birds-last: H(r_pi) as (3, n). r_pi = x_i - x_p, rdot_pi = v_i - v_p.
 
     H = r_pi / ||r_pi||^3 where ||r_pi|| < R_fear and r_pi . rdot_pi < 0, else 0.
-    x_p, v_p of shape (k, 3): k pursuers, the terms summed over them (issue 12's superposition).
+    x_p, v_p of shape (k, 3): k pursuers, the terms summed over them (superposition).
     """
     if jnp.ndim(x_p) == 2:
         return sum(evasion_T(xT, vT, x_p[i], v_p[i], p, mask) for i in range(x_p.shape[0]))

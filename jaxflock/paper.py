@@ -1,8 +1,8 @@
 """Every number the paper prints, named by equation, table or figure (Paranjape et al. 2018).
 
 One home for the paper's numbers: the code compares against these and imports them from here;
-nothing else in the package holds a copy. Decoding notes: /work/shared/PAPER-NOTES.md and
-docs/parameters.md.
+nothing else in the package holds a copy. Decoding notes: docs/model.md (Table I)
+and docs/parameters.md.
 """
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ __all__ = ["TABLE_I", "TABLE_I_UNITS", "EQ11_R_MIN_DENSE_M", "EQ12_R_MIN_SPARSE_
            "HERDING_RATIO_17_18", "DPMIN_SMALL_M", "DPMIN_SLOPE_M_PER_BIRD", "DPMIN_N_STAR",
            "DPMIN_LAW", "dpmin_law", "EGRET", "EGRET_STEP", "ZERO_EIGENVALUES"]
 
-#: Table I, as decoded in PAPER-NOTES.md (the only assignment that reproduces the paper's own
+#: Table I, as decoded in docs/model.md (the only assignment that reproduces the paper's own
 #: 5.34 m for eq. 11 with c = 0.5 and 6.4 m for eq. 12). m, 1/s^2, 1/s, m^3/s^2.
 TABLE_I: dict[str, float] = dict(
     R_safe=5.0, R_com=15.0, R_fear=10.0, R_agg=5.0, k_s=0.02, k_a=0.4, k_g=0.2, k_p=10.0

@@ -17,7 +17,7 @@ from jaxflock import paper, struct
 __all__ = ["FlockParams", "StaticConfig", "SimConfig", "ParameterError", "PAPER_TABLE_I",
            "DEFAULT_V_D"]
 
-#: Table I of the paper, as decoded in PAPER-NOTES.md (the only assignment that reproduces the
+#: Table I of the paper, as decoded in docs/model.md (the only assignment that reproduces the
 #: paper's own numbers 5.34 m for eq. 11 with c = 0.5 and 6.4 m for eq. 12).
 PAPER_TABLE_I: dict[str, float] = paper.TABLE_I
 #: The paper never gives ||v_d|| for its simulations. We use 1 m/s due north (docs/parameters.md):

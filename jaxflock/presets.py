@@ -42,7 +42,7 @@ CONFIG_KEYS = ("dt", "m", "n_samples", "n_eval", "n_pool", "block", "stride", "i
 #: dotted CONTRACT names of HerdConfig fields
 CONFIG_ALIASES = {"response.tau_max": "response_tau_max", "belief.response": "belief_response",
                   "obs.latency": "obs_latency"}
-#: the FlockParams fields the herder holds a belief of (issue 14, model mismatch; v_d is shared)
+#: the FlockParams fields the herder holds a belief of (model mismatch; v_d is shared)
 BELIEF_FIELDS = ("k_s", "k_a", "k_g", "k_p", "R_safe", "R_com", "R_fear", "R_agg")
 #: ``belief.KEY``: the herder's belief of a gain or radius (traced; unset: the truth)
 BELIEF_KEYS = tuple("belief." + k for k in BELIEF_FIELDS)

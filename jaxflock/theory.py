@@ -261,7 +261,7 @@ def dpmin_theorem2(R_div, theta, tau_e, tau_f):
 
     Pulsed engagement, eq. (19): for ``tau_e`` the CG moves at angle ``theta`` to v_d with speed
     ``||v_d^par||``, then for ``tau_f`` (flying between waypoints) straight along v_d; switching is
-    assumed instantaneous (PAPER-NOTES.md: conservative when tau_f is short against 1/k_g).
+    assumed instantaneous (which can make it conservative when tau_f is short against 1/k_g).
 
     Args:
       R_div: lateral distance of the herding target, m (> 0).

@@ -1,5 +1,5 @@
 """What a pursuer policy does: where it pushes from, for how long, how often it breaks off
-(issue 13's "what the optimised policy does differently").
+(what an optimised policy does differently from m-waypoint).
 
 ``jaxflock analyse behaviour POLICY [POLICY ...] --preset NAME --start D --seeds K --seed0 S``
 runs every policy (a registered name or a trained policy's folder) on the same scenarios (seeds

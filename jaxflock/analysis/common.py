@@ -1,4 +1,4 @@
-"""Shared helpers of the analyses: the one error type, table loading, bootstrap intervals,
+"""What the analyses share: the one error type, table loading, bootstrap intervals,
 number formatting (also the report's) and the figure-save tail."""
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The pursuer-policy study (issues 12-13): D_p,min of every policy and pursuer count k, per
+"""The pursuer-policy study: D_p,min of every policy and pursuer count k, per
 flock size n and approach bound R_min, from dpmin-mode sweeps run one folder per (policy, k).
 
 A sweep's folder holds ``results.parquet`` and ``manifest.json``; the policy, k and whether the

@@ -1,4 +1,4 @@
-"""The robustness study of issue 14: success rates (Wilson 95 % intervals) of each pursuer
+"""The robustness study: success rates (Wilson 95 % intervals) of each pursuer
 policy against the flock's response model, the herder's belief of k_p, the tracker's position
 noise and the wind, one axis at a time around a nominal point.
 
@@ -248,7 +248,7 @@ def _plot_axis(rows, axis: str, path: str) -> str | None:
         a.set_ylabel("success rate (Wilson 95 %)")
         a.set_ylim(-0.05, 1.05)
         a.legend(fontsize=8)
-    return save_figure(fig, path, title=f"issue 14 robustness: {axis}")
+    return save_figure(fig, path, title=f"robustness: {axis}")
 
 
 def write(folder: str, out: str, dpmin_folder: str | None = None) -> dict[str, Any]:

@@ -29,7 +29,7 @@ def register(sub, parents):
                     "law (D_p,min(n) with bootstrap intervals), theorem2 (eq. 20 against the "
                     "simulated D_p,min), remark1 (elasticity of D_p,min in n), ratios (the "
                     "Figs. 16-18 herding-distance ratios on several neighbour graphs), region "
-                    "(the success region of a two-parameter sweep), robustness (issue 14: "
+                    "(the success region of a two-parameter sweep), robustness ("
                     "success rates of each policy against model, belief, noise and wind).")
     kinds = p.add_subparsers(dest="analysis", metavar="ANALYSIS", required=True,
                              parser_class=type(p))
@@ -91,7 +91,7 @@ def register(sub, parents):
     a.set_defaults(func=run_region)
 
     a = kinds.add_parser("policies", parents=parents,
-                         help="D_p,min per pursuer policy and count (issues 12-13)",
+                         help="D_p,min per pursuer policy and count",
                          description=policies.__doc__.split("\n\n")[0])
     a.add_argument("results", nargs="+",
                    help="dpmin sweep folders (results.parquet + manifest.json), one per "

@@ -1,5 +1,5 @@
 """``jaxflock policy train SPEC.toml --out DIR`` and ``jaxflock policy eval DIR --preset NAME``
-(issue 13: herding policies optimised on the batch simulator)."""
+(herding policies optimised on the batch simulator)."""
 from __future__ import annotations
 
 import sys

@@ -1,6 +1,6 @@
 """``jaxflock simulate``: one herding run of a preset (Section VIII, Figs. 16-18).
 
-Prints CONTRACT.md's summary; with ``--out DIR`` writes summary.json, trajectory.parquet (birds,
+Prints the run's summary; with ``--out DIR`` writes summary.json, trajectory.parquet (birds,
 long form t, id, x, y, z, vx, vy, vz), pursuer.parquet (t, x, y, z, mode), fig.png (Fig. 16 style)
 and, with ``--animate``, anim.gif.
 """

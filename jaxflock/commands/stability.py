@@ -1,4 +1,4 @@
-"""``jaxflock stability``: the Section III certificate for n relaxed birds (CONTRACT.md)."""
+"""``jaxflock stability``: the Section III certificate for n relaxed birds."""
 from __future__ import annotations
 
 import math

@@ -1,4 +1,4 @@
-"""``jaxflock theory``: the closed forms of Sections IV and VI for a preset (CONTRACT.md).
+"""``jaxflock theory``: the closed forms of Sections IV and VI for a preset.
 
 Prints eqs. (11)-(13) always; eq. (18) when ``--R-div`` and ``--rho-F`` are given; ``||v_d^par||``,
 theta and eq. (20) when ``--R-div``, ``--F-p``, ``--tau-e`` and ``--tau-f`` are given.

@@ -316,9 +316,9 @@ class Scenario:
       policy_params: the pursuer policy's parameters (a pytree; ``()`` for m-waypoint).
       belief: the herder's *belief* of the flock's gains and radii, a ``FlockParams`` (None:
         the truth, ``flock``). The policies plan with it (m-waypoint's rho, F_p, X_p's R_fear,
-        the abort test); the flock flies ``flock`` (issue 14, model mismatch).
+        the abort test); the flock flies ``flock`` (model mismatch).
       obs: ``jaxflock.herding.tracker.ObsParams`` of the tracker between the world and the
-        policy (None: the policy and the safety filter see the true state; issue 14).
+        policy (None: the policy and the safety filter see the true state).
     """
 
     flock: Any

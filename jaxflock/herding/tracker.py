@@ -1,5 +1,4 @@
-"""The tracker between the world and the policy: noisy, lossy, late observation of the birds
-(issue 14).
+"""The tracker between the world and the policy: noisy, lossy, late observation of the birds.
 
 The herder does not see the birds; a tracker (a radar, a camera) does, and the policy and the
 safety filter act on what it reports. Model (docs/policies.md, "Observation"):

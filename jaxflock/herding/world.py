@@ -7,7 +7,7 @@ the metrics, the termination and the summary. The policy (``cfg.policy``, regist
 ``jaxflock.herding.policies``) owns the commanded velocities (policies/base.py has the
 interface; POLICY-INTERFACE notes in docs/policies.md).
 
-Loop structure (performance; STYLE.md 5): an outer loop over planning blocks of ``cfg.block``
+Loop structure (for speed): an outer loop over planning blocks of ``cfg.block``
 steps (``policy.plan`` at the start of each block); inside a block a scan over control periods
 of ``cfg.control_every`` steps (``policy.act`` once per period, its u held over the period: a
 5 Hz guidance loop by default; ``policy.after`` on the flock at the period's end); inside a
@@ -31,7 +31,7 @@ Keys: ``policy.init`` gets the run key, ``policy.plan`` at block b ``fold_in(key
 is the tracker's (``jaxflock.herding.tracker``: measurement g draws from its fold_in with g);
 2**31 - 4 and below are free.
 
-Issue 14: the policy plans with ``Scenario.belief`` (``ctx.p``; the flock flies
+Model mismatch: the policy plans with ``Scenario.belief`` (``ctx.p``; the flock flies
 ``Scenario.flock``) and, with ``Scenario.obs`` or ``cfg.obs_latency > 0``, sees the birds
 through the tracker (noise, dropped birds, latency); the safety filter then acts on the
 tracker's report, the metrics on the true state (``approach_break_steps``,
@@ -67,7 +67,7 @@ __all__ = ["herd", "herd_batch", "herd_jit", "HerdState", "SUMMARY_FIELDS", "TRA
 
 TRACE_COUNT = {"herd": 0}
 
-#: The summary keys of ``herd`` (CONTRACT.md's simulate fields, then Theorem 2's inputs).
+#: The summary keys of ``herd`` (the fields of ``jaxflock simulate``, then Theorem 2's inputs).
 SUMMARY_FIELDS = (
     "success", "entered_pz", "fragmented", "start_distance_m", "herding_distance_m",
     "min_pz_clearance_m", "initial_radius_m", "max_radius_m", "final_radius_m",

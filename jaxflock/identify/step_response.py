@@ -19,7 +19,7 @@ noise amplification of differencing. Then
     k_p = ||F_p|| D^2 / f      (eq. 14: F_p = (k_p / n) sum_{i in N_p} H, |H| = 1 / D^2,
                                 f = |N_p| / n the engaged fraction, D the pursuer distance).
 
-The paper's own arithmetic has a slip (PAPER-NOTES.md): it reads 50 % of the step in about 1 s,
+The paper's own arithmetic has a slip: it reads 50 % of the step in about 1 s,
 and for a first-order system t_50 = ln 2 / k_g, so k_g = ln 2 / 1 s = 0.69 1/s, not the 1.5 it
 reports (1.5 ~ 1 / (ln 2 * 1 s)). Its ||F_p|| = 7.8 and k_p = 1755 inherit the slip;
 k_p / k_g = ||v_par - v_d|| D^2 / f = 1175 does not depend on k_g and agrees with its 1170.

@@ -63,7 +63,7 @@ class SyntheticFlock:
     engaged: np.ndarray  # (T, n) bool, H of eq. (5) active
 
     def frames(self):
-        """(birds DataFrame, pursuer DataFrame) in CONTRACT.md's long form."""
+        """(birds DataFrame, pursuer DataFrame) in the long form of docs/identification.md."""
 
         return birds_to_frame(self.t, self.x), point_to_frame(self.t, self.x_p)
 

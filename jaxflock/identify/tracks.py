@@ -1,6 +1,6 @@
 """Tracks for identification: reading, validation, smoothing and differencing.
 
-Formats (CONTRACT.md "Files"), CSV or Parquet:
+Formats (docs/identification.md), CSV or Parquet:
 
 * birds, long form: columns ``t, id, x, y, z`` (optional ``vx, vy, vz``), one row per bird and
   sample; every id must be sampled at every time of the track (no gaps);

@@ -1,8 +1,8 @@
 """OpenAI-ES (Salimans et al. 2017) with antithetic sampling, centred-rank fitness shaping and
 Adam, in NumPy float64 on the host (the rollouts are the JAX part).
 
-Why not evosax: this session had no time to verify evosax 0.3.x (whose API changed in 0.3) and
-its JAX pin against the project's JAX 0.10.x; the strategy is ~40 lines and, being host-side
+Why not evosax: its 0.3.x API changed and its JAX pin was not checked against the JAX 0.10.x
+this package pins; the strategy is ~40 lines and, being host-side
 float64 NumPy driven by one seed per generation, its resume after a kill is bit-exact by
 construction (the whole state is four arrays and a counter in the checkpoint).
 

@@ -3,7 +3,7 @@
 Sections, each built on its own (a section that fails, or whose sweep spec file is missing, is
 reported as such on the page, with the reason; the others still run):
 
-1. Table I (decoded, PAPER-NOTES.md) against ``FlockParams.paper()``.
+1. Table I (decoded as in docs/model.md) against ``FlockParams.paper()``.
 2. Eqs. (11)-(13): the approach bounds against the paper's 5.34 m and 6.4 m.
 3. Figs. 16-18: the three presets herded (``jaxflock.herding``), figures by
    ``jaxflock.plot.herding_figure``, herding distances beside the paper's 700 / 270 / 150 m and
@@ -17,7 +17,7 @@ reported as such on the page, with the reason; the others still run):
 6. Stability (Section III): the spectrum of G for a relaxed 16-bird flock (``jaxflock.stability``).
 7. Identification (Section VII-A): the step-response fit (``jaxflock.identify``) on synthetic
    egret centroid tracks, with the paper's k_g 1.5, ||F_p|| 7.8, k_p 1755 and its k_g slip.
-8. Pursuer policies and several pursuers (issues 12-13): D_p,min per policy and k from the
+8. Pursuer policies and several pursuers: D_p,min per policy and k from the
    recorded study ``docs/records/policies/policy_study.csv`` (``jaxflock.analysis.policies``;
    read, not rerun: the study takes about an hour on 2 cores).
 

@@ -1,4 +1,4 @@
-"""Page helpers of the report: the Section record, section titles (one table), Markdown and CSV
+"""The report's page pieces: the Section record, section titles (one table), Markdown and CSV
 tables, the TOML writer of the report's sweep specs."""
 from __future__ import annotations
 
@@ -26,7 +26,7 @@ TITLES = dict(table1="Table I: the flocking parameters",
               stability="Section III: stability of a relaxed 16-bird flock",
               identification="Section VII-A: identifying k_g and k_p from a step response",
               policies="Pursuer policies and several pursuers: D_p,min per policy and k",
-              robustness="Issue 14: the policies against model error, noise and wind")
+              robustness="Robustness: the policies against model error, noise and wind")
 SECTIONS = tuple(TITLES)
 
 

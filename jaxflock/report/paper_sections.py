@@ -26,7 +26,7 @@ def section_table1(ctx) -> Section:
     header = ["symbol", "Table I (decoded)", "FlockParams.paper()", "unit", "equal"]
     s.tables += write_table(ctx["out"], "table1", header, rows)
     s.body.append(md_table(header, rows))
-    s.body.append("Table I's left column was lost in the text extraction; PAPER-NOTES.md decodes "
+    s.body.append("Table I's left column was lost in the text extraction; docs/model.md decodes "
                   "it as the only assignment that reproduces the paper's own eqs. (11)-(12) "
                   "numbers (next section). " + ("Every value matches." if ok else
                                                 "**Some values differ.**"))

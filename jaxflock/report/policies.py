@@ -1,4 +1,4 @@
-"""The pursuer-policy section (issues 12-13): D_p,min per policy and pursuer count k, from the
+"""The pursuer-policy section: D_p,min per policy and pursuer count k, from the
 recorded study (``docs/records/policies/policy_study.csv``, the stacked rows of the
 ``sweeps/policies/`` runs, ``jaxflock analyse policies``). The study takes about an hour on 2
 cores, so the report reads its recorded rows (quick and full mode alike) rather than rerunning
@@ -47,7 +47,7 @@ def section_policies(ctx) -> Section:
         "commands in docs/results.md sections 7-8). Each row is one D_p,min search: 8 start "
         "distances per round in [lo, hi], refined twice, so D_p,min lies in (dpmin_lo_m, "
         "dpmin_m], the widest such bracket is in the table. 'strict': the success also needs the "
-        "pursuer never inside the PZ (issue 13's criterion for the trained policy; m-waypoint, "
+        "pursuer never inside the PZ (the criterion the trained policies are scored by; m-waypoint, "
         "hold and drive are scored by the paper's success, and the pursuer-in-PZ column counts "
         "the runs at D_p,min where theirs entered it).")
     s.body.append(policies.summary_markdown(res["summary"]))

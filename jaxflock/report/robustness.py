@@ -1,4 +1,4 @@
-"""The robustness section (issue 14): the study's success rates per policy and axis, read from
+"""The robustness section: the study's success rates per policy and axis, read from
 the sweep outputs of ``sweeps/robustness/*.toml`` (``jaxflock report --robustness-results
 DIR``); the study itself (about 6,000 rollouts) is not run by the report."""
 from __future__ import annotations

@@ -14,9 +14,9 @@ overrides any of its keys. Parameters a spec may fix or vary:
   ``response.a_max``, ``response.tau_r``, ``response.width``, ``response.rate_width``,
   ``response.spread``, ``response.spread_R``) and ``wind.speed``, ``wind.heading_deg``; the model
   itself, ``response``, and the delay buffer's ``response.tau_max`` are [config] keys (static);
-- the herder's belief (issue 14): ``belief.KEY`` for ``k_s k_a k_g k_p R_safe R_com R_fear
+- the herder's belief: ``belief.KEY`` for ``k_s k_a k_g k_p R_safe R_com R_fear
   R_agg`` (unset: the truth; traced); ``belief.response`` is a [config] key (static);
-- the tracker (issue 14): ``obs.sigma`` (m), ``obs.sigma_v`` (m/s), ``obs.drop`` (traced);
+- the tracker: ``obs.sigma`` (m), ``obs.sigma_v`` (m/s), ``obs.drop`` (traced);
   ``obs.latency`` (s) is a [config] key (static: the buffer's length);
 - the initial condition (the presets' scenario keys): ``n``, ``shape`` (dense | linear),
   ``start_distance`` (m), ``lateral_offset``, ``altitude``, ``spacing``, ``sigma`` (m),

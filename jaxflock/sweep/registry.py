@@ -12,7 +12,7 @@ __all__ = ["KINDS", "DEFAULT_KIND", "get_kind"]
 
 #: Scenario kinds by name (spec ``[sweep] kind``).
 #: ``herding-strict``: herding whose success also needs the pursuer never inside the PZ (the
-#: constraint of issue 13's optimised policies; ``jaxflock policy eval`` scores them so).
+#: constraint the optimised policies are held to; ``jaxflock policy eval`` scores them so).
 _HERDING = HerdingKind()
 KINDS: dict[str, Any] = {"herding": _HERDING, "herding-strict": StrictHerding(_HERDING),
                          "flock": FlockKind()}

@@ -1,4 +1,4 @@
-"""Pursuer policies of the herding world (issue 12): the interface and registry in ``base``,
+"""Pursuer policies of the herding world: the interface and registry in ``base``,
 the shipped policies ``mwaypoint`` (Algs. 1-2), ``hold`` and ``drive``."""
 from jaxflock.herding.policies.base import (Context, Observation, Policy, PolicyInfo, get,
                                             names, register)

@@ -1,6 +1,6 @@
-"""The pursuer-policy interface of the herding world (issue 12) and the policy registry.
+"""The pursuer-policy interface of the herding world and the policy registry.
 
-A policy is a small tuple of pure functions (the gymnax / optax shape, STYLE.md 8). The world
+A policy is a small tuple of pure functions (the gymnax / optax shape). The world
 (``jaxflock.herding.world``) owns the flock dynamics, the pursuer kinematics (speed limit, the
 approach-bound safety filter, pursuer-pursuer separation), the metrics, the termination and the
 summary; the policy owns one decision, the commanded velocity of each of the k pursuers:
@@ -35,8 +35,8 @@ __all__ = ["Observation", "Context", "Policy", "PolicyInfo", "register", "get", 
 
 @struct.dataclass
 class Observation:
-    """What a policy sees (built by ``world.observe`` from the true state; issue 14's noisy or
-    belief observation replaces that one function).
+    """What a policy sees (built by ``world.observe`` from the true state; the tracker's noisy
+    observation replaces that one function).
 
     Attributes:
       xT, vT: (3, n_max) bird positions (m) and velocities (m/s), birds-last (the world's layout;
@@ -50,7 +50,7 @@ class Observation:
         (geometry.sigma0).
       t: time, s.
       block, period: int32 index of the planning block and of the control period within it
-        (not batched under vmap: a ``lax.cond`` on them is a real branch).
+        (not batched under vmap: a ``lax.cond`` on them runs only one side).
     """
 
     xT: Any

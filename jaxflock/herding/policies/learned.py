@@ -1,4 +1,4 @@
-"""Policies for optimisation (issue 13): ``param`` (4 numbers) and ``mlp`` (a small MLP).
+"""Policies for optimisation: ``param`` (4 numbers) and ``mlp`` (a small MLP).
 
 Both take one flat parameter vector ``theta`` (``policy.theta`` = a list of numbers; a trained
 policy's folder supplies it: ``jaxflock.optimise.store``), so that an evolution strategy can

@@ -5,7 +5,7 @@
 refresh was requested, FLY/ENGAGE, lines 9-13) and the FLY/ENGAGE command (``pursuer.command``);
 ``after`` is the end-of-period part of Alg. 1 (the ENGAGE end after tau_e or on the abort test of
 Section V-C, node advance, line 14's refresh request) on the flock after the period's dynamics.
-Under vmap, where both branches of a cond run, resampling so costs one Alg. 2 per block; the set
+Under vmap, where both sides of a cond run, resampling so costs one Alg. 2 per block; the set
 Alg. 1 takes is at most one block old. Every float of Algs. 1-2 is a HerdParams field (the
 policy's ``params`` is empty: it reads ``ctx.hp``).
 
@@ -14,7 +14,7 @@ Samples: a (pool, 2|3) uniform table drawn at ``init`` from ``fold_in(key, 2**31
 ``fold_in(key, b)``. The numbers are those of the pre-interface rollout (bit-identical in
 float64: tests/test_policies.py).
 
-k pursuers (issue 12; the paper gives k = 1): one Alg. 2 call selects k*m waypoints (the same
+k pursuers (the paper gives k = 1): one Alg. 2 call selects k*m waypoints (the same
 rho and delta_w separation), node i of the sorted set belongs to pursuer i mod k, so every
 pursuer gets m nodes interleaved in rho order; each pursuer runs its own Alg. 1 state machine on
 its nodes (docs/model.md).
@@ -154,7 +154,7 @@ def after(key, s: MWState, obs, params, ctx):
     for i in range(ctx.k):
         x_p = obs.x_p[i]
         # ENGAGE ends after tau_e or on the abort condition (Section V-C); the (n, n) abort
-        # test runs on a schedule (unbatched predicate: a real branch even under vmap)
+        # test runs on a schedule (unbatched predicate: only one side runs, even under vmap)
         abort = jax.lax.cond(
             (obs.period % cfg.abort_every) == 0,
             lambda: pursuer.engage_abort(obs.xT.T, obs.mask, x_p, p.R_fear, p.R_com,

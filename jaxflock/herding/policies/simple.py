@@ -1,4 +1,4 @@
-"""Two parametric baselines behind the policy interface (issue 12): ``hold`` and ``drive``.
+"""Two parametric baselines behind the policy interface: ``hold`` and ``drive``.
 
 Both compute a station (a target point) per pursuer in the flock's frame every control period and
 reach it with Alg. 1's motion primitives (``pursuer.command``): FLY (fastest path, sliding round
