@@ -16,7 +16,9 @@ EXPECTED_FIGURES = {"fig16.png", "fig17.png", "fig18.png", "dpmin_law.png", "rem
                     "theorem2.png", "spectrum.png", "identification.png", "preset_ratios.png",
                     "policies.png"} | {
     f"behaviour_{os.path.basename(os.path.dirname(p))}.png"  # the recorded behaviour runs
-    for p in __import__("glob").glob("docs/records/policies/behaviour/*/behaviour.png")}
+    for p in __import__("glob").glob(os.path.join(
+        os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
+        "jaxflock", "report", "data", "behaviour", "*", "behaviour.png"))}
 
 
 def _report(args, timeout):

@@ -18,12 +18,12 @@ reported as such on the page, with the reason; the others still run):
 7. Identification (Section VII-A): the step-response fit (``jaxflock.identify``) on synthetic
    egret centroid tracks, with the paper's k_g 1.5, ||F_p|| 7.8, k_p 1755 and its k_g slip.
 8. Pursuer policies and several pursuers: D_p,min per policy and k from the
-   recorded study ``docs/records/policies/policy_study.csv`` (``jaxflock.analysis.policies``;
+   recorded study ``policy_study.csv`` (package data; ``jaxflock.analysis.policies``;
    read, not rerun: the study takes about an hour on 2 cores).
 
 Every figure carries the command that made it. ``quick=True`` runs a tiny D_p,min sweep (4 sizes
 x 2 seeds, 25 m tolerance, one compiled bucket) and takes Theorem 2's statistics from its rows;
-the full run uses ``sweeps/dpmin_quick.toml`` and ``sweeps/theorem2.toml`` (or existing
+the full run uses ``sweeps/dpmin_quick.toml`` and ``sweeps/theorem2.toml`` (package data, or existing
 results passed as ``dpmin_results`` / ``theorem2_results``, e.g. of ``sweeps/dpmin_vs_n.toml``). Sweeps are written under
 DIR/sweeps/ and resume when the report is run again into the same DIR.
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+from importlib import resources
 
 from jaxflock import paper
 from jaxflock.analysis import law, remark1, theorem2
@@ -15,9 +16,10 @@ from jaxflock.sweep.spec import load_spec, tomllib
 __all__ = ["quick_dpmin_spec", "section_dpmin", "section_theorem2"]
 
 
-def _repo_root() -> str:
-    """The source checkout this package sits in (its sweeps/ holds the full report's specs)."""
-    return os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+def _spec_data(name: str):
+    """The full report's sweep spec ``name``: package data of ``jaxflock.report`` (a copy of the
+    repository's ``sweeps/NAME``, kept equal to it by tests/test_report_data.py)."""
+    return resources.files("jaxflock.report").joinpath("data", "sweeps", name)
 
 def quick_dpmin_spec() -> dict:
     """The --quick D_p,min(n) sweep: 4 sizes x 2 seeds, one bucket, coarse tolerance."""
@@ -31,11 +33,10 @@ def quick_dpmin_spec() -> dict:
 
 
 def _load_spec_file(name: str) -> tuple[dict, str]:
-    path = os.path.join(_repo_root(), "sweeps", name)
-    if not os.path.isfile(path):
-        raise Missing(f"sweeps/{name} not found (run from a source checkout)")
-    with open(path, "rb") as fh:
-        return tomllib.load(fh), path
+    spec = _spec_data(name)
+    if not spec.is_file():
+        raise Missing(f"sweeps/{name} is missing from the installed package")
+    return tomllib.loads(spec.read_text()), f"sweeps/{name}"
 
 
 def _run_spec(data: dict, out: str, name: str, progress: bool,

@@ -1,14 +1,15 @@
 """The pursuer-policy section: D_p,min per policy and pursuer count k, from the
-recorded study (``docs/records/policies/policy_study.csv``, the stacked rows of the
-``sweeps/policies/`` runs, ``jaxflock analyse policies``). The study takes about an hour on 2
+recorded study (``policy_study.csv``, package data of ``jaxflock.report``: the stacked rows of
+the ``sweeps/policies/`` runs, ``jaxflock analyse policies``). The study takes about an hour on 2
 cores, so the report reads its recorded rows (quick and full mode alike) rather than rerunning
-it; the commands that made them are on the page."""
+it; the commands that made them are on the page. The recorded behaviour runs
+(``jaxflock analyse behaviour --out``: behaviour.json, .md, .png) are package data too."""
 from __future__ import annotations
 
-import glob
 import json
 import os
 import shutil
+from importlib import resources
 
 from jaxflock.analysis import behaviour, policies
 from jaxflock.analysis.common import fmt_ci, read_table
@@ -16,39 +17,46 @@ from jaxflock.report.page import TITLES, Missing, Section, md_table, write_table
 
 __all__ = ["section_policies", "RECORD"]
 
-#: the recorded study rows, relative to the source checkout
-RECORD = os.path.join("docs", "records", "policies", "policy_study.csv")
-#: recorded ``jaxflock analyse behaviour --out`` folders (behaviour.json, .md, .png)
-BEHAVIOUR = os.path.join("docs", "records", "policies", "behaviour")
+#: the recorded study rows: package data of ``jaxflock.report`` (the name the page shows)
+RECORD = "policy_study.csv"
+#: recorded ``jaxflock analyse behaviour --out`` folders (behaviour.json, .md, .png), package data
+BEHAVIOUR = "behaviour"
 
 
-def _repo_root() -> str:
-    return os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+def data_path(*parts: str):
+    """A file or folder of the report's package data (``jaxflock/report/data/``)."""
+    return resources.files("jaxflock.report").joinpath("data", *parts)
 
 
 def section_policies(ctx) -> Section:
     s = Section("policies", TITLES["policies"])
     out = ctx["out"]
-    path = ctx.get("policies_results") or os.path.join(_repo_root(), RECORD)
-    if not os.path.isfile(path):
-        raise Missing(f"{RECORD} not found (run from a source checkout)")
-    df = read_table(path)
+    path = ctx.get("policies_results")
+    if path is None:
+        rec = data_path(RECORD)
+        if not rec.is_file():
+            raise Missing(f"the recorded study {RECORD} is missing from the installed package")
+        with resources.as_file(rec) as f:
+            df = read_table(str(f))
+        path = f"jaxflock/report/data/{RECORD}"
+    else:
+        df = read_table(path)
     B = ctx["bootstrap"]
     res = policies.analyse(table=df, B=B, seed=0)
     fig = policies.plot(res["summary"], os.path.join(out, "fig", "policies.png"),
                         "D_p,min per pursuer policy and count")
-    rel = RECORD if not ctx.get("policies_results") else path
+    rel = path
     s.figures.append(dict(path=fig, caption="D_p,min (median over seeds, 95 % bootstrap "
                                             "interval) against the number of pursuers k at "
                                             "n = 16 (left) and against n (right)",
                           command=f"jaxflock analyse policies {rel} --bootstrap {B} --out DIR"))
     s.body.append(
         f"Recorded study: {rel} ({res['rows']} searches; the sweeps of sweeps/policies/, "
-        "commands in docs/results.md sections 7-8). Each row is one D_p,min search: 8 start "
+        "commands in docs/results.md, 'Pursuer policies'). Each row is one D_p,min search: 8 start "
         "distances per round in [lo, hi], refined twice, so D_p,min lies in (dpmin_lo_m, "
         "dpmin_m], the widest such bracket is in the table. 'strict': the success also needs the "
-        "pursuer never inside the PZ (the criterion the trained policies are scored by; m-waypoint, "
-        "hold and drive are scored by the paper's success, and the pursuer-in-PZ column counts "
+        "pursuer never inside the PZ (the criterion the trained policies are scored by; "
+        "m-waypoint, hold and drive are scored by the paper's success, and the pursuer-in-PZ column counts "
         "the runs at D_p,min where theirs entered it).")
     s.body.append(policies.summary_markdown(res["summary"]))
     if res["pursuer_value"]:
@@ -83,10 +91,12 @@ def section_policies(ctx) -> Section:
 def _behaviour(s: Section, out: str) -> dict:
     """The recorded behaviour runs (``BEHAVIOUR/*/``): their table, and their figure copied."""
     got = {}
-    for f in sorted(glob.glob(os.path.join(_repo_root(), BEHAVIOUR, "*", "behaviour.json"))):
-        name = os.path.basename(os.path.dirname(f))
-        with open(f) as fh:
-            body = json.load(fh)
+    root = data_path(BEHAVIOUR)
+    folders = sorted((d for d in root.iterdir() if d.joinpath("behaviour.json").is_file()),
+                     key=lambda d: d.name) if root.is_dir() else []
+    for d in folders:
+        name = d.name
+        body = json.loads(d.joinpath("behaviour.json").read_text())
         got[name] = body
         seeds = f"{body['seed0']}..{body['seed0'] + body['seeds'] - 1}"
         pols = " ".join(body["policies"])
@@ -94,13 +104,14 @@ def _behaviour(s: Section, out: str) -> dict:
                f"{body['start_distance_m']:g} --seeds {body['seeds']} --seed0 {body['seed0']}"
                f" --out DIR")
         s.body.append(f"What the policies do ({body['preset']}, start {body['start_distance_m']:g}"
-                      f" m, seeds {seeds}; recorded in {BEHAVIOUR}/{name}; `{cmd}`):")
+                      f" m, seeds {seeds}; recorded run {name}; `{cmd}`):")
         s.body.append(behaviour.markdown(body["policies"]))
-        png = os.path.join(os.path.dirname(f), "behaviour.png")
-        if os.path.isfile(png):
+        png = d.joinpath("behaviour.png")
+        if png.is_file():
             dst = os.path.join(out, "fig", f"behaviour_{name}.png")
             os.makedirs(os.path.dirname(dst), exist_ok=True)
-            shutil.copyfile(png, dst)
+            with resources.as_file(png) as src:
+                shutil.copyfile(src, dst)
             s.figures.append(dict(path=dst, command=cmd, caption=(
                 "Where each policy pushes from (top: the pursuer relative to the CG in the "
                 "flight frame, coloured by the flock-mean lateral push of eq. 5) and its push "
