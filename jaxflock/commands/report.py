@@ -33,7 +33,7 @@ def register(sub, parents):
                    help="analyse these results for Theorem 2 instead of running its sweep")
     p.add_argument("--robustness-results", default=None, metavar="DIR",
                    help="the robustness study's sweep outputs (DIR/NAME/results.parquet; "
-                        "docs/results.md section 9) for its section")
+                        "docs/results.md, result 15) for its section")
     p.add_argument("--only", default=None, metavar="A,B",
                    help=f"build only these sections (of {','.join(SECTIONS)})")
     p.add_argument("--bootstrap", type=int, default=None,

@@ -52,7 +52,7 @@ def section_policies(ctx) -> Section:
                           command=f"jaxflock analyse policies {rel} --bootstrap {B} --out DIR"))
     s.body.append(
         f"Recorded study: {rel} ({res['rows']} searches; the sweeps of sweeps/policies/, "
-        "commands in docs/results.md, 'Pursuer policies'). Each row is one D_p,min search: 8 start "
+        "commands in docs/results.md, results 12-13). Each row is one D_p,min search: 8 start "
         "distances per round in [lo, hi], refined twice, so D_p,min lies in (dpmin_lo_m, "
         "dpmin_m], the widest such bracket is in the table. 'strict': the success also needs the "
         "pursuer never inside the PZ (the criterion the trained policies are scored by; "

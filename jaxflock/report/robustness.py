@@ -18,7 +18,7 @@ def section_robustness(ctx) -> Section:
     folder = ctx.get("robustness_results")
     if not folder:
         raise Missing(f"no robustness results given: run the study (`{RUN}`, docs/results.md "
-                      f"section 9), then `jaxflock report --robustness-results out/robustness`")
+                      f"result 15), then `jaxflock report --robustness-results out/robustness`")
     s = Section("robustness", TITLES["robustness"])
     out = os.path.join(ctx["out"], "robustness")
     res = robustness.write(folder, out)

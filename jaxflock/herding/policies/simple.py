@@ -8,7 +8,7 @@ relative to the moving CG). The world's safety filter keeps the approach bound e
 ``hold`` (station keeping): pursuer i holds x_cg + radius_i (cos a_i f + sin a_i l), f the
 horizontal unit vector of v_cg, l = side (k x f) (towards the chosen locus when f = v_d), a_i in
 degrees. The simplest parametric baseline: the default (a = -80 deg, 10 m, calibrated on the
-Fig. 17 flock, docs/results.md section 7) stands beside the flock, slightly ahead, on the side
+Fig. 17 flock, studies/HISTORY.md section 7) stands beside the flock, slightly ahead, on the side
 away from the locus, pushing it across towards the locus.
 
 ``drive`` (Strömbom-style driving, adapted to the diversion task): the push direction d is the

@@ -1,0 +1,6 @@
+"""``python -m jaxflock`` runs the command line."""
+import sys
+
+from jaxflock.cli import main
+
+sys.exit(main())

@@ -1,0 +1,138 @@
+"""What the analyses share: the one error type, table loading, bootstrap intervals,
+number formatting (also the report's) and the figure-save tail."""
+from __future__ import annotations
+
+import math
+import os
+from typing import Any, Callable, Sequence
+
+import numpy as np
+
+from jaxflock.params import ParameterError
+
+__all__ = ["AnalysisError", "read_table", "require_columns", "bootstrap_ci", "quantiles",
+           "fmt", "fmt_ci", "save_figure", "md_table"]
+
+
+class AnalysisError(ParameterError):
+    """Bad input to an analysis (the CLI prints it as one line and exits 2)."""
+
+
+def read_table(path: str):
+    """A results table (.parquet or .csv) as a DataFrame.
+
+    Raises FileNotFoundError for a missing file, AnalysisError for an unreadable one."""
+    import pandas as pd
+
+    if not os.path.exists(path):
+        raise FileNotFoundError(2, "no such file", path)
+    try:
+        if str(path).endswith(".csv"):
+            return pd.read_csv(path)
+        return pd.read_parquet(path)
+    except Exception as exc:  # corrupt or not a table
+        raise AnalysisError(f"cannot read {path} as a results table: {exc}") from exc
+
+
+def require_columns(df, cols: Sequence[str], path: str = "table") -> None:
+    """AnalysisError naming the first missing column."""
+    for c in cols:
+        if c not in df.columns:
+            raise AnalysisError(f"{path} has no column {c!r} (columns: "
+                                f"{', '.join(map(str, df.columns))})")
+
+
+def bootstrap_ci(stat: Callable[[np.ndarray], np.ndarray], x: np.ndarray, B: int = 2000,
+                 seed: int = 0, level: float = 0.95, strata: np.ndarray | None = None):
+    """Percentile bootstrap interval of ``stat`` over the rows of ``x``.
+
+    Args:
+      stat: maps a (B, N, ...) array of resamples to (B,) statistics (vectorised), or, when
+        ``strata`` is given, is called once per resample on an (N, ...) array.
+      x: (N, ...) data.
+      B: resamples (0: no interval, returns None).
+      seed: seed of the resampling (numpy default_rng).
+      level: interval level in (0, 1).
+      strata: (N,) labels; resample within each label (a stratified bootstrap: every stratum
+        keeps its size), e.g. the flock size of a designed sweep.
+
+    Returns:
+      [lo, hi] or None when B == 0.
+    """
+    if not 0 < level < 1:
+        raise AnalysisError(f"level must be in (0, 1), got {level}")
+    if B < 0:
+        raise AnalysisError(f"bootstrap count must be >= 0, got {B}")
+    if B == 0:
+        return None
+    x = np.asarray(x)
+    rng = np.random.default_rng(seed)
+    if strata is None:
+        idx = rng.integers(0, len(x), (int(B), len(x)))
+        vals = np.asarray(stat(x[idx]), float)
+    else:
+        strata = np.asarray(strata)
+        groups = [np.flatnonzero(strata == s) for s in np.unique(strata)]
+        vals = np.empty(int(B))
+        for b in range(int(B)):
+            idx = np.concatenate([g[rng.integers(0, g.size, g.size)] for g in groups])
+            vals[b] = float(stat(x[idx]))
+    vals = vals[np.isfinite(vals)]
+    if vals.size == 0:
+        return None
+    q = [(1 - level) / 2 * 100, (1 + level) / 2 * 100]
+    return [float(v) for v in np.percentile(vals, q)]
+
+
+def quantiles(x: np.ndarray) -> dict[str, float]:
+    """Median, quartiles, IQR, min and max of a 1-D sample."""
+    x = np.asarray(x, float)
+    q25, med, q75 = np.percentile(x, [25, 50, 75])
+    return dict(median=float(med), q25=float(q25), q75=float(q75), iqr=float(q75 - q25),
+                min=float(x.min()), max=float(x.max()))
+
+
+def save_figure(fig, path: str, title: str | None = None) -> str:
+    """The end of every study figure: ``title`` as the suptitle (if given), tight layout, the
+    folder made, saved at 120 dpi, the figure closed. Returns ``path``."""
+    import matplotlib.pyplot as plt
+
+    if title:
+        fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def fmt(value: Any, digits: int = 2) -> str:
+    """``value`` with ``digits`` decimals; ``n/a`` for None, NaN and +-inf."""
+    if value is None:
+        return "n/a"
+    value = float(value)
+    return f"{value:.{digits}f}" if math.isfinite(value) else "n/a"
+
+
+def fmt_ci(value: Any, ci: Any, digits: int = 2) -> str:
+    """``1.96 [1.90, 2.01]`` (or just the value without an interval); a missing or non-finite
+    number, the value or a bound, reads ``n/a``."""
+    s = fmt(value, digits)
+    if ci:
+        s += f" [{fmt(ci[0], digits)}, {fmt(ci[1], digits)}]"
+    return s
+
+
+def md_table(header: list[str], rows: list[list[Any]]) -> str:
+    """A Markdown table: bools as yes/no, floats to 4 significant digits (NaN, inf: n/a)."""
+
+    def cell(v):
+        if isinstance(v, bool):
+            return "yes" if v else "no"
+        if isinstance(v, float):
+            return "n/a" if not math.isfinite(v) else f"{v:.4g}"
+        return str(v)
+
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(cell(v) for v in r) + " |" for r in rows]
+    return "\n".join(lines)

@@ -1,0 +1,1 @@
+"""Subcommands of the ``jaxflock`` CLI: one module each, with ``register(subparsers, parents)``."""

@@ -1,0 +1,66 @@
+"""``jaxflock policy train SPEC.toml --out DIR`` and ``jaxflock policy eval DIR --preset NAME``
+(herding policies optimised on the batch simulator)."""
+from __future__ import annotations
+
+import sys
+
+from jaxflock.commands._shared import UsageError, emit, parse_sets
+
+
+def register(sub, parents):
+    p = sub.add_parser("policy", help="train / evaluate an optimised pursuer policy",
+                       description="Evolution-strategy training of a pursuer policy on the "
+                                   "batch simulator and its evaluation against m-waypoint.")
+    verbs = p.add_subparsers(dest="verb", metavar="VERB", required=True)
+    t = verbs.add_parser("train", parents=parents, help="train a policy from a spec (TOML)",
+                         description="Train (or resume) a param / mlp policy with OpenAI-ES; "
+                                     "checkpoints DIR/ckpt.npz every generation; rerun the same "
+                                     "command to resume after a kill.")
+    t.add_argument("spec", help="training spec (TOML: [policy] [es] [scenarios] [fitness])")
+    t.add_argument("--out", required=True, help="output folder (the trained policy's folder)")
+    t.set_defaults(func=run_train)
+    e = verbs.add_parser("eval", parents=parents, help="D_p,min of a policy vs m-waypoint",
+                         description="D_p,min (the dpmin search) of the policy and of mwaypoint "
+                                     "on seeds S..S+K-1, success rates at m-waypoint's median "
+                                     "D_p,min (Wilson intervals), bootstrap intervals.")
+    e.add_argument("folder", help="a trained policy's folder (policy.json)")
+    e.add_argument("--preset", default="paper-fig17")
+    e.add_argument("--n", type=int, default=None, help="number of birds (default: the preset's)")
+    e.add_argument("--seeds", type=int, default=8, help="number of seeds K")
+    e.add_argument("--seed0", type=int, default=1000, help="first seed S (held out: >= 1000)")
+    e.add_argument("--lo", type=float, default=25.0)
+    e.add_argument("--hi", type=float, default=600.0)
+    e.add_argument("--candidates", type=int, default=8)
+    e.add_argument("--tol", type=float, default=5.0)
+    e.set_defaults(func=run_eval)
+
+
+def run_train(args):
+    from jaxflock.optimise.train import load_spec, train
+
+    spec = load_spec(args.spec)
+    res = train(spec, args.out, progress=True)
+    emit(res, args)
+    return 0
+
+
+def run_eval(args):
+    from jaxflock import presets
+    from jaxflock.optimise.evaluate import evaluate_policy
+    from jaxflock.optimise.store import load
+
+    if args.preset not in presets.names():
+        raise UsageError(f"unknown preset {args.preset!r}; choose from {', '.join(presets.names())}")
+    if args.seeds < 1:
+        raise UsageError(f"--seeds must be >= 1, got {args.seeds}")
+    if args.n is not None and args.n < 1:
+        raise UsageError(f"--n must be >= 1, got {args.n}")
+    if not (args.candidates >= 2 and 0 < args.lo < args.hi and args.tol > 0):
+        raise UsageError("need --candidates >= 2, 0 < --lo < --hi, --tol > 0")
+    rec = load(args.folder)
+    print(f"jaxflock policy eval: {rec['policy']} from {args.folder} vs mwaypoint, "
+          f"{args.preset}, seeds {args.seed0}..{args.seed0 + args.seeds - 1}", file=sys.stderr)
+    res = evaluate_policy(rec, args.preset, args.n, args.seeds, args.seed0, args.lo, args.hi,
+                          args.candidates, args.tol, sets=parse_sets(args.sets))
+    emit(res, args)
+    return 0

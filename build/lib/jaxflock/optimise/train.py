@@ -1,0 +1,347 @@
+"""``jaxflock policy train SPEC.toml --out DIR``: evolution-strategy training of a ``param`` or
+``mlp`` policy on the batch simulator, checkpointed every generation, resumable after a kill.
+
+One generation: the ES draws a population of P thetas (``es.ask``); the scenarios of the
+generation (``per_generation`` of them, drawn from the training distribution with
+``numpy.random.default_rng([seed, g, 1])``: a flock base -- preset, n, flock seed -- a start
+distance and a lateral offset) are rolled out for every member and for the current mean, all in
+one compiled program (vmap over population x scenarios; the same herding key per scenario for
+every member: common random numbers); fitness = mean over scenarios of
+strict success (the world's ``success`` and the pursuer never inside the PZ) +
+``progress_weight`` * lateral progress (1 - final lateral distance to the x_div line /
+initial, clipped to [0, 1], at the end of the run, which stops when a bird enters the PZ; 0 if the
+flock fragmented or the pursuer entered the PZ) -- the shaping where success is rare. The ES takes one step (``es.tell``); the checkpoint ``DIR/ckpt.npz`` (ES
+state, best mean so far, the history) is written atomically; ``DIR/policy.json`` holds the best
+mean theta so far (by its own fitness on that generation's scenarios), or with ``es.select =
+"final"`` the ES mean after the latest generation (``best_fitness`` is still the best mean's).
+
+Resume: a rerun with the same spec loads the checkpoint and continues at the next generation.
+Every generation is a pure function of (ES state, g), so the result equals the uninterrupted
+run's bit for bit (tests/test_optimise.py kills a run with SIGKILL and compares). A run holds
+DIR's lock (``DIR/.lock``, as the sweep's ``--out``): a second train on DIR exits 2 naming the
+holder; the OS lets go of it when the holder ends, killed or not.
+
+Spec (TOML)::
+
+    [policy]   name = "param" | "mlp"; init_seed = 0
+    [es]       population = 16; generations = 20; sigma = 0.3; lr = 0.1; seed = 0;
+               ties = "index" | "average" (es.centered_ranks: "average" gives a generation
+               whose members tie, e.g. all succeed, no step; "index", the default, is the rule
+               the shipped param-fig17 was trained with); select = "best" | "final"
+               (policy.json: "best", the default, the ES mean with the highest fitness on its
+               own generation's scenarios -- which differ every generation, so this favours
+               the generation whose scenarios were easy; "final": the ES mean after the last
+               generation so far)
+    [scenarios] preset = "paper-fig17"; n = [8, 16]; flock_seeds = [100, 101];
+               per_generation = 8; start_distance = [80.0, 180.0]; lateral_offset = [-20.0, 20.0];
+               t_max = 60.0
+    [fitness]  progress_weight = 0.3
+"""
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from jaxflock.fsio import atomic_write_bytes, atomic_write_text
+from jaxflock.params import ParameterError
+from jaxflock.optimise import es
+from jaxflock.optimise.store import POLICY_FILE
+
+__all__ = ["load_spec", "train", "DEFAULTS", "TRACE_COUNT"]
+
+#: times the training program was traced (tests: a run compiles once, not per generation)
+TRACE_COUNT = {"train": 0}
+
+DEFAULTS = {
+    "policy": {"name": "param", "init_seed": 0},
+    "es": {"population": 16, "generations": 20, "sigma": 0.3, "lr": 0.1, "seed": 0,
+           "ties": "index", "select": "best"},
+    "scenarios": {"preset": "paper-fig17", "n": [16], "flock_seeds": [100, 101],
+                  "per_generation": 8, "start_distance": [80.0, 180.0],
+                  "lateral_offset": [-20.0, 20.0], "t_max": 60.0},
+    "fitness": {"progress_weight": 0.3},
+}
+
+
+def load_spec(path) -> dict:
+    """The spec file merged over DEFAULTS, checked (ParameterError on a bad key or value)."""
+    try:
+        import tomllib
+    except ImportError:  # Python 3.10
+        import tomli as tomllib
+    p = Path(path)
+    if not p.is_file():
+        raise FileNotFoundError(2, "no such file", str(path))
+    try:
+        data = tomllib.loads(p.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise ParameterError(f"cannot parse spec {path}: {exc}") from exc
+    return check_spec(data)
+
+
+def check_spec(data: dict) -> dict:
+    spec = {k: dict(v) for k, v in DEFAULTS.items()}
+    for table, vals in data.items():
+        if table not in DEFAULTS or not isinstance(vals, dict):
+            raise ParameterError(f"unknown spec table [{table}] (known: {', '.join(DEFAULTS)})")
+        for k, v in vals.items():
+            if k not in DEFAULTS[table]:
+                raise ParameterError(f"unknown key {table}.{k} (known: "
+                                     f"{', '.join(DEFAULTS[table])})")
+            spec[table][k] = v
+    from jaxflock.herding.policies.learned import param_dim
+    from jaxflock import presets
+
+    param_dim(spec["policy"]["name"])
+    presets.get(spec["scenarios"]["preset"])
+    e = spec["es"]
+    if not (isinstance(e["population"], int) and e["population"] >= 2 and e["population"] % 2 == 0):
+        raise ParameterError(f"es.population must be an even integer >= 2, got {e['population']}")
+    if not (isinstance(e["generations"], int) and e["generations"] >= 1):
+        raise ParameterError(f"es.generations must be an integer >= 1, got {e['generations']}")
+    if e["select"] not in ("best", "final"):
+        raise ParameterError(f"es.select must be 'best' or 'final', got {e['select']!r}")
+    if e["ties"] not in ("index", "average"):
+        raise ParameterError(f"es.ties must be 'index' or 'average', got {e['ties']!r}")
+    for k in ("sigma", "lr"):
+        if not float(e[k]) > 0:
+            raise ParameterError(f"es.{k} must be > 0, got {e[k]}")
+    s = spec["scenarios"]
+    for k in ("n", "flock_seeds"):
+        if not (isinstance(s[k], list) and s[k] and all(isinstance(i, int) and i >= 0 for i in s[k])):
+            raise ParameterError(f"scenarios.{k} must be a non-empty list of integers >= 0")
+    if min(s["n"]) < 2:
+        raise ParameterError("scenarios.n must be >= 2 birds")
+    for k in ("start_distance", "lateral_offset"):
+        if not (isinstance(s[k], list) and len(s[k]) == 2 and float(s[k][0]) <= float(s[k][1])):
+            raise ParameterError(f"scenarios.{k} must be [lo, hi] with lo <= hi")
+    if float(s["start_distance"][0]) <= 0:
+        raise ParameterError("scenarios.start_distance must be > 0 m")
+    if not (isinstance(s["per_generation"], int) and s["per_generation"] >= 1):
+        raise ParameterError("scenarios.per_generation must be an integer >= 1")
+    if not float(s["t_max"]) > 0:
+        raise ParameterError("scenarios.t_max must be > 0 s")
+    return spec
+
+
+def spec_hash(spec: dict) -> str:
+    return hashlib.sha256(json.dumps(spec, sort_keys=True).encode()).hexdigest()[:16]
+
+
+_COMPILED: dict = {}
+
+
+def _compiled(cfg):
+    """One jit program per HerdConfig: vmap over the population of vmap over scenarios."""
+    if cfg not in _COMPILED:
+        import jax
+
+        from jaxflock.herding import world
+
+        def one(key, scenario, theta):
+            summ, _ = world.herd(key, scenario, cfg, {"theta": theta})
+            return summ
+
+        inner = jax.vmap(one, in_axes=(0, 0, None))
+        outer = jax.vmap(inner, in_axes=(None, None, 0))
+
+        def program(keys, scenarios, thetas):
+            TRACE_COUNT["train"] += 1
+            return outer(keys, scenarios, thetas)
+
+        _COMPILED[cfg] = jax.jit(program)
+    return _COMPILED[cfg]
+
+
+class _Problem:
+    """The compiled fitness of a population on a generation's scenarios."""
+
+    def __init__(self, spec: dict):
+        from jaxflock.sweep.registry import KINDS
+
+        kind = KINDS["herding"]
+        s = spec["scenarios"]
+        self.name = spec["policy"]["name"]
+        self.n_max = max(s["n"])
+        self.cfg = kind.make_config({"policy": self.name, "t_max": float(s["t_max"])}, self.n_max)
+        bases = []
+        for n in s["n"]:
+            for fs in s["flock_seeds"]:
+                row = kind.resolve_row({"preset": s["preset"], "n": int(n), "seed": int(fs),
+                                        "policy": self.name})
+                bases.append(kind.build(dict(row, start_distance=100.0), self.cfg))
+        self.bases = bases
+        self.R_div = kind.R_div(row)
+        self.weight = float(spec["fitness"]["progress_weight"])
+        self._run = _compiled(self.cfg)
+
+    def scenarios(self, seed: int, gen: int, count: int, s: dict):
+        """The generation's scenarios (stacked), keys and their initial lateral distances."""
+        import jax
+        import jax.numpy as jnp
+
+        rng = np.random.default_rng([int(seed), int(gen), 1])
+        idx = rng.integers(0, len(self.bases), count)
+        d = rng.uniform(*map(float, s["start_distance"]), count)
+        lat = rng.uniform(*map(float, s["lateral_offset"]), count)
+        scs, lat0 = [], []
+        for i, di, li in zip(idx, d, lat):
+            sc = self.bases[int(i)]
+            v_d = np.asarray(sc.flock.v_d, dtype=np.float64)
+            vh = np.array([v_d[0], v_d[1], 0.0]) / math.hypot(v_d[0], v_d[1])
+            vp = np.cross([0.0, 0.0, 1.0], vh)
+            shift = (100.0 - di) * vh + li * vp
+            mask = np.asarray(sc.mask, bool)
+            x0 = np.where(mask[:, None], sc.x0 + shift[None, :], 0.0)
+            scs.append(sc.replace(x0=x0, x_p0=sc.x_p0 + shift))
+            cg = x0[mask].mean(axis=0)
+            side = 1.0 if np.dot(cg, vp) >= 0 else -1.0
+            lat0.append(side * (side * self.R_div - np.dot(cg, vp)))
+        batch = jax.tree_util.tree_map(lambda *a: jnp.stack([jnp.asarray(x) for x in a]), *scs)
+        keys = jax.vmap(lambda i: jax.random.fold_in(jax.random.PRNGKey(int(seed)), i))(
+            jnp.asarray(gen * 100003 + np.arange(count), jnp.uint32))
+        return keys, batch, np.asarray(lat0)
+
+    def fitness(self, keys, batch, lat0, thetas):
+        """(P,) fitness, (P,) success rate of each theta on the batch."""
+        import jax.numpy as jnp
+
+        summ = self._run(keys, batch, jnp.asarray(thetas))
+        # strict success: the world's (Section II-C) and the pursuer never inside the PZ
+        succ = np.asarray(summ["success"], bool) & ~np.asarray(summ["pursuer_entered_pz"], bool)
+        final = np.asarray(summ["final_lateral_m"], np.float64)
+        prog = np.clip(1.0 - final / np.maximum(lat0[None, :], 1e-6), 0.0, 1.0)
+        prog = np.where(np.asarray(summ["fragmented"], bool)
+                        | np.asarray(summ["pursuer_entered_pz"], bool), 0.0, prog)
+        f = succ.mean(axis=1) + self.weight * np.where(succ, 1.0, prog).mean(axis=1)
+        return f, succ.mean(axis=1)
+
+
+def _save_ckpt(out: Path, state: es.ESState, gen: int, best_theta, best_f, hist, h):
+    buf = io.BytesIO()
+    np.savez(buf, mean=state.mean, m=state.m, v=state.v, step=np.int64(state.step),
+             gen=np.int64(gen), best_theta=best_theta, best_f=np.float64(best_f),
+             hist=np.asarray(hist, np.float64).reshape(-1, 6), spec_hash=np.asarray(h))
+    atomic_write_bytes(out / "ckpt.npz", buf.getvalue())
+
+
+def _load_ckpt(out: Path, h: str):
+    f = out / "ckpt.npz"
+    if not f.is_file():
+        return None
+    z = np.load(f)
+    if str(z["spec_hash"]) != h:
+        raise ParameterError(f"{out} holds a checkpoint of a different spec; use another --out")
+    state = es.ESState(z["mean"], z["m"], z["v"], int(z["step"]))
+    return state, int(z["gen"]), z["best_theta"], float(z["best_f"]), [list(r) for r in z["hist"]]
+
+
+def _write_policy(out: Path, spec, theta, best_f, gen, hist):
+    rec = dict(policy=spec["policy"]["name"], theta=[float(t) for t in theta],
+               best_fitness=float(best_f), generations=int(gen), select=spec["es"]["select"],
+               spec=spec)
+    atomic_write_text(out / POLICY_FILE, json.dumps(rec, indent=1) + "\n")
+    lines = ["generation,best_member_fitness,mean_member_fitness,mean_theta_fitness,"
+             "mean_theta_success,wall_s"]
+    lines += [",".join(f"{v:.6g}" if j else str(int(v)) for j, v in enumerate(r)) for r in hist]
+    atomic_write_text(out / "log.csv", "\n".join(lines) + "\n")
+
+
+def _figure(out: Path, hist):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    h = np.asarray(hist)
+    fig, ax = plt.subplots(figsize=(5, 3.2))
+    ax.plot(h[:, 0], h[:, 1], label="best member")
+    ax.plot(h[:, 0], h[:, 2], label="population mean")
+    ax.plot(h[:, 0], h[:, 3], label="ES mean theta")
+    ax.set_xlabel("generation")
+    ax.set_ylabel("fitness")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110)
+    plt.close(fig)
+    atomic_write_bytes(out / "fitness.png", buf.getvalue())
+
+
+def train(spec: dict, out, progress: bool = True, stop_after: int | None = None) -> dict:
+    """Run (or resume) the training of ``spec`` into folder ``out``, holding its lock
+    (``sweep.store.lock_folder``: a second train on ``out`` raises FolderLocked naming the
+    holder, before anything is read or written). ``stop_after``: return after that many
+    generations of this call (tests). Returns the --json result."""
+    from jaxflock.sweep.store import lock_folder
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    lock = lock_folder(str(out))
+    try:
+        return _train(spec, out, progress, stop_after)
+    finally:
+        lock.close()
+
+
+def _train(spec: dict, out: Path, progress: bool, stop_after: int | None) -> dict:
+    from jaxflock.herding.policies.learned import init_theta
+
+    h = spec_hash(spec)
+    e, s = spec["es"], spec["scenarios"]
+    loaded = _load_ckpt(out, h)
+    if loaded is None:
+        state = es.init(init_theta(spec["policy"]["name"], int(spec["policy"]["init_seed"])))
+        gen0, best_theta, best_f, hist = 0, state.mean.copy(), -np.inf, []
+        atomic_write_text(out / "spec.json", json.dumps(spec, indent=1, sort_keys=True) + "\n")
+    else:
+        state, gen0, best_theta, best_f, hist = loaded
+    prob = _Problem(spec)
+    P, G = int(e["population"]), int(e["generations"])
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=G, initial=gen0, desc="policy train", file=sys.stderr)
+    done = 0
+    rollouts, t_roll = 0, 0.0
+    for g in range(gen0, G):
+        if stop_after is not None and done >= stop_after:
+            break
+        t0 = time.perf_counter()
+        eps, pop = es.ask(state, int(e["seed"]), g, P, float(e["sigma"]))
+        keys, batch, lat0 = prob.scenarios(int(e["seed"]), g, int(s["per_generation"]), s)
+        f, succ = prob.fitness(keys, batch, lat0, np.concatenate([pop, state.mean[None]]))
+        dt = time.perf_counter() - t0
+        rollouts += (P + 1) * int(s["per_generation"])
+        t_roll += dt
+        fm = float(f[-1])
+        if fm > best_f:
+            best_f, best_theta = fm, state.mean.copy()
+        hist.append([g, float(f[:P].max()), float(f[:P].mean()), fm, float(succ[-1]),
+                     (hist[-1][5] if hist else 0.0) + dt])
+        state = es.tell(state, eps, f[:P], float(e["sigma"]), float(e["lr"]), ties=e["ties"])
+        if e["select"] == "final":
+            best_theta = state.mean.copy()
+        _write_policy(out, spec, best_theta, best_f, g + 1, hist)
+        _save_ckpt(out, state, g + 1, best_theta, best_f, hist, h)
+        done += 1
+        if bar is not None:
+            bar.set_postfix(best=f"{f[:P].max():.3f}", mean=f"{f[:P].mean():.3f}")
+            bar.update(1)
+    if bar is not None:
+        bar.close()
+    if hist:
+        _figure(out, hist)
+    gens = int(hist[-1][0]) + 1 if hist else 0
+    return dict(generations=gens, best_fitness=float(best_f), policy=str(out / POLICY_FILE),
+                policy_name=spec["policy"]["name"], rollouts_this_call=rollouts,
+                rollouts_per_s=rollouts / t_roll if t_roll > 0 else float("nan"),
+                wall_s_total=float(hist[-1][5]) if hist else 0.0)

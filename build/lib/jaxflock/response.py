@@ -1,0 +1,217 @@
+"""Evasion-response models: how the birds react to the pursuer (eq. 5 and alternatives).
+
+The paper's eq. (5) is one guess at a flock's response and the paper itself says it "needs to be
+refined". Each model here is a pure function of the birds-last state; the kind is static (a
+string, part of the compiled program), its parameters a traced pytree ``ResponseParams`` (vmap
+and differentiate over them), and what it needs across steps lives in the rollout's carry
+(``delayed``: a ring buffer of pursuer states) or is drawn once per scenario (``heterogeneous``:
+per-bird multipliers). ``KINDS`` is the one registry.
+
+- ``paper``: eq. (5), ``k_p H`` with H = r/||r||^3 inside R_fear when the pursuer approaches
+  (r . rdot < 0). Calls ``dynamics.evasion_T`` with the same expression as before this module
+  existed, so its numbers are bit-identical.
+- ``saturated``: eq. (5) with the evasive acceleration clipped to a disc of radius a_max
+  (m/s^2): ``k_p H min(1, a_max / ||k_p H||)``. Birds cannot accelerate without limit; a bird's
+  sustained linear acceleration is a few m/s^2 (a pigeon's take-off peaks near 1 g), so eq. (5)'s
+  unbounded ``k_p / ||r||^2`` (10 m/s^2 at 1 m) overstates the reaction close to the pursuer.
+- ``delayed``: eq. (5) evaluated on the pursuer state tau_r seconds ago (a reaction delay; bird
+  startle latencies are 0.1-0.3 s, tracking the pursuer's course takes longer). The rollout keeps
+  a ring buffer of ``buffer_length(tau_max, dt)`` pursuer (position, velocity) pairs in its scan
+  carry (static length) and reads slot ``round(tau_r / dt)`` back (clipped to the buffer;
+  tau_r = 0 reads the current state, bit-identical to ``paper``). Before t = 0 the pursuer is taken
+  to have hovered at its start position.
+- ``smooth``: eq. (5) with both switches replaced by logistic fall-offs,
+  ``H = r/||r||^3 * sigmoid((R_fear - ||r||) / width) * sigmoid(-(r . rdot / ||r||) / rate_width)``
+  (width in m, rate_width in m/s: the second factor acts on the range rate). The response is a
+  C-infinity function of the state (away from the distance floor shared with eq. 5), so gradients
+  with respect to the state and to the parameters exist everywhere; as width, rate_width -> 0 it
+  tends to eq. (5) at every state off the two switching surfaces.
+- ``heterogeneous``: eq. (5) with per-bird gains and radii, ``k_p,i = k_p exp(spread z_i)``,
+  ``R_fear,i = R_fear exp(spread_R z_i)``, z_i ~ N(0, 1) drawn once per scenario from the
+  scenario's key (``draw_birds``). The same z drives both, so a bird with z < 0 is bold (weaker,
+  later reaction) and one with z > 0 timid: with spread = 0.5 about one bird in six reacts with
+  less than 0.61 k_p and one in six with more than 1.65 k_p (log-normal, median the paper's).
+  Padded birds get multiplier 1 (and are masked out anyway).
+
+Wind is not a response model: see ``jaxflock.wind``.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxflock import struct
+from jaxflock.dynamics import DISTANCE_FLOOR, evasion_T
+from jaxflock.params import ParameterError, numeric_overrides
+
+__all__ = ["KINDS", "ResponseParams", "Response", "make", "evasive_acceleration_T", "draw_birds",
+           "buffer_length", "delay_steps", "buffer_init", "buffer_push_read", "BIRD_KEY"]
+
+KINDS = ("paper", "saturated", "delayed", "smooth", "heterogeneous")
+#: fold_in constant of the heterogeneous draw (herd's other draws use 0..n_blocks and 2**31 - 1)
+BIRD_KEY = 2**31 - 2
+
+
+@struct.dataclass
+class ResponseParams:
+    """Parameters of the response models (traced; a model reads only its own).
+
+    Attributes:
+      a_max: ``saturated``: bound on ||k_p H||, m/s^2.
+      tau_r: ``delayed``: reaction delay, s (rounded to whole steps, at most the buffer's tau_max).
+      width: ``smooth``: fall-off width at R_fear, m.
+      rate_width: ``smooth``: fall-off width of the approach condition on the range rate, m/s.
+      spread: ``heterogeneous``: log-standard deviation of the per-bird k_p multiplier.
+      spread_R: ``heterogeneous``: log-standard deviation of the per-bird R_fear multiplier.
+    """
+
+    a_max: Any
+    tau_r: Any
+    width: Any
+    rate_width: Any
+    spread: Any
+    spread_R: Any
+
+    @classmethod
+    def defaults(cls, **overrides: float) -> "ResponseParams":
+        values = dict(a_max=2.0, tau_r=0.5, width=1.0, rate_width=0.1, spread=0.5, spread_R=0.2)
+        values = numeric_overrides("response", values, overrides)
+        rp = cls(**values)
+        rp.validate()
+        return rp
+
+    @classmethod
+    def field_names(cls) -> tuple[str, ...]:
+        return tuple(f.name for f in dataclasses.fields(cls))
+
+    def validate(self) -> "ResponseParams":
+        for f in dataclasses.fields(self):
+            v = float(np.asarray(getattr(self, f.name), dtype=float))
+            if not math.isfinite(v):
+                raise ParameterError(f"response.{f.name} must be finite, got {v}")
+            positive = f.name in ("a_max", "width", "rate_width")
+            if (v <= 0) if positive else (v < 0):
+                raise ParameterError(f"response.{f.name} must be {'> 0' if positive else '>= 0'}"
+                                     f", got {v}")
+        return self
+
+
+@struct.dataclass
+class Response:
+    """A response model bound to one scenario: the static kind, its params, per-bird state.
+
+    ``k_mult``, ``R_mult``: (n,) per-bird multipliers (``heterogeneous``; None otherwise)."""
+
+    params: Any
+    k_mult: Any = None
+    R_mult: Any = None
+    kind: str = struct.static_field(default="paper")
+
+    def acceleration(self, xT, vT, x_p, v_p, p, mask=None):
+        """The evasive acceleration term of eq. (4) (k_p H for eq. 5), (3, n)."""
+        return evasive_acceleration_T(self.kind, xT, vT, x_p, v_p, p, self.params, mask,
+                                      self.k_mult, self.R_mult)
+
+
+def check_kind(kind: str) -> str:
+    if kind not in KINDS:
+        raise ParameterError(f"response must be one of {', '.join(KINDS)}, got {kind!r}")
+    return kind
+
+
+def make(kind: str, params: ResponseParams, key=None, mask=None) -> Response:
+    """The ``Response`` of a scenario: ``heterogeneous`` draws its birds from ``key``."""
+    check_kind(kind)
+    if kind == "heterogeneous":
+        k_mult, R_mult = draw_birds(key, params, mask)
+        return Response(params=params, k_mult=k_mult, R_mult=R_mult, kind=kind)
+    return Response(params=params, kind=kind)
+
+
+def draw_birds(key, params: ResponseParams, mask):
+    """Per-bird multipliers of ``heterogeneous``: z ~ N(0, 1) from ``fold_in(key, BIRD_KEY)``,
+    k_mult = exp(spread z), R_mult = exp(spread_R z); 1 on padded birds. Returns two (n,)."""
+    mask = jnp.asarray(mask, bool)
+    dtype = jnp.asarray(params.spread).dtype
+    dtype = dtype if jnp.issubdtype(dtype, jnp.floating) else jnp.result_type(float)
+    z = jax.random.normal(jax.random.fold_in(key, BIRD_KEY), mask.shape, dtype=dtype)
+    k_mult = jnp.where(mask, jnp.exp(params.spread * z), 1.0)
+    R_mult = jnp.where(mask, jnp.exp(params.spread_R * z), 1.0)
+    return k_mult, R_mult
+
+
+def _saturate(a, a_max):
+    """a * min(1, a_max / ||a||) per bird (column), with a double where at ||a|| = 0."""
+    n2 = jnp.sum(a * a, axis=0)
+    big = n2 > a_max * a_max
+    safe = jnp.where(big, n2, 1.0)
+    return a * jnp.where(big, a_max * jax.lax.rsqrt(safe), 1.0)[None, :]
+
+
+def _smooth_T(xT, vT, x_p, v_p, p, rp, mask):
+    r = xT - x_p[:, None]
+    rdot = vT - v_p[:, None]
+    d2 = jnp.sum(r * r, axis=0)
+    floor2 = (DISTANCE_FLOOR * jnp.asarray(p.R_safe)) ** 2
+    m = jnp.maximum(d2, floor2)  # > 0 everywhere: no division by zero, finite gradients
+    inv = jax.lax.rsqrt(m)
+    d = m * inv
+    g_r = jax.nn.sigmoid((jnp.asarray(p.R_fear) - d) / rp.width)
+    rate = jnp.sum(r * rdot, axis=0) * inv  # range rate d||r||/dt, m/s
+    g_a = jax.nn.sigmoid(-rate / rp.rate_width)
+    h = g_r * g_a * inv * inv * inv
+    if mask is not None:
+        h = jnp.where(mask, h, 0.0)
+    return h[None, :] * r
+
+
+def evasive_acceleration_T(kind, xT, vT, x_p, v_p, p, rp, mask=None, k_mult=None, R_mult=None):
+    """The evasion term of eq. (4) under response model ``kind`` (static), birds-last (3, n).
+
+    ``paper`` and ``delayed`` are eq. (5) (``delayed`` gets the delayed pursuer state from the
+    rollout). See the module docstring for each model."""
+    if kind in ("paper", "delayed"):
+        return p.k_p * evasion_T(xT, vT, x_p, v_p, p, mask)
+    if kind == "saturated":
+        return _saturate(p.k_p * evasion_T(xT, vT, x_p, v_p, p, mask), rp.a_max)
+    if kind == "smooth":
+        return p.k_p * _smooth_T(xT, vT, x_p, v_p, p, rp, mask)
+    if kind == "heterogeneous":
+        ph = p.replace(R_fear=p.R_fear * R_mult)
+        return (p.k_p * k_mult)[None, :] * evasion_T(xT, vT, x_p, v_p, ph, mask)
+    raise ValueError(f"unknown response kind {kind!r}")
+
+
+# --- the reaction delay's ring buffer (static length, in the rollout's scan carry) -------------
+
+def buffer_length(tau_max: float, dt: float) -> int:
+    """Slots of the delay buffer for delays up to ``tau_max`` s at step ``dt`` (static)."""
+    return int(round(float(tau_max) / float(dt))) + 1
+
+
+def delay_steps(rp: ResponseParams, dt: float, length: int):
+    """round(tau_r / dt) clipped to [0, length - 1] (int32, traced)."""
+    d = jnp.round(jnp.asarray(rp.tau_r) / dt).astype(jnp.int32)
+    return jnp.clip(d, 0, length - 1)
+
+
+def buffer_init(x_p, length: int):
+    """(buf, ptr): every slot the pursuer hovering at x_p. buf is (length, 6) = (x_p, v_p)."""
+    x_p = jnp.asarray(x_p)
+    row = jnp.concatenate([x_p, jnp.zeros_like(x_p)])
+    return jnp.tile(row[None, :], (length, 1)), jnp.zeros((), jnp.int32)
+
+
+def buffer_push_read(buf, ptr, x_p, v_p, d):
+    """Write the current (x_p, v_p) at ``ptr``, read the state ``d`` steps back.
+
+    Returns (buf, next ptr, x_seen, v_seen); d = 0 returns the current state exactly."""
+    length = buf.shape[0]
+    buf = jax.lax.dynamic_update_index_in_dim(buf, jnp.concatenate([x_p, v_p]), ptr, axis=0)
+    row = jax.lax.dynamic_index_in_dim(buf, (ptr - d) % length, axis=0, keepdims=False)
+    return buf, (ptr + 1) % length, row[:3], row[3:]

@@ -1,0 +1,145 @@
+"""The D_p,min search of Section VI: the least start distance from which herding succeeds, by
+simulation, next to Theorem 2's prediction (eq. 20) from the same run's measured theta, tau_e and
+tau_f.
+
+Search (for many scenarios at once; each scenario's result depends only on its own row and key):
+
+1. Bracket: ``candidates`` start distances evenly spaced in ``[lo, hi]``, all evaluated in one
+   vmapped batch with the scenario's key (the same key at every distance, so success(D) is as
+   close to monotone as the dynamics allow).
+2. Let ``f`` be the largest failing candidate and ``s`` the next one above it: D_p,min lies in
+   ``(f, s]`` -- "herding beyond this distance succeeds" (the paper's meaning), so a success
+   below a failure does not count.
+3. Refine: ``candidates`` points evenly inside ``(f, s)``, again one batch, new ``(f, s)`` as in 2;
+   repeat while ``s - f > tol``. Each round divides the bracket by ``candidates + 1``: a
+   (candidates+1)-section search, bisection generalised to a vmapped batch of points per round
+   (the initial bracket needs ``candidates >= 2``).
+
+Reported: ``dpmin_m = s`` (the least start distance verified to succeed), ``dpmin_lo_m = f``,
+``dpmin_status`` (``ok``; ``below_lo``: every candidate succeeded, D_p,min <= lo, reported as lo;
+``above_hi``: the largest candidate failed, NaN), and the summary metrics of the run at ``s``
+(as float64, NaN where there is none),
+including ``theta_rad``, ``tau_e_s``, ``tau_f_s`` and ``dpmin_theorem2_m`` (eq. 20 with
+R_div = R_PZ + s of the row).
+"""
+from __future__ import annotations
+
+import math
+from typing import Any, Sequence
+
+import numpy as np
+
+from jaxflock.sweep.batch import evaluate
+from jaxflock.theory import dpmin_theorem2
+
+__all__ = ["dpmin_search", "theorem2", "n_rounds"]
+
+
+def theorem2(R_div: float, theta: float, tau_e: float, tau_f: float) -> float:
+    """Eq. (20): R_div cot(theta) (1 + tau_f / tau_e), m. NaN where the measurement has no
+    engagement (theta outside (0, pi/2], tau_e <= 0, tau_f < 0 or a NaN)."""
+    vals = (R_div, theta, tau_e, tau_f)
+    if not all(math.isfinite(float(v)) for v in vals):
+        return float("nan")
+    if not (R_div > 0 and 0 < theta <= math.pi / 2 and tau_e > 0 and tau_f >= 0):
+        return float("nan")
+    return float(dpmin_theorem2(float(R_div), float(theta), float(tau_e), float(tau_f)))
+
+
+def n_rounds(settings) -> int:
+    """Refinement rounds after the bracket: each divides the bracket width by candidates + 1."""
+    h0 = (settings.hi - settings.lo) / (settings.candidates - 1)
+    if h0 <= settings.tol:
+        return 0
+    return int(math.ceil(math.log(h0 / settings.tol) / math.log(settings.candidates + 1) - 1e-12))
+
+
+def _update(cands: np.ndarray, succ: np.ndarray, f: float, s: float):
+    """Given candidate distances inside (f, s) and their success, the new bracket (f', s')
+    and the index of s' among the candidates (-1 if s' = s)."""
+    fail = np.flatnonzero(~succ)
+    if len(fail) == 0:
+        return f, float(cands[0]), 0
+    j = int(fail[-1])
+    if j == len(cands) - 1:
+        return float(cands[j]), s, -1
+    return float(cands[j]), float(cands[j + 1]), j + 1
+
+
+def dpmin_search(kind, cfg, rows: Sequence[dict], ids: Sequence[int], root_seed: int, settings,
+                 chunk_size: int, mesh=None, lanes: int = 4) -> dict[str, np.ndarray]:
+    """D_p,min for each row (see the module docstring). Returns {column: (len(rows),)}.
+
+    Args:
+      kind: a scenario kind with ``supports_dpmin`` (it reads ``start_distance`` of a row and
+        reports ``success``, ``theta_rad``, ``tau_e_s``, ``tau_f_s``) and ``R_div(row)``.
+      cfg: the bucket's static config. rows, ids: the scenarios and their ids.
+      root_seed: spec seed; chunk_size: rollouts per compiled call; mesh: optional device mesh;
+      lanes: vmap width (see ``batch.compiled``).
+    """
+    K = int(settings.candidates)
+    S = len(rows)
+    lo, hi = float(settings.lo), float(settings.hi)
+
+    def run(dist_lists: list[np.ndarray], which: list[int]):
+        inputs, rid = [], []
+        for i, ds in zip(which, dist_lists):
+            for d in ds:
+                inputs.append(kind.build(dict(rows[i], start_distance=float(d)), cfg))
+                rid.append(int(ids[i]))
+        res = evaluate(kind, cfg, inputs, rid, root_seed, chunk_size, mesh, lanes)
+        return {k: v.reshape(len(which), K) for k, v in res.items()}
+
+    bracket = np.linspace(lo, hi, K)
+    res = run([bracket] * S, list(range(S)))
+    f = np.full(S, np.nan)
+    s = np.full(S, np.nan)
+    status = np.array(["ok"] * S, dtype=object)
+    best: list[dict[str, Any] | None] = [None] * S
+    evals = np.full(S, K, dtype=np.int64)
+    for i in range(S):
+        succ = np.asarray(res["success"][i], bool)
+        fail = np.flatnonzero(~succ)
+        if len(fail) == 0:
+            status[i], f[i], s[i] = "below_lo", np.nan, lo
+            best[i] = {k: v[i, 0] for k, v in res.items()}
+        elif fail[-1] == K - 1:
+            status[i], f[i], s[i] = "above_hi", hi, np.nan
+        else:
+            j = int(fail[-1])
+            f[i], s[i] = bracket[j], bracket[j + 1]
+            best[i] = {k: v[i, j + 1] for k, v in res.items()}
+    for _ in range(n_rounds(settings)):
+        active = [i for i in range(S) if status[i] == "ok" and s[i] - f[i] > settings.tol]
+        if not active:
+            break
+        cands = [f[i] + (s[i] - f[i]) * np.arange(1, K + 1) / (K + 1) for i in active]
+        res = run(cands, active)
+        for a, i in enumerate(active):
+            succ = np.asarray(res["success"][a], bool)
+            f[i], s[i], j = _update(cands[a], succ, f[i], s[i])
+            if j >= 0:
+                best[i] = {k: v[a, j] for k, v in res.items()}
+            evals[i] += K
+    # columns: the search's own, then the metrics of the run at dpmin_m (NaN where none)
+    names: list[str] = []
+    for b in best:
+        if b is not None:
+            names = list(b)
+            break
+    out: dict[str, np.ndarray] = dict(dpmin_m=s, dpmin_lo_m=f,
+                                      dpmin_status=status.astype(str),
+                                      dpmin_evaluations=evals)
+    th2 = np.full(S, np.nan)
+    for i in range(S):
+        if best[i] is not None:
+            b = best[i]
+            th2[i] = theorem2(kind.R_div(rows[i]), float(b["theta_rad"]), float(b["tau_e_s"]),
+                              float(b["tau_f_s"]))
+    out["dpmin_theorem2_m"] = th2
+    for k in names:
+        # float64 throughout (bools as 0/1): rows without a successful run hold NaN, and every
+        # part of a sweep must have the same column types
+        out[k] = np.asarray([float(b[k]) if b is not None else np.nan for b in best],
+                            dtype=np.float64)
+    return out
