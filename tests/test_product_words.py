@@ -81,3 +81,18 @@ def test_no_command_help_has_process_words():
 def test_subcommands_are_walked(sub):
     names = [n for n, _ in _parsers(build_parser())]
     assert any(n.startswith(f"jaxflock {sub} ") for n in names), names
+
+
+def test_relative_links_in_readme_and_docs_resolve():
+    """Every relative Markdown link of README.md and docs/ names a file or folder that exists
+    (docs/records/ moved to studies/ and package data: no link may point at the old place)."""
+    broken = []
+    for f in [os.path.join(ROOT, "README.md")] + glob.glob(os.path.join(ROOT, "docs", "*.md")):
+        with open(f, encoding="utf-8") as fh:
+            text = fh.read()
+        for target in re.findall(r"\]\(([^)#\s]+)(?:#[^)]*)?\)", text):
+            if re.match(r"[a-z]+://", target):
+                continue
+            if not os.path.exists(os.path.join(os.path.dirname(f), target)):
+                broken.append(f"{os.path.relpath(f, ROOT)}: {target}")
+    assert not broken, "\n".join(broken)
