@@ -1,5 +1,5 @@
 #!/usr/bin/env python
-"""Study: D_p,min per pursuer policy and pursuer count k (issues 12-13).
+"""Study: D_p,min per pursuer policy and pursuer count k.
 
     python analysis/policy_study.py DIR [DIR ...] --out OUT [--bootstrap 2000] [--json]
 

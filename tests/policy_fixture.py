@@ -3,7 +3,7 @@
 ``python tests/policy_fixture.py`` records the float64 summaries of ``SCENARIOS`` with the code it
 runs against; the fixture in the repository was recorded from main at 9b32422 (issue 11 merged),
 before the herding rollout was split into world + policy (issue 12), and re-recorded (same rows,
-same keys) when the control period's dynamics scan was rolled (benchmarks/RESULTS-herding.md:
+same keys) when the control period's dynamics scan was rolled (studies/benchmarks/RESULTS-herding.md:
 137 of 528 values moved, by at most 7.7e-12 relative, no integer or boolean). test_policies.py
 replays them through ``herd`` (the world with the ``mwaypoint`` policy), bit for bit.
 """

@@ -4,7 +4,7 @@ numbers bit for bit; every model herds; the keys reach the scenario through pres
 tests/data/herd_summaries_main.json holds the summaries of ``herd_jit(PRNGKey(0), preset)`` in
 float64 recorded on main before the response models existed (commit 9b32422, after issue 10),
 re-recorded (same keys) when the control period's dynamics scan was rolled (47 of 176 values
-moved, by at most 3.6e-12 relative, no boolean; benchmarks/RESULTS-herding.md): ``quick:`` with
+moved, by at most 3.6e-12 relative, no boolean; studies/benchmarks/RESULTS-herding.md): ``quick:`` with
 t_max = 60 s, ``full:`` the presets as they are."""
 import json
 import math

@@ -16,7 +16,7 @@ distance at every step. That innermost scan is rolled (a loop, not unrolled): un
 fused each step's new state into its consumers (the next step's dynamics and safety filter, the
 freeze at the period's end) and so recomputed the step's dynamics in several kernels; rolled,
 each step's state is computed once and read from the loop carry (herding / bare throughput about
-0.37 -> 0.50 on 2 CPU cores, benchmarks/RESULTS-herding.md). The recomputed copies were at times
+0.37 -> 0.50 on 2 CPU cores, the benchmarks' RESULTS.md). The recomputed copies were at times
 rounded differently from the stored state (fused multiply-adds), so rolling moved results in
 their last bits (and the chaotic runs then apart). The clock advances once per period by
 ``t_period``, dt added ce times in the run's dtype: the constant XLA folded the unrolled loop's

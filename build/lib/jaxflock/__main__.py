@@ -1,6 +1,0 @@
-"""``python -m jaxflock`` runs the command line."""
-import sys
-
-from jaxflock.cli import main
-
-sys.exit(main())

@@ -1,1 +1,0 @@
-"""Subcommands of the ``jaxflock`` CLI: one module each, with ``register(subparsers, parents)``."""
