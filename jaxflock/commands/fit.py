@@ -12,19 +12,12 @@ import math
 import os
 import sys
 
-import jax
-import jax.numpy as jnp
-import numpy as np
-
 from jaxflock.commands._shared import UsageError, emit, parse_sets
-from jaxflock.fsio import write_json
-from jaxflock.identify.lstsq import engaged_samples, fit_lstsq_arrays
-from jaxflock.identify.step_response import fit_step_response, is_egret_case, paper_egret
-from jaxflock.identify.tracks import (Smoothing, TrackError, birds_to_frame, derivatives,
-                                      load_birds, load_point, point_to_frame, resample_point)
-from jaxflock.identify import gradient as G, synthetic
-from jaxflock.params import PAPER_TABLE_I, ParameterError, parse_graph
-from jaxflock.validate import (check_number, check_out_dir, check_run, estimate_run_bytes,
+from jaxflock.errors import ParameterError
+from jaxflock.fsio import atomic_write, write_json
+from jaxflock.paper import TABLE_I as PAPER_TABLE_I
+from jaxflock.validate import (check_cap, check_number, check_out_dir, check_run,
+                               estimate_run_bytes,
                                finite_float, seed_int)
 
 RADII = ("R_safe", "R_com", "R_fear", "R_agg")
@@ -101,6 +94,8 @@ def register(sub, parents):
     sy.add_argument("--duration", type=finite_float, default=60.0, help="s (flock)")
     sy.add_argument("--no-pursuer", action="store_true", help="the pursuer never engages")
     sy.add_argument("--k-g", type=finite_float, default=math.log(2.0), help="egret k_g, 1/s")
+    sy.add_argument("--force", action="store_true",
+                    help="replace tracks already in --out (refused otherwise)")
     sy.set_defaults(func=run_synthetic)
 
 
@@ -130,6 +125,8 @@ def _no_sets(args, name):
 
 
 def _x64():
+    import jax
+
     jax.config.update("jax_enable_x64", True)
 
 
@@ -144,11 +141,15 @@ def _radii(args):
         raise ParameterError(f"radii must satisfy 0 < R_safe < R_com and 0 < R_agg < R_fear, "
                              f"got {r}")
     if hasattr(args, "graph"):
+        from jaxflock.params import parse_graph
+
         parse_graph(args.graph)
     return r
 
 
 def _load(args):
+    from jaxflock.identify.tracks import Smoothing, load_birds, load_point, resample_point
+
     birds = load_birds(args.tracks)
     dt = birds.uniform_dt(name=args.tracks)
     x_p = None
@@ -162,6 +163,8 @@ def _load(args):
 
 def _guard(fn):
     def wrapped(args):
+        from jaxflock.identify.tracks import TrackError
+
         try:
             return fn(args)
         except TrackError as exc:
@@ -172,6 +175,9 @@ def _guard(fn):
 
 @_guard
 def run_step_response(args):
+    from jaxflock.identify.step_response import fit_step_response, is_egret_case, paper_egret
+    from jaxflock.identify.tracks import load_point
+
     _no_sets(args, "fit step-response")
     track = load_point(args.track)
     res = fit_step_response(track, args.pursuer_distance, args.engaged_fraction, args.t_engage)
@@ -193,8 +199,11 @@ def run_step_response(args):
 
 @_guard
 def run_lstsq(args):
+    from jaxflock.identify.lstsq import check_spacing, fit_lstsq_arrays
+
     r = _radii(args)
     birds, dt, x_p, sm = _load(args)
+    check_spacing(birds.x, r["R_safe"], ids=birds.ids, t=birds.t, name=args.tracks)
     res = fit_lstsq_arrays(birds.x, dt, x_p=x_p, smoothing=sm, R_safe=r["R_safe"],
                            R_com=r["R_com"], R_fear=r["R_fear"], graph=args.graph,
                            drop_switches=not args.keep_switches,
@@ -207,10 +216,9 @@ def run_lstsq(args):
     return 0
 
 
-@_guard
-def run_gradient(args):
-    _x64()
-
+def _check_gradient_args(args, need: int) -> None:
+    """The gradient fit's own options (UsageError naming the first bad one); ``need``: the least
+    samples per segment."""
     if args.steps < 0 or args.segment < 1 or args.substeps < 1 or args.polish < 0:
         raise UsageError("--steps, --polish must be >= 0 and --segment, --substeps >= 1")
     if not (args.lr > 0 and math.isfinite(args.lr)):
@@ -219,17 +227,33 @@ def run_gradient(args):
             args.relax_width > 0 and args.graph != "undirected"):
         raise UsageError("--relax-width must be a finite number >= 0 and needs --graph "
                          f"undirected, got {args.relax_width}")
-    need = G.min_segment(not args.fixed_initial)
     if args.segment < need:
         raise UsageError(
             f"--segment {args.segment} is too short: the model needs >= {need} samples per "
             "segment (each segment fits 6n start positions and velocities against 3n "
             "positions per sample; with K <= 2 the starts absorb the data and the gains are "
             "not identified; --fixed-initial needs >= 1)")
+
+
+@_guard
+def run_gradient(args):
+    _x64()
+    import jax
+    import jax.numpy as jnp
+    import numpy as np
+
+    from jaxflock.identify import gradient as G
+    from jaxflock.identify.lstsq import check_spacing, engaged_samples, fit_lstsq_arrays
+    from jaxflock.identify.tracks import derivatives
+
+    _check_gradient_args(args, G.min_segment(not args.fixed_initial))
     if args.out is not None:
         check_out_dir(args.out)
+    check_cap("steps", args.steps, "--steps")
+    check_cap("steps", args.polish, "--polish")
     r = _radii(args)
     birds, dt, x_p, sm = _load(args)
+    check_spacing(birds.x, r["R_safe"], ids=birds.ids, t=birds.t, name=args.tracks)
     check_run("fit gradient", steps=args.segment * args.substeps,
               # the Jacobians: every segment at once, 7 + 6n tangent directions each (a
               # tangent carries a few (n, n) arrays; the primal's distances are shared)
@@ -302,26 +326,52 @@ def run_gradient(args):
                     free_initial=not args.fixed_initial, relax_width=args.relax_width,
                     init=args.init, smooth=args.smooth),
     )
+    diverged = not (math.isfinite(float(res.loss)) and np.all(np.isfinite(phi))
+                    and np.all(np.isfinite(gains)))
+    out["diverged"] = bool(diverged)
+    if diverged:
+        reason = (f"the optimisation diverged (loss {float(res.loss):.3g} m^2, gains not "
+                  "finite): no fit; try a smaller --lr, fewer --steps or --init lstsq")
+        if not args.json:
+            raise UsageError(f"{args.tracks}: {reason}")
+        messages.insert(0, reason)
+        for k in ("k_s", "k_a", "k_g", "k_p"):
+            out[k] = None
+        out["v_d"] = [None, None, None]
     for m in messages:
         print(f"jaxflock fit gradient: {m}", file=sys.stderr)
     if args.out is not None:
         os.makedirs(args.out, exist_ok=True)
         curve = os.path.join(args.out, "loss_curve.csv")
-        np.savetxt(curve, np.column_stack([np.arange(len(res.loss_curve)),
-                                           np.asarray(res.loss_curve)]),
-                   delimiter=",", header="step,loss_m2", comments="")
+        atomic_write(curve, lambda tmp: np.savetxt(
+            tmp, np.column_stack([np.arange(len(res.loss_curve)), np.asarray(res.loss_curve)]),
+            delimiter=",", header="step,loss_m2", comments=""))
         out["loss_curve"] = curve
         write_json(os.path.join(args.out, "fit.json"), out, indent=2)
     emit(out, args)
     return 0
 
 
+def _write_csv(path, df):
+    atomic_write(path, lambda tmp: df.to_csv(tmp, index=False))
+
+
 @_guard
 def run_synthetic(args):
+    import numpy as np
+
+    from jaxflock.identify import synthetic
+    from jaxflock.identify.tracks import birds_to_frame, point_to_frame
+
     _no_sets(args, "fit synthetic")
     if not (math.isfinite(args.noise) and args.noise >= 0):
         raise UsageError(f"--noise must be a finite number >= 0, got {args.noise}")
     check_out_dir(args.out)
+    names = ["cg.csv"] if args.kind == "egret" else ["tracks.csv", "pursuer.csv"]
+    there = [n for n in names if os.path.exists(os.path.join(args.out, n))]
+    if there and not args.force:
+        raise UsageError(f"{args.out} already holds {', '.join(there)} (the fits' input "
+                         "files); use another --out, or --force to replace them")
     if args.kind == "flock":
         if args.n < 1 or not args.duration > 1:
             raise UsageError("--n must be >= 1 and --duration > 1 s")
@@ -334,7 +384,7 @@ def run_synthetic(args):
             raise UsageError(f"--k-g must be > 0, got {args.k_g}")
         t, x = synthetic.egret_cg_track(k_g=args.k_g, noise=args.noise, seed=args.seed)
         path = os.path.join(args.out, "cg.csv")
-        point_to_frame(t, x).to_csv(path, index=False)
+        _write_csv(path, point_to_frame(t, x))
         truth = dict(k_g=args.k_g, v_d=list(synthetic.EGRET["v_d"]),
                      v_par=list(synthetic.EGRET["v_par"]), t_engage=synthetic.EGRET["t_engage"])
         emit(dict(files=[path], truth=truth), args)
@@ -349,8 +399,8 @@ def run_synthetic(args):
 
     birds = os.path.join(args.out, "tracks.csv")
     purs = os.path.join(args.out, "pursuer.csv")
-    birds_to_frame(f.t, x).to_csv(birds, index=False)
-    point_to_frame(f.t, xp).to_csv(purs, index=False)
+    _write_csv(birds, birds_to_frame(f.t, x))
+    _write_csv(purs, point_to_frame(f.t, xp))
     p = f.params
     truth = dict(k_s=float(p.k_s), k_a=float(p.k_a), k_g=float(p.k_g), k_p=float(p.k_p),
                  v_d=np.asarray(p.v_d).tolist(), R_safe=float(p.R_safe), R_com=float(p.R_com),

@@ -9,14 +9,10 @@ from __future__ import annotations
 import os
 import sys
 
-import jax
-import numpy as np
-
+from jaxflock.catalog import PRESET_NAMES
 from jaxflock.commands._shared import UsageError, emit, parse_sets
 from jaxflock.encode import jsonable
 from jaxflock.fsio import write_json
-from jaxflock.herding import herd_jit, rollout as hr
-from jaxflock import plot, presets
 from jaxflock.validate import read_text, seed_int
 
 CONTRACT_FIELDS = (
@@ -32,7 +28,7 @@ def register(sub, parents):
         description="Run one herding simulation of a preset (Figs. 16-18 of the paper) and print "
                     "its summary. Keys for --set and --config: FlockParams, HerdParams, scenario "
                     "fields (n, shape, start_distance, lateral_offset, ...) and dt, m, n_samples.")
-    p.add_argument("--preset", required=True, help=f"one of {', '.join(presets.names())}")
+    p.add_argument("--preset", required=True, help=f"one of {', '.join(PRESET_NAMES)}")
     p.add_argument("--config", default=None, help="TOML file of parameter overrides")
     p.add_argument("--seed", type=seed_int, default=None, help="seed of the flock and of Alg. 2")
     p.add_argument("--no-pursuer", action="store_true", help="fly the flock without the pursuer")
@@ -64,6 +60,12 @@ def _load_config(path):
 
 
 def run(args):
+    import jax
+    import numpy as np
+
+    from jaxflock import presets
+    from jaxflock.herding import herd_jit, rollout as hr
+
     if args.preset not in presets.names():
         raise UsageError(
             f"unknown preset {args.preset!r}; choose from {', '.join(presets.names())}")
@@ -87,16 +89,19 @@ def run(args):
     scen, cfg, info = presets.build(args.preset, overrides, pursuer_on=not args.no_pursuer)
     seed = int(info["seed"])
 
-    cfg = cfg.replace(progress=True)
     t_max = cfg.steps * cfg.dt
     bar = None
-    try:
-        from tqdm import tqdm
+    if sys.stderr.isatty():
+        # the bar's host callback lives inside the compiled program, and JAX does not keep a
+        # program with a host callback in its on-disk cache: only a bar someone sees pays that
+        try:
+            from tqdm import tqdm
 
-        bar = tqdm(total=round(t_max), unit="s", desc="simulate", file=sys.stderr, leave=False,
-                   disable=not sys.stderr.isatty())
-    except ImportError:  # pragma: no cover
-        pass
+            bar = tqdm(total=round(t_max), unit="s", desc="simulate", file=sys.stderr,
+                       leave=False)
+            cfg = cfg.replace(progress=True)
+        except ImportError:  # pragma: no cover
+            pass
     print(f"jaxflock simulate: {args.preset}, n={info['n']}, up to {t_max:.0f} s of flight "
           f"(dt={cfg.dt} s), pursuer {'off' if args.no_pursuer else 'on'}", file=sys.stderr)
 
@@ -112,6 +117,12 @@ def run(args):
         hr.PROGRESS_HOOK["fn"] = None
         if bar is not None:
             bar.close()
+    from jaxflock.validate import check_finite_state
+
+    check_finite_state(f"simulate {args.preset}",
+                       *(summary[k] for k in ("initial_radius_m", "max_radius_m",
+                                              "final_radius_m") if k in summary),
+                       radius=float(summary["max_radius_m"]), dt=float(cfg.dt))
     result = {}
     for k in CONTRACT_FIELDS:
         v = summary[k]
@@ -131,7 +142,8 @@ def run(args):
     result.update(preset=args.preset, seed=seed, pursuer=not args.no_pursuer,
                   policy=cfg.policy, n_pursuers=int(cfg.n_pursuers), n=int(info["n"]),
                   R_min_m=float(info["R_min"]), R_PZ_m=float(info["R_PZ"]),
-                  R_div_m=float(info["R_PZ"] + info["s"]))
+                  R_div_m=float(info["R_PZ"] + info["s"]),
+                  **{k: info[k] for k in ("policy_folder", "policy_theta_sha256") if k in info})
     if args.out is not None:
         result["files"] = _write_outputs(args, scen, cfg, info, summary, traj, result)
     emit(result, args)
@@ -139,10 +151,21 @@ def run(args):
 
 
 def _write_outputs(args, scen, cfg, info, summary, traj, result):
+    """Every file of the run written into a temporary folder and committed together
+    (``fsio.staged_folder``): a kill or a full disk leaves ``--out`` as it was."""
+    from jaxflock.fsio import staged_folder
+
+    with staged_folder(args.out) as stage:
+        return _write_files(args, stage, scen, cfg, info, summary, traj, result)
+
+
+def _write_files(args, stage, scen, cfg, info, summary, traj, result):
+    import numpy as np
     import pandas as pd
 
+    from jaxflock import plot
+
     out = args.out
-    os.makedirs(out, exist_ok=True)
     traj = {k: np.asarray(v) for k, v in traj.items()}
     mask = np.asarray(scen.mask, bool)
     valid = traj["valid"]
@@ -164,9 +187,8 @@ def _write_outputs(args, scen, cfg, info, summary, traj, result):
     files = []
 
     def path(name):
-        p = os.path.join(out, name)
-        files.append(p)
-        return p
+        files.append(os.path.join(out, name))
+        return os.path.join(stage, name)
 
     birds.to_parquet(path("trajectory.parquet"), index=False)
     if not args.no_pursuer:
