@@ -96,7 +96,7 @@ def register(sub, parents):
     a.set_defaults(func=run_region)
 
     a = kinds.add_parser("policies", parents=parents,
-                         help="D_p,min per pursuer policy and count (issues 12-13)",
+                         help="D_p,min per pursuer policy and count",
                          description=policies.__doc__.split("\n\n")[0])
     a.add_argument("results", nargs="+",
                    help="dpmin sweep folders (results.parquet + manifest.json), one per "

@@ -1,4 +1,4 @@
-"""The robustness section (issue 14): the study's success rates per policy and axis, read from
+"""The robustness section: the study's success rates per policy and axis, read from
 the sweep outputs of ``sweeps/robustness/*.toml`` (``jaxflock report --robustness-results
 DIR``); the study itself (about 6,000 rollouts) is not run by the report."""
 from __future__ import annotations
@@ -18,7 +18,7 @@ def section_robustness(ctx) -> Section:
     folder = ctx.get("robustness_results")
     if not folder:
         raise Missing(f"no robustness results given: run the study (`{RUN}`, docs/results.md "
-                      f"section 9), then `jaxflock report --robustness-results out/robustness`")
+                      f"result 15), then `jaxflock report --robustness-results out/robustness`")
     s = Section("robustness", TITLES["robustness"])
     out = os.path.join(ctx["out"], "robustness")
     res = robustness.write(folder, out)

@@ -1,4 +1,4 @@
-"""Two parametric baselines behind the policy interface (issue 12): ``hold`` and ``drive``.
+"""Two parametric baselines behind the policy interface: ``hold`` and ``drive``.
 
 Both compute a station (a target point) per pursuer in the flock's frame every control period and
 reach it with Alg. 1's motion primitives (``pursuer.command``): FLY (fastest path, sliding round
@@ -8,7 +8,7 @@ relative to the moving CG). The world's safety filter keeps the approach bound e
 ``hold`` (station keeping): pursuer i holds x_cg + radius_i (cos a_i f + sin a_i l), f the
 horizontal unit vector of v_cg, l = side (k x f) (towards the chosen locus when f = v_d), a_i in
 degrees. The simplest parametric baseline: the default (a = -80 deg, 10 m, calibrated on the
-Fig. 17 flock, docs/results.md section 7) stands beside the flock, slightly ahead, on the side
+Fig. 17 flock, studies/HISTORY.md section 7) stands beside the flock, slightly ahead, on the side
 away from the locus, pushing it across towards the locus.
 
 ``drive`` (Strömbom-style driving, adapted to the diversion task): the push direction d is the
