@@ -21,8 +21,10 @@ def register(sub, parents):
         description="Search the least start distance D_p,min from which the preset's herding "
                     "succeeds: a bracket of --candidates start distances in [--lo, --hi] run as "
                     "one vmapped batch, then refined to --tol. Prints dpmin_m, dpmin_theorem2_m "
-                    "(eq. 20: R_div cot(theta) (1 + tau_f/tau_e) from the run at dpmin_m) and "
-                    "theta_rad, tau_e_s, tau_f_s. --set KEY=VALUE overrides any preset key.")
+                    "(eq. 20: R_div cot(theta) (1 + tau_f/tau_e) from the run at dpmin_m), "
+                    "dpmin_eq18_m (eq. 18 with rho_F, the largest push over X_p of the initial "
+                    "flock) and theta_rad, tau_e_s, tau_f_s. --set KEY=VALUE overrides any "
+                    "preset key.")
     p.add_argument("--preset", default="paper-fig17", help="named scenario (jaxflock.presets)")
     p.add_argument("--seed", type=seed_int, default=0,
                    help="initial-condition seed and root of the herding key")
@@ -91,7 +93,10 @@ def run(args):
     scenario = table.iloc[0].to_dict()  # the row, resolved against the preset once
     result = dict(
         dpmin_m=row["dpmin_m"], dpmin_theorem2_m=row["dpmin_theorem2_m"],
+        dpmin_eq18_m=row.get("dpmin_eq18_m"),
         theta_rad=row.get("theta_rad"), tau_e_s=row.get("tau_e_s"), tau_f_s=row.get("tau_f_s"),
+        fly_push_fraction=row.get("fly_push_fraction"),
+        nodes_per_refresh_mean=row.get("nodes_per_refresh_mean"),
         dpmin_lo_m=row["dpmin_lo_m"], dpmin_status=row["dpmin_status"],
         evaluations=int(row["dpmin_evaluations"]), tol_m=args.tol, preset=args.preset,
         seed=args.seed, n=int(scenario["n"]), R_div_m=float(KINDS["herding"].R_div(scenario)),

@@ -126,7 +126,11 @@ def run(args):
                  approach_violation_m=float(summary["approach_violation_m"]),
                  min_pursuer_separation_m=float(summary["min_pursuer_separation_m"]),
                  approach_break_steps=int(summary["approach_break_steps"]),
-                 approach_break_fraction=float(summary["approach_break_fraction"]))
+                 approach_break_fraction=float(summary["approach_break_fraction"]),
+                 fly_push_fraction=float(summary["fly_push_fraction"]),
+                 nodes_per_refresh_mean=float(summary["nodes_per_refresh_mean"]),
+                 min_bird_spacing_m=float(summary["min_bird_spacing_m"]),
+                 max_link_m=float(summary["max_link_m"]))
     result.update(extra)
     result.update(preset=args.preset, seed=seed, pursuer=not args.no_pursuer,
                   policy=cfg.policy, n_pursuers=int(cfg.n_pursuers), n=int(info["n"]),

@@ -21,10 +21,18 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
-__all__ = ["fly", "engage", "engage_abort", "clip_speed", "repulsion"]
+__all__ = ["fly", "engage", "engage_abort", "clip_speed", "repulsion", "outside_gate",
+           "GATE_TOL", "CLEAR_TOL"]
 
 #: width (m) of the band above the sliding level over which the FLY field builds up
 _BAND = 1.0
+#: ``fly_path = outside``: the node's entry gate is a ball about the node of radius
+#: (R_fear + fly_fear_margin - the node's clearance) + GATE_TOL, m (the level set's nearest
+#: point to the node lies on that radius; the tolerance covers the level set's curvature)
+GATE_TOL = 1.0
+#: ``fly_path = outside``: the pursuer counts as outside once its least bird distance is at least
+#: R_fear + fly_fear_margin - CLEAR_TOL, m
+CLEAR_TOL = 0.5
 
 
 def _safe_norm(v, axis=-1, keepdims=False):
@@ -137,11 +145,33 @@ def _field(unit, d, mask, lo, hi):
     return jnp.where(w > 0, 1.0, 0.0) * n_hat, w
 
 
-def command(x_p, target, x, mask, v_cg, hp, engaged):
+def outside_gate(x_p, target, x, mask, R_fear, hp):
+    """``fly_path = outside``: (least pursuer-bird distance, the node's gate radius), m.
+
+    The pursuer keeps the level L = R_fear + fly_fear_margin from every bird while it flies;
+    it may enter (begin the engagement) once within L - (node's clearance) + GATE_TOL of the
+    node, having been outside since its last node ended (MWState.clear).
+    """
+    dp = x - x_p[None, :]
+    d_p = jnp.sqrt(jnp.min(jnp.where(mask, jnp.sum(dp * dp, axis=-1), jnp.inf)))
+    dt_ = x - target[None, :]
+    d_t = jnp.sqrt(jnp.min(jnp.where(mask, jnp.sum(dt_ * dt_, axis=-1), jnp.inf)))
+    L = R_fear + hp.fly_fear_margin
+    return d_p, jnp.maximum(L - d_t, 0.0) + GATE_TOL
+
+
+def command(x_p, target, x, mask, v_cg, hp, engaged, R_fear=None):
     """FLY or ENGAGE command in one pass over the birds (what the rollout calls).
 
     Same result as ``engage(...)`` where ``engaged`` else ``fly(...)``; the bird-pursuer
     geometry is computed once and shared by the sliding field and the repulsion.
+
+    ``R_fear`` given (the herder's): ``hp.fly_path`` selects FLY's reading, 0 ``inside`` (the
+    above, bit for bit) or 1 ``outside``: the same sliding field with its level at
+    L = R_fear + fly_fear_margin (not at the node's clearance), so the pursuer goes round the
+    flock where no bird is within R_fear of it; below L - 1 m it heads straight out (away from
+    the birds, opening the distance to all of them, so eq. 5 stays off). The entry towards the
+    node is ENGAGE's (``outside_gate``, Alg. 1 in policies/mwaypoint.py).
     """
     r = x_p[None, :] - x
     d = _safe_norm(r)
@@ -163,4 +193,15 @@ def command(x_p, target, x, mask, v_cg, hp, engaged):
     disc = jnp.maximum(vd * vd - jnp.dot(v_cg, v_cg) + hp.v_p_max ** 2, 0.0)
     s = jnp.minimum(-vd + jnp.sqrt(disc), hp.k_arrive * dist)
     u_fly = v_cg + s * d_hat + rep
+    if R_fear is not None:
+        L = R_fear + hp.fly_fear_margin
+        n_o, w_o = _field(unit, d, mask, L, L + _BAND)
+        d_o = _slide(e_hat, n_o, w_o, x_p.dtype)
+        deep = jnp.clip(w_o - 1.0, 0.0, 1.0)  # 0 at L, 1 from L - BAND down: straight out
+        d_o = (1.0 - deep) * d_o + deep * n_o
+        d_o = d_o / jnp.maximum(_safe_norm(d_o), 1e-9)
+        vo = jnp.dot(v_cg, d_o)
+        disc_o = jnp.maximum(vo * vo - jnp.dot(v_cg, v_cg) + hp.v_p_max ** 2, 0.0)
+        u_out = v_cg + (-vo + jnp.sqrt(disc_o)) * d_o + rep
+        u_fly = jnp.where(hp.fly_path > 0.5, u_out, u_fly)
     return clip_speed(jnp.where(engaged, u_eng, u_fly), hp.v_p_max)

@@ -33,12 +33,15 @@ SWITCHES = {
     "selection": ("greedy", "paper"),
     "sampling": ("box", "paper"),
     "node_advance": ("latched", "paper"),
+    # FLY between waypoints (m-waypoint): code 0 ``inside`` slides round the flock at the
+    # node's clearance; code 1 ``outside`` keeps R_fear + fly_fear_margin from every bird
+    "fly_path": ("inside", "outside"),
 }
 
 #: the switches' defaults (HerdParams.calibrated and the presets), chosen from the ablation of
 #: docs/interpretations.md: the printed algorithms (paper / paper / paper) came out closest to
 #: the paper's five numbers; selection is the one switch that moves them beyond the seed spread
-DEFAULT_SWITCHES = dict(selection=1.0, sampling=1.0, node_advance=1.0)
+DEFAULT_SWITCHES = dict(selection=1.0, sampling=1.0, node_advance=1.0, fly_path=0.0)
 
 
 def switch_code(key: str, value) -> float:
@@ -90,6 +93,12 @@ class HerdParams:
         for tau_e, then the next node; the set refreshes when a node ends), 1 ``paper`` (the
         distance is re-tested every control period, ENGAGE only while within eps_fly, the node
         ends tau_e after its first arrival, and line 14's refresh test runs every period).
+      fly_path: FLY between waypoints: 0 ``inside`` (slide round the flock at the node's own
+        clearance clipped to [R_min, R_min + fly_margin]: the pursuer stays within R_fear of
+        the flock and keeps pushing), 1 ``outside`` (leave to R_fear + ``fly_fear_margin`` of
+        every bird, slide round the flock at that level, enter only towards the next node; the
+        engagement, and its tau_e, starts at the entry: docs/interpretations.md).
+      fly_fear_margin: ``fly_path = outside``: the level beyond R_fear the pursuer keeps, m.
     """
 
     R_PZ: Any
@@ -111,6 +120,8 @@ class HerdParams:
     selection: Any = DEFAULT_SWITCHES["selection"]
     sampling: Any = DEFAULT_SWITCHES["sampling"]
     node_advance: Any = DEFAULT_SWITCHES["node_advance"]
+    fly_path: Any = DEFAULT_SWITCHES["fly_path"]
+    fly_fear_margin: Any = 1.0
 
     @property
     def R_div(self):
@@ -122,7 +133,8 @@ class HerdParams:
         values = dict(
             R_PZ=20.0, s=10.0, tau_e=4.0, t_samp_max=20.0, delta_w=4.0, R_min=8.0, eps_fly=0.5,
             v_p_max=3.0, eps_div=1.0, abort_frac=0.9, fly_margin=2.0, engage_margin=0.5,
-            k_rep=2.0, k_hold=2.0, k_arrive=1.0, z_half=0.0, **DEFAULT_SWITCHES,
+            k_rep=2.0, k_hold=2.0, k_arrive=1.0, z_half=0.0, fly_fear_margin=1.0,
+            **DEFAULT_SWITCHES,
         )
         unknown = set(overrides) - set(values)
         if unknown:
@@ -150,7 +162,8 @@ class HerdParams:
         for name in positive:
             if vals[name] <= 0:
                 raise ParameterError(f"{name} must be > 0, got {vals[name]}")
-        for name in ("delta_w", "fly_margin", "engage_margin", "k_rep", "z_half"):
+        for name in ("delta_w", "fly_margin", "engage_margin", "k_rep", "z_half",
+                     "fly_fear_margin"):
             if vals[name] < 0:
                 raise ParameterError(f"{name} must be >= 0, got {vals[name]}")
         for name in SWITCHES:

@@ -75,6 +75,7 @@ SUMMARY_FIELDS = (
     "tau_f_s", "n_engagements", "n_refreshes", "final_lateral_m", "pursuer_entered_pz",
     "min_pursuer_pz_clearance_m", "approach_violation_m", "min_pursuer_separation_m",
     "approach_break_steps", "approach_break_fraction",
+    "fly_push_fraction", "nodes_per_refresh_mean", "min_bird_spacing_m", "max_link_m",
 )
 
 #: ``success`` needs the approach bound kept within this much (m): eq. (13) is a hard constraint
@@ -106,6 +107,9 @@ class HerdState:
     eng_steps: Any  # int32
     fly_steps: Any  # int32
     n_break: Any = 0  # int32: steps whose true least pursuer-bird distance broke R_min - tol
+    push_fly: Any = 0  # int32: FLY steps (whole periods) ending with a bird under eq. (5)
+    min_sp2: Any = None  # least squared inter-bird distance at the periods' ends, m^2
+    max_link2: Any = None  # largest squared nearest-neighbour distance at the periods' ends, m^2
     pbuf: Any = None  # (L, 6) ring buffer of pursuer (x_p, v_p) (response "delayed", k = 1)
     pptr: Any = None  # int32, its write slot
     obuf: Any = None  # (lag + 1, 6, n) ring buffer of the true birds (the tracker's latency)
@@ -148,6 +152,42 @@ def _least_sep(x_p):
         return jnp.asarray(jnp.inf, x_p.dtype)
     d = [jnp.sqrt(jnp.sum((x_p[i] - x_p[j]) ** 2)) for i in range(k) for j in range(i + 1, k)]
     return jnp.min(jnp.stack(d))
+
+
+def _pairs(xT, mask):
+    """(least squared distance between two birds, largest squared nearest-neighbour distance)
+    of one flock: each unordered pair once through the cyclic-shift table of
+    ``pursuer.engage_abort`` ((n // 2, n) differences, no (n, n) matrix); a bird's nearest
+    neighbour is the least over its pairs i - s (column i) and i + s (column i + s). A bird whose
+    nearest neighbour is beyond R_com has lost every link (eq. 12's broken edge). (inf, 0) for
+    n < 2."""
+    n = xT.shape[-1]
+    if n < 2:
+        return jnp.asarray(jnp.inf, xT.dtype), jnp.zeros((), xT.dtype)
+    s = np.arange(1, n // 2 + 1)[:, None]
+    J = (np.arange(n)[None, :] - s) % n
+    K = (np.arange(n)[None, :] + s) % n
+    dd = xT[:, None, :] - xT[:, J]
+    d2 = jnp.where(mask[None, :] & mask[J], jnp.sum(dd * dd, axis=0), jnp.inf)
+    nn2 = jnp.minimum(jnp.min(d2, axis=0), jnp.min(jnp.take_along_axis(d2, K, axis=1), axis=0))
+    return jnp.min(d2), jnp.max(jnp.where(mask & jnp.isfinite(nn2), nn2, 0.0))
+
+
+def _pushing(xT, vT, x_p, v_p, mask, R_fear):
+    """Some bird is under eq. (5) of some pursuer: within R_fear and closing on it."""
+    out = jnp.asarray(False)
+    for i in range(x_p.shape[0]):
+        r = xT - x_p[i][:, None]
+        rd = vT - v_p[i][:, None]
+        on = (jnp.sum(r * r, axis=0) < R_fear * R_fear) & (jnp.sum(r * rd, axis=0) < 0) & mask
+        out = out | jnp.any(on)
+    return out
+
+
+def _sqrt0(a):
+    """sqrt with a finite gradient at 0 (double where); inf stays inf."""
+    ok = a > 0
+    return jnp.where(ok, jnp.sqrt(jnp.where(ok, a, 1.0)), 0.0)
 
 
 def _cast(tree, dtype):
@@ -348,6 +388,10 @@ def herd(key, scenario: Scenario, cfg: HerdConfig, params=None):
         passed = jnp.dot(x_cg1, v_hat) > hp.R_PZ + R_div
         v_g = v_cg1 if wind is None else v_cg1 + wind  # theta of Theorem 2: the ground track
         heading = jnp.arctan2(side * jnp.dot(v_g, v_perp), jnp.dot(v_g, v_hat))
+        # Theorem 2's premise (no stimulus while flying) and eqs. (11)-(12)'s purpose (spacing,
+        # links), sampled at the period's end: O(k n) and one (n // 2, n) pass per period
+        push = _pushing(xT, vT, x_p, v_p, mask, p.R_fear) & (on > 0)
+        sp2, ln2 = _pairs(xT, mask)
         new = c1.replace(
             done=c.done | crossed | entered | passed,
             crossed=crossed, entered=entered, passed=passed,
@@ -356,6 +400,8 @@ def herd(key, scenario: Scenario, cfg: HerdConfig, params=None):
             theta_sum=c.theta_sum + jnp.where(engaged, ce * heading, 0.0),
             eng_steps=c.eng_steps + ce * engaged.astype(i32),
             fly_steps=c.fly_steps + ce * inf.flying.astype(i32),
+            push_fly=c.push_fly + ce * (inf.flying & push).astype(i32),
+            min_sp2=jnp.minimum(c.min_sp2, sp2), max_link2=jnp.maximum(c.max_link2, ln2),
         )
         # freeze a finished scenario; leaves the period left untouched (the same tracer, e.g.
         # a policy's constant tables) are not copied through a select
@@ -386,7 +432,8 @@ def herd(key, scenario: Scenario, cfg: HerdConfig, params=None):
         R_max=R0, min_pd=pd0,
         min_pclear=jnp.min(jnp.sqrt(x_p0[:, 0] * x_p0[:, 0] + x_p0[:, 1] * x_p0[:, 1]) - hp.R_PZ),
         min_psep=_least_sep(x_p0), theta_sum=zero, eng_steps=jnp.zeros((), i32),
-        fly_steps=jnp.zeros((), i32), n_break=jnp.zeros((), i32),
+        fly_steps=jnp.zeros((), i32), n_break=jnp.zeros((), i32), push_fly=jnp.zeros((), i32),
+        min_sp2=_pairs(xT0, mask)[0], max_link2=_pairs(xT0, mask)[1],
         **(dict(zip(("pbuf", "pptr"), resp_mod.buffer_init(x_p0[0], n_buf))) if delayed else {}),
         **(dict(zip(("obuf", "optr"), tracker.buffer_init(xT0, vT0, lag))) if lag else {}),
     )
@@ -479,6 +526,16 @@ def herd(key, scenario: Scenario, cfg: HerdConfig, params=None):
         # was below R_min - APPROACH_TOL: with a tracker the filter acts on what it reports
         approach_break_steps=c.n_break,
         approach_break_fraction=c.n_break / jnp.maximum(jnp.round(c.t / dt), 1.0),
+        # Theorem 2's premise: the share of FLY time (periods ending) with a bird under eq. (5)
+        fly_push_fraction=jnp.where((c.fly_steps > 0) & (on > 0),
+                                    c.push_fly / jnp.maximum(c.fly_steps, 1), nan),
+        # Alg. 2: waypoints handed out per refresh taken (NaN: a policy without waypoint sets)
+        nodes_per_refresh_mean=nan if inf.n_nodes is None else jnp.where(
+            inf.n_refreshes > 0, inf.n_nodes / jnp.maximum(inf.n_refreshes, 1), nan),
+        # eqs. (11)-(12): least inter-bird distance and longest nearest-neighbour link over the
+        # run (sampled at every control period's end and at the start; NaN for one bird)
+        min_bird_spacing_m=jnp.where(jnp.isfinite(c.min_sp2), _sqrt0(c.min_sp2), nan),
+        max_link_m=jnp.where(jnp.isfinite(c.min_sp2), _sqrt0(c.max_link2), nan),
     )
     return summary, traj
 

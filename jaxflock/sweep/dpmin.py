@@ -20,7 +20,9 @@ Reported: ``dpmin_m = s`` (the least start distance verified to succeed), ``dpmi
 ``above_hi``: the largest candidate failed, NaN), and the summary metrics of the run at ``s``
 (as float64, NaN where there is none),
 including ``theta_rad``, ``tau_e_s``, ``tau_f_s`` and ``dpmin_theorem2_m`` (eq. 20 with
-R_div = R_PZ + s of the row).
+R_div = R_PZ + s of the row), and ``dpmin_eq18_m``: eq. (18) with rho_F the largest push
+||F_p|| over the permissible set X_p (R_min <= distance <= R_fear) of the row's initial flock
+(``geometry.push_bound``), k_g and ||v_d|| of the flock's parameters.
 """
 from __future__ import annotations
 
@@ -32,7 +34,29 @@ import numpy as np
 from jaxflock.sweep.batch import evaluate
 from jaxflock.theory import dpmin_theorem2
 
-__all__ = ["dpmin_search", "theorem2", "n_rounds"]
+__all__ = ["dpmin_search", "theorem2", "eq18", "n_rounds"]
+
+
+def eq18(kind, cfg, row: dict) -> float:
+    """Eq. (18) for a row: R_div cot(theta_max), sin(theta_max) = rho_F / (k_g ||v_d||), rho_F
+    of the row's initial flock at its approach bound R_min (m; NaN where the kind has no flock
+    or R_min >= R_fear)."""
+    from jaxflock.herding.geometry import push_bound
+    from jaxflock.theory import dpmin_eq18
+
+    try:
+        sc = kind.build(dict(row, start_distance=100.0), cfg)
+        fp, hp = sc.flock, sc.herd
+        x0 = np.asarray(sc.x0, float)[np.asarray(sc.mask, bool)]
+        R_min, R_fear = float(hp.R_min), float(fp.R_fear)
+    except (AttributeError, KeyError, TypeError):
+        return float("nan")
+    if not 0 < R_min < R_fear:
+        return float("nan")
+    rho_F, _ = push_bound(x0, None, float(fp.k_p), R_fear, R_min)
+    v_d = np.asarray(fp.v_d, float)
+    return float(dpmin_eq18(float(kind.R_div(row)), rho_F, float(fp.k_g),
+                            float(np.hypot(v_d[0], v_d[1]))))
 
 
 def theorem2(R_div: float, theta: float, tau_e: float, tau_f: float) -> float:
@@ -137,6 +161,7 @@ def dpmin_search(kind, cfg, rows: Sequence[dict], ids: Sequence[int], root_seed:
             th2[i] = theorem2(kind.R_div(rows[i]), float(b["theta_rad"]), float(b["tau_e_s"]),
                               float(b["tau_f_s"]))
     out["dpmin_theorem2_m"] = th2
+    out["dpmin_eq18_m"] = np.asarray([eq18(kind, cfg, rows[i]) for i in range(S)], np.float64)
     for k in names:
         # float64 throughout (bools as 0/1): rows without a successful run hold NaN, and every
         # part of a sweep must have the same column types

@@ -105,7 +105,8 @@ class PolicyInfo(NamedTuple):
 
     mode: int32 recorded in the trajectory (m-waypoint: 0 FLY, 1 ENGAGE). engaged: bool, the
     period counts towards theta and tau_e (Theorem 2's inputs). flying: bool, counts towards
-    tau_f. n_engagements, n_refreshes: int32 counters for the summary.
+    tau_f. n_engagements, n_refreshes: int32 counters for the summary. n_nodes: int32, the
+    waypoints handed out over the refreshes taken (None: the policy has no waypoint sets).
     """
 
     mode: Any
@@ -113,6 +114,7 @@ class PolicyInfo(NamedTuple):
     flying: Any
     n_engagements: Any
     n_refreshes: Any
+    n_nodes: Any = None
 
 
 def default_info(state) -> PolicyInfo:

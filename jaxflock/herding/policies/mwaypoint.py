@@ -55,6 +55,10 @@ class MWState:
     has: Any  # (k,) bool: a node was available this period (set by act)
     n_eng: Any  # (k,) int32
     n_ref: Any  # (k,) int32
+    # fly_path = outside: the pursuer has been outside R_fear + fly_fear_margin of every bird
+    # since its last node ended (only then may it enter the next node)
+    clear: Any = None  # (k,) bool
+    n_nodes: Any = None  # (k,) int32: waypoints handed out, summed over the refreshes taken
 
 
 def make_params(k, hp, overrides):
@@ -77,7 +81,8 @@ def init(key, obs, params, ctx):
     return MWState(U0=U0, W_new=W0, Wv_new=jnp.zeros((k, m), bool), W=W0,
                    Wv=jnp.zeros((k, m), bool), node=zi, mode=jnp.full((k,), FLY, jnp.int32),
                    started=zb, t_eng0=zf, t_last=zf, need_refresh=jnp.ones((k,), bool),
-                   engaged=zb, has=zb, n_eng=zi, n_ref=zi)
+                   engaged=zb, has=zb, n_eng=zi, n_ref=zi, clear=jnp.ones((k,), bool),
+                   n_nodes=zi)
 
 
 def plan(key, s: MWState, obs, params, ctx):
@@ -115,7 +120,13 @@ def _act1(s, i, x_p, obs, ctx):
     has = Wv[kk] & (node < cnt)
     target = x_cg + W[kk]
     e = x_p - target
-    near = has & (jnp.sum(e * e) < hp.eps_fly ** 2)
+    e2 = jnp.sum(e * e)
+    near = has & (e2 < hp.eps_fly ** 2)
+    # fly_path = outside: the node is entered (ENGAGE, the engagement's clock started) from its
+    # gate, once the pursuer has been outside R_fear + margin since the last node ended
+    d_p, gate = pursuer.outside_gate(x_p, target, x, obs.mask, ctx.p.R_fear, hp)
+    clear = s.clear[i] | (d_p >= ctx.p.R_fear + hp.fly_fear_margin - pursuer.CLEAR_TOL)
+    near = jnp.where(hp.fly_path > 0.5, near | (has & clear & (e2 < gate * gate)), near)
     # Alg. 1 lines 9-13. latched: FLY until within eps_fly, then ENGAGE until the node ends.
     # paper: the distance is re-tested every period (ENGAGE only while within eps_fly); the
     # node's engagement time runs from its first arrival
@@ -126,11 +137,13 @@ def _act1(s, i, x_p, obs, ctx):
     t_eng0 = jnp.where(arrive, obs.t, s.t_eng0[i])
     n_eng = s.n_eng[i] + arrive.astype(i32)
     engaged = (mode == ENGAGE) & has
-    u_cmd = pursuer.command(x_p, target, x, obs.mask, v_cg, hp, engaged)
+    u_cmd = pursuer.command(x_p, target, x, obs.mask, v_cg, hp, engaged, R_fear=ctx.p.R_fear)
     u_p = jnp.where(has, u_cmd, pursuer.clip_speed(v_cg, hp.v_p_max))
     n_ref = s.n_ref[i] + r.astype(i32)
+    n_nodes = s.n_nodes[i] + jnp.where(r, cnt, 0).astype(i32)
     new = dict(W=W, Wv=Wv, node=node, mode=mode, started=started, t_eng0=t_eng0, t_last=t_last,
-               engaged=engaged, has=has, n_eng=n_eng, n_ref=n_ref)
+               engaged=engaged, has=has, n_eng=n_eng, n_ref=n_ref, clear=clear,
+               n_nodes=n_nodes)
     return u_p, new
 
 
@@ -173,7 +186,8 @@ def after(key, s: MWState, obs, params, ctx):
         # during FLY when stale. paper: the test runs every period (stale refreshes at once)
         need = jnp.where(paper_adv, (eng_end & (node >= cnt)) | stale,
                          (eng_end & ((node >= cnt) | stale)) | ((mode == FLY) & stale)) | ~has
-        rows.append(dict(node=node, mode=mode, started=started, need_refresh=need))
+        rows.append(dict(node=node, mode=mode, started=started, need_refresh=need,
+                         clear=s.clear[i] & ~eng_end))
     return s.replace(**_stack(rows))
 
 
@@ -181,7 +195,8 @@ def info(s: MWState) -> PolicyInfo:
     """Pursuer 0's mode for the record; engaged / flying of any pursuer; counters summed."""
     return PolicyInfo(mode=s.mode[0], engaged=jnp.any(s.engaged),
                       flying=jnp.any(s.has & ~s.engaged) & ~jnp.any(s.engaged),
-                      n_engagements=jnp.sum(s.n_eng), n_refreshes=jnp.sum(s.n_ref))
+                      n_engagements=jnp.sum(s.n_eng), n_refreshes=jnp.sum(s.n_ref),
+                      n_nodes=jnp.sum(s.n_nodes))
 
 
 MWAYPOINT = register(Policy(
