@@ -152,10 +152,13 @@ def outside_gate(x_p, target, x, mask, R_fear, hp):
     it may enter (begin the engagement) once within L - (node's clearance) + GATE_TOL of the
     node, having been outside since its last node ended (MWState.clear).
     """
-    dp = x - x_p[None, :]
-    d_p = jnp.sqrt(jnp.min(jnp.where(mask, jnp.sum(dp * dp, axis=-1), jnp.inf)))
-    dt_ = x - target[None, :]
-    d_t = jnp.sqrt(jnp.min(jnp.where(mask, jnp.sum(dt_ * dt_, axis=-1), jnp.inf)))
+    def least(q):  # least distance from q to a bird; finite gradient at 0 (double where)
+        dq = x - q[None, :]
+        m2 = jnp.min(jnp.where(mask, jnp.sum(dq * dq, axis=-1), jnp.inf))
+        ok = m2 > 0
+        return jnp.where(ok, jnp.sqrt(jnp.where(ok, m2, 1.0)), 0.0)
+
+    d_p, d_t = least(x_p), least(target)
     L = R_fear + hp.fly_fear_margin
     return d_p, jnp.maximum(L - d_t, 0.0) + GATE_TOL
 

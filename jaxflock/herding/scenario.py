@@ -96,8 +96,8 @@ class HerdParams:
       fly_path: FLY between waypoints: 0 ``inside`` (slide round the flock at the node's own
         clearance clipped to [R_min, R_min + fly_margin]: the pursuer stays within R_fear of
         the flock and keeps pushing), 1 ``outside`` (leave to R_fear + ``fly_fear_margin`` of
-        every bird, slide round the flock at that level, enter only towards the next node; the
-        engagement, and its tau_e, starts at the entry: docs/interpretations.md).
+        every bird, slide round the flock at that level, enter only towards the next node: the
+        entry is ENGAGE, the node's tau_e runs from the arrival; docs/interpretations.md).
       fly_fear_margin: ``fly_path = outside``: the level beyond R_fear the pursuer keeps, m.
     """
 

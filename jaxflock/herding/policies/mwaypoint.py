@@ -122,17 +122,19 @@ def _act1(s, i, x_p, obs, ctx):
     e = x_p - target
     e2 = jnp.sum(e * e)
     near = has & (e2 < hp.eps_fly ** 2)
-    # fly_path = outside: the node is entered (ENGAGE, the engagement's clock started) from its
-    # gate, once the pursuer has been outside R_fear + margin since the last node ended
+    # fly_path = outside: the entry from the node's gate is ENGAGE (the pursuer is within R_fear:
+    # a stimulus), once the pursuer has been outside R_fear + margin since the last node ended;
+    # the node's tau_e still runs from its arrival within eps_fly, as with inside
     d_p, gate = pursuer.outside_gate(x_p, target, x, obs.mask, ctx.p.R_fear, hp)
     clear = s.clear[i] | (d_p >= ctx.p.R_fear + hp.fly_fear_margin - pursuer.CLEAR_TOL)
-    near = jnp.where(hp.fly_path > 0.5, near | (has & clear & (e2 < gate * gate)), near)
+    gate_in = (hp.fly_path > 0.5) & has & clear & (e2 < gate * gate)
     # Alg. 1 lines 9-13. latched: FLY until within eps_fly, then ENGAGE until the node ends.
     # paper: the distance is re-tested every period (ENGAGE only while within eps_fly); the
     # node's engagement time runs from its first arrival
     arrive = near & ~started
     paper_adv = hp.node_advance > 0.5
-    mode = jnp.where(paper_adv, jnp.where(near, ENGAGE, FLY), jnp.where(arrive, ENGAGE, mode))
+    mode = jnp.where(paper_adv, jnp.where(near | gate_in, ENGAGE, FLY),
+                     jnp.where(arrive | gate_in, ENGAGE, mode))
     started = started | arrive
     t_eng0 = jnp.where(arrive, obs.t, s.t_eng0[i])
     n_eng = s.n_eng[i] + arrive.astype(i32)
@@ -175,7 +177,8 @@ def after(key, s: MWState, obs, params, ctx):
             lambda: jnp.asarray(False))
         started, has, engaged = s.started[i], s.has[i], s.engaged[i]
         # (paper node advance: the node ends tau_e after its first arrival, in FLY or ENGAGE)
-        live = jnp.where(paper_adv, started & has, engaged)
+        # (latched: ENGAGE implies arrived, except on an outside entry before the arrival)
+        live = jnp.where(paper_adv, started & has, engaged & started)
         eng_end = live & ((t - s.t_eng0[i] >= hp.tau_e - 0.5 * cfg.dt) | abort)
         node = s.node[i] + eng_end.astype(i32)
         mode = jnp.where(eng_end, FLY, s.mode[i])
