@@ -65,7 +65,10 @@ __all__ = ["REQUIRED", "INPUTS", "lag_factor", "ratio_stats", "check", "check_ta
 REQUIRED = ("dpmin_m", "dpmin_theorem2_m", "theta_rad", "tau_e_s", "tau_f_s")
 #: inputs whose values the statistics are broken down by, when a sweep varies them
 INPUTS = ("n", "n_pursuers", "policy", "k_p", "R_agg", "R_min", "tau_e", "k_g", "k_s", "k_a", "R_fear", "v_p_max",
-          "delta_w", "t_samp_max", "s", "R_PZ", "shape", "preset")
+          "delta_w", "t_samp_max", "s", "R_PZ", "shape", "preset", "fly_path")
+#: above this median share of FLY time with a bird under eq. (5) the pulse premise of eq. (19)
+#: (no stimulus during tau_f) fails, and with it the lag model (it assumes no push while flying)
+PUSH_PREMISE = 0.1
 #: Table I's k_g (1/s), used when the results have no k_g column
 K_G_TABLE_I = paper.TABLE_I["k_g"]
 #: bins of the measured heading theta (rad) for the breakdown
@@ -252,6 +255,10 @@ def check(df, k_g: float | None = None, B: int = 2000, seed: int = 0, level: flo
         non_conservative_rows=[{k: (v.item() if hasattr(v, "item") else v) for k, v in r.items()}
                                for r in nonc[cols].head(20).to_dict("records")])
     out["varied"] = varied
+    if "fly_push_fraction" in d.columns and d["fly_push_fraction"].notna().any():
+        out["fly_push_fraction"] = common.quantiles(d["fly_push_fraction"].dropna())
+    if "dpmin_eq18_m" in d.columns and d["dpmin_eq18_m"].notna().any():
+        out["eq18_over_sim"] = common.quantiles((d["dpmin_eq18_m"] / d["dpmin_m"]).dropna())
     out["findings"] = _findings(out)
     out["table"] = d
     return out
@@ -271,6 +278,25 @@ def _findings(out) -> list[str]:
         f"lag-corrected ratio (eq. 20 / L / simulated): median "
         f"{common.fmt_ci(c['median'], c['median_ci'])}, IQR {c['q25']:.2f}-{c['q75']:.2f}.",
     ]
+    fp = out.get("fly_push_fraction")
+    if fp:
+        held = fp["max"] <= PUSH_PREMISE
+        mixed = fp["min"] <= PUSH_PREMISE < fp["max"]
+        lines.append(
+            f"share of FLY time with a bird under eq. (5) (fly_push_fraction): median "
+            f"{fp['median']:.2f} (range {fp['min']:.2f}-{fp['max']:.2f}): eq. (19)'s premise "
+            + ("(no stimulus between engagements) holds, and the lag model applies."
+               if held else
+               f"(no stimulus between engagements) holds only in the rows at or below "
+               f"{PUSH_PREMISE:g}, and the lag model applies to those "
+               f"alone: read the fly_path breakdown, not the pooled medians." if mixed else
+               "(no stimulus between engagements) fails: the pursuer pushes while it flies, the "
+               "lag model (which assumes it does not) does not apply, and 1 + tau_f/tau_e "
+               "over-counts a stimulus-free flight (docs/theorem2.md)."))
+    e18 = out.get("eq18_over_sim")
+    if e18:
+        lines.append(f"eq. (18) with rho_F / simulated D_p,min: median {e18['median']:.2f} "
+                     f"(range {e18['min']:.2f}-{e18['max']:.2f}).")
     sp = out.get("spearman_ratio_vs_lag")
     if sp:
         lines.append(f"Spearman rank correlation of the ratio with L: {sp['rho']:.2f} "

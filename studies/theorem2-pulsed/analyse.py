@@ -1,8 +1,10 @@
 """Tables of the pulsed-pursuer study from the sweeps' results (README.md has the commands).
 
-    python studies/theorem2-pulsed/analyse.py PRESETS.parquet KG.parquet BOUND8.parquet > tables.md
+    python studies/theorem2-pulsed/analyse.py PRESETS.parquet KG.parquet,KG_HI.parquet BOUND8.parquet
 
-Any argument may be a missing file (that table is skipped). Per group: the median over seeds and
+An argument A,B concatenates the files, keeping of each (fly_path, k_g, seed) the row with
+status ok (a wider bracket's rerun of a row above the narrower bracket's hi). Any argument may be
+a missing file (that table is skipped). Per group: the median over seeds and
 the range [min, max] (2-8 seeds: no bootstrap interval is claimed).
 """
 import sys
@@ -74,10 +76,14 @@ def main(argv):
     paths = argv[1:]
     for i, p in enumerate(paths):
         try:
-            df = pd.read_parquet(p)
+            df = pd.concat([pd.read_parquet(q) for q in p.split(",")], ignore_index=True)
         except (FileNotFoundError, OSError):
             print(f"({p}: not there)\n")
             continue
+        if "dpmin_m" in df and "," in p:
+            keys = [c for c in ("fly_path", "k_g", "seed") if c in df]
+            df["_ok"] = df["dpmin_status"] == "ok"
+            df = df.sort_values("_ok").groupby(keys, as_index=False).last()
         if "dpmin_m" in df:
             print(dpmin_table(df, f"### {p}"))
         else:
