@@ -130,3 +130,30 @@ def test_spacing_fields_against_the_record():
     assert float(s["min_bird_spacing_m"]) <= D.min() + 1e-9
     assert float(s["max_link_m"]) >= D.min(2).max(1).max() - 1e-9
     np.testing.assert_allclose(float(s["min_bird_spacing_m"]), D.min(), rtol=0.05)
+
+
+def test_dpmin_json_reports_theorem2_and_eq18(capsys):
+    """``dpmin --json`` carries eq. (20)'s inputs and eq. (18) with rho_F; eq. (18) is
+    R_div cot(theta_max), sin(theta_max) = rho_F / (k_g ||v_d||), rho_F over X_p of the
+    initial flock."""
+    import json
+    import math
+
+    from jaxflock.cli import main
+    from jaxflock.herding.geometry import push_bound
+
+    rc = main(["dpmin", "--preset", "paper-fig18", "--set", "fly_path=outside", "--lo", "100",
+               "--hi", "300", "--candidates", "2", "--tol", "200", "--json"])
+    assert rc == 0
+    out = json.loads(capsys.readouterr().out)
+    for k in ("dpmin_m", "dpmin_theorem2_m", "dpmin_eq18_m", "theta_rad", "tau_e_s", "tau_f_s",
+              "fly_push_fraction", "nodes_per_refresh_mean"):
+        assert k in out, k
+    sc, _, _ = presets.build("paper-fig18", dict(stride=0))
+    x0 = np.asarray(sc.x0)[np.asarray(sc.mask)]
+    rho_F, _ = push_bound(x0, None, float(sc.flock.k_p), float(sc.flock.R_fear),
+                          float(sc.herd.R_min))
+    th = math.asin(min(1.0, rho_F / float(sc.flock.k_g)))  # ||v_d|| = 1 m/s
+    assert out["dpmin_eq18_m"] == pytest.approx(30.0 / math.tan(th), rel=1e-9)
+    if out["dpmin_status"] == "ok":
+        assert out["fly_push_fraction"] <= 0.01
