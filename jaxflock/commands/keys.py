@@ -46,9 +46,9 @@ def markdown(rows: list[dict]) -> str:
                 "| key | type | unit | default | static | lands in | what it does |",
                 "|---|---|---|---|---|---|---|"]
         for r in sel:
-            out.append(f"| `{r['key']}` | {r['type']} | {r['unit'] or '—'} | "
-                       f"{_cell(r['default'])} | {'static' if r['static'] else 'traced'} | "
-                       f"`{r['target']}` | {r['doc']} |")
+            cells = [f"`{r['key']}`", r["type"], r["unit"] or "—", _cell(r["default"]),
+                     "static" if r["static"] else "traced", f"`{r['target']}`", r["doc"]]
+            out.append("| " + " | ".join(c.replace("|", "\\|") for c in cells) + " |")
         out.append("")
     return "\n".join(out)
 
