@@ -43,7 +43,7 @@ def test_sweep_spec_takes_a_trained_policy_folder(tmp_path):
     # the folder sets theta: a second theta in the spec is refused, a bad folder is one message
     with pytest.raises(ParameterError, match="policy.theta"):
         parse_spec(_spec({"policy": str(d)}, base={"policy.theta": [0.0] * 4}))
-    with pytest.raises(ParameterError, match="no policy.json"):
+    with pytest.raises(ParameterError, match="not a trained policy folder"):
         parse_spec(_spec({"policy": str(tmp_path / "nope") + "/"}))
 
 
