@@ -43,6 +43,18 @@ per-bird multipliers). ``KINDS`` is the one registry.
   the bird back to the flock's altitude. The defaults (R_esc = 7 m, esc_width = 3 m) put Fig.
   17's approach bound R_min = R_agg = 5 m inside the band (b = 2/3 there: a third of eq. 5's
   push), so a pursuer that hugs the bound pays for it in the physics.
+- ``stress``: eq. (5) plus what persistent pressure does (Section V-B: the pursuer pulses
+  because persistent pressure deforms the flock, and over-stressed birds make aggressive
+  manoeuvres that fragment it). Each bird carries a stress level s_i (s), which grows at rate 1
+  while the pursuer is within R_fear of it and relaxes with time constant tau_s:
+  ds_i/dt = [||r_pi|| < R_fear] - s_i / tau_s (the world integrates it with the flock: its
+  scan carry holds s; ``stress_step``). Above s_th the bird bolts: a horizontal acceleration
+  a_bolt directly away from the pursuer is added, blended in over s_w,
+  ``k_p H + clip((s_i - s_th) / s_w, 0, 1) a_bolt r_hat_h``. Continuous exposure reaches s_th
+  after -tau_s ln(1 - s_th / tau_s) = 33 s with the defaults (tau_s = 30 s, s_th = 20 s); a
+  pursuer that pushes half the time holds s below tau_s / 2 = 15 s and never triggers it. The
+  bolt (3 m/s^2, above the cohesion the spring term gives a bird a few metres out) can take a
+  bird out of R_com of the others: fragmentation, which fails the run.
 
 Wind is not a response model: see ``jaxflock.wind``.
 """
@@ -61,9 +73,10 @@ from jaxflock.dynamics import DISTANCE_FLOOR, evasion_T
 from jaxflock.params import ParameterError, numeric_overrides
 
 __all__ = ["KINDS", "ResponseParams", "Response", "make", "evasive_acceleration_T", "draw_birds",
+           "stress_step",
            "buffer_length", "delay_steps", "buffer_init", "buffer_push_read", "BIRD_KEY"]
 
-KINDS = ("paper", "saturated", "delayed", "smooth", "heterogeneous", "escape")
+KINDS = ("paper", "saturated", "delayed", "smooth", "heterogeneous", "escape", "stress")
 #: fold_in constant of the heterogeneous draw (herd's other draws use 0..n_blocks and 2**31 - 1)
 BIRD_KEY = 2**31 - 2
 
@@ -83,6 +96,10 @@ class ResponseParams:
       esc_width: ``escape``: width of the blend from push to escape, m.
       esc_time: ``escape``: the band widens by esc_time x the approach speed, s.
       a_esc: ``escape``: vertical acceleration of the climb or dive, m/s^2.
+      tau_s: ``stress``: relaxation time of a bird's stress, s.
+      s_th: ``stress``: stress above which a bird bolts, s (of exposure).
+      s_w: ``stress``: width of the blend into the bolt, s.
+      a_bolt: ``stress``: horizontal acceleration of a bolting bird away from the pursuer, m/s^2.
     """
 
     a_max: Any
@@ -95,11 +112,16 @@ class ResponseParams:
     esc_width: Any = 3.0
     esc_time: Any = 1.0
     a_esc: Any = 2.0
+    tau_s: Any = 30.0
+    s_th: Any = 20.0
+    s_w: Any = 2.0
+    a_bolt: Any = 3.0
 
     @classmethod
     def defaults(cls, **overrides: float) -> "ResponseParams":
         values = dict(a_max=2.0, tau_r=0.5, width=1.0, rate_width=0.1, spread=0.5, spread_R=0.2,
-                      R_esc=7.0, esc_width=3.0, esc_time=1.0, a_esc=2.0)
+                      R_esc=7.0, esc_width=3.0, esc_time=1.0, a_esc=2.0, tau_s=30.0,
+                      s_th=20.0, s_w=2.0, a_bolt=3.0)
         values = numeric_overrides("response", values, overrides)
         rp = cls(**values)
         rp.validate()
@@ -114,7 +136,8 @@ class ResponseParams:
             v = float(np.asarray(getattr(self, f.name), dtype=float))
             if not math.isfinite(v):
                 raise ParameterError(f"response.{f.name} must be finite, got {v}")
-            positive = f.name in ("a_max", "width", "rate_width", "R_esc", "esc_width")
+            positive = f.name in ("a_max", "width", "rate_width", "R_esc", "esc_width", "tau_s",
+                                  "s_w")
             if (v <= 0) if positive else (v < 0):
                 raise ParameterError(f"response.{f.name} must be {'> 0' if positive else '>= 0'}"
                                      f", got {v}")
@@ -125,17 +148,19 @@ class ResponseParams:
 class Response:
     """A response model bound to one scenario: the static kind, its params, per-bird state.
 
-    ``k_mult``, ``R_mult``: (n,) per-bird multipliers (``heterogeneous``; None otherwise)."""
+    ``k_mult``, ``R_mult``: (n,) per-bird multipliers (``heterogeneous``; None otherwise).
+    ``stress``: (n,) each bird's stress level, s (``stress``; None: zero, no bird bolts)."""
 
     params: Any
     k_mult: Any = None
     R_mult: Any = None
+    stress: Any = None
     kind: str = struct.static_field(default="paper")
 
     def acceleration(self, xT, vT, x_p, v_p, p, mask=None):
         """The evasive acceleration term of eq. (4) (k_p H for eq. 5), (3, n)."""
         return evasive_acceleration_T(self.kind, xT, vT, x_p, v_p, p, self.params, mask,
-                                      self.k_mult, self.R_mult)
+                                      self.k_mult, self.R_mult, self.stress)
 
 
 def check_kind(kind: str) -> str:
@@ -212,7 +237,37 @@ def _escape_T(xT, vT, x_p, v_p, p, rp, mask):
     return p.k_p * (1.0 - b)[None, :] * H + vertical
 
 
-def evasive_acceleration_T(kind, xT, vT, x_p, v_p, p, rp, mask=None, k_mult=None, R_mult=None):
+def _stress_T(xT, vT, x_p, v_p, p, rp, mask, stress):
+    """``stress`` (module docstring): k_p H plus the bolt of the birds whose stress is above
+    s_th, birds-last (3, n)."""
+    a = p.k_p * evasion_T(xT, vT, x_p, v_p, p, mask)
+    if stress is None:
+        return a
+    r = xT - x_p[:, None]
+    h2 = r[0] * r[0] + r[1] * r[1]
+    ok = h2 > 0
+    inv = jnp.where(ok, jax.lax.rsqrt(jnp.where(ok, h2, 1.0)), 0.0)  # double where at 0
+    b = jnp.clip((stress - rp.s_th) / rp.s_w, 0.0, 1.0)
+    if mask is not None:
+        b = jnp.where(mask, b, 0.0)
+    away = jnp.stack([r[0] * inv, r[1] * inv, jnp.zeros_like(inv)])
+    return a + (b * rp.a_bolt)[None, :] * away
+
+
+def stress_step(stress, xT, x_p, p, rp, dt, mask=None):
+    """One explicit step of ds/dt = [||r_pi|| < R_fear] - s / tau_s for every bird (n,), with
+    ``x_p`` (3,) or (k, 3) (any pursuer within R_fear exposes the bird)."""
+    x_p = jnp.asarray(x_p).reshape(-1, 3)
+    near = jnp.zeros(xT.shape[-1], bool)
+    for i in range(x_p.shape[0]):
+        r = xT - x_p[i][:, None]
+        near = near | (jnp.sum(r * r, axis=0) < jnp.asarray(p.R_fear) ** 2)
+    s = stress + dt * (near.astype(stress.dtype) - stress / rp.tau_s)
+    return s if mask is None else jnp.where(mask, s, 0.0)
+
+
+def evasive_acceleration_T(kind, xT, vT, x_p, v_p, p, rp, mask=None, k_mult=None, R_mult=None,
+                           stress=None):
     """The evasion term of eq. (4) under response model ``kind`` (static), birds-last (3, n).
 
     ``paper`` and ``delayed`` are eq. (5) (``delayed`` gets the delayed pursuer state from the
@@ -228,6 +283,8 @@ def evasive_acceleration_T(kind, xT, vT, x_p, v_p, p, rp, mask=None, k_mult=None
         return (p.k_p * k_mult)[None, :] * evasion_T(xT, vT, x_p, v_p, ph, mask)
     if kind == "escape":
         return _escape_T(xT, vT, x_p, v_p, p, rp, mask)
+    if kind == "stress":
+        return _stress_T(xT, vT, x_p, v_p, p, rp, mask, stress)
     raise ValueError(f"unknown response kind {kind!r}")
 
 

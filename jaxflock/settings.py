@@ -49,7 +49,8 @@ POLICY_PREFIX = "policy."
 #: ``config.KEY`` or ``base.KEY`` is the key itself (``normalise``)
 SECTION_PREFIXES = ("base.", "config.")
 
-_RESPONSE_MODELS = ("paper", "saturated", "delayed", "smooth", "heterogeneous", "escape")
+_RESPONSE_MODELS = ("paper", "saturated", "delayed", "smooth", "heterogeneous", "escape",
+                    "stress")
 
 
 @dataclass(frozen=True)
@@ -268,6 +269,14 @@ _KEY_LIST: list[Key] = [
        "escape: the band widens by esc_time x the approach speed", lo=0),
     _k("response.a_esc", "response", "float", "m/s^2", 2.0, "ResponseParams.a_esc",
        "escape: vertical acceleration of the climb or dive", lo=0),
+    _k("response.tau_s", "response", "float", "s", 30.0, "ResponseParams.tau_s",
+       "stress: relaxation time of a bird's stress", lo=0, lo_open=True),
+    _k("response.s_th", "response", "float", "s", 20.0, "ResponseParams.s_th",
+       "stress: stress (s of exposure within R_fear) above which a bird bolts", lo=0),
+    _k("response.s_w", "response", "float", "s", 2.0, "ResponseParams.s_w",
+       "stress: width of the blend into the bolt", lo=0, lo_open=True),
+    _k("response.a_bolt", "response", "float", "m/s^2", 3.0, "ResponseParams.a_bolt",
+       "stress: horizontal acceleration of a bolting bird away from the pursuer", lo=0),
     # --- wind ---
     _k("wind.speed", "wind", "float", "m/s", 0.0, "WindParams.speed", "wind speed", lo=0),
     _k("wind.heading_deg", "wind", "float", "deg", 0.0, "WindParams.heading_deg",

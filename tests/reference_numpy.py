@@ -182,3 +182,21 @@ def euler_rollout_wind(x, v, p, steps, dt, x_p, v_p, w):
         x = x + dt * (v + w)
         x_p = x_p + dt * (np.asarray(v_p, float) + w)
     return x, v, x_p
+
+
+def evasion_stress(x_i, v_i, x_p, v_p, k_p, R_fear, R_safe, stress_i, s_th, s_w, a_bolt):
+    """Eq. (5) plus the bolt: a_bolt * clip((s - s_th) / s_w, 0, 1) along the horizontal unit
+    vector from the pursuer to the bird."""
+    a = k_p * evasion(x_i, v_i, x_p, v_p, R_fear, R_safe)
+    r = x_i - x_p
+    h = np.hypot(r[0], r[1])
+    if h > 0:
+        b = min(1.0, max(0.0, (stress_i - s_th) / s_w))
+        a = a + b * a_bolt * np.array([r[0] / h, r[1] / h, 0.0])
+    return a
+
+
+def stress_step(stress, x, x_p, R_fear, tau_s, dt):
+    """s + dt (1[||x_i - x_p|| < R_fear] - s / tau_s), per bird."""
+    near = np.linalg.norm(x - x_p[None, :], axis=1) < R_fear
+    return stress + dt * (near.astype(float) - stress / tau_s)

@@ -189,15 +189,9 @@ def test_the_function_length_check_measures_lines():
     assert longest and max(longest.values()) > 20
 
 
-#: functions still over the limit, each to be split into named steps (the list only shrinks)
-LONG_FUNCTIONS_TO_SPLIT = {"jaxflock.herding.world.herd", "jaxflock.sweep.spec.parse_spec",
-                           "jaxflock.identify.lstsq.fit_lstsq_arrays"}
-
-
 def test_no_function_is_over_about_100_lines():
     long = _long_functions(MAX_FUNCTION_LINES)
-    assert set(long) <= LONG_FUNCTIONS_TO_SPLIT, {k: v for k, v in long.items()
-                                                  if k not in LONG_FUNCTIONS_TO_SPLIT}
+    assert not long, long
 
 
 def test_nothing_is_loaded_by_file_path():

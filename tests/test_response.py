@@ -353,3 +353,67 @@ def test_close_pass_escape_dives_and_pushes_less_than_eq5():
     assert np.all(xp[:, :, 2] == 0) and xe[:, :, 2].min() < -1.0
     lateral = lambda x: float(np.abs(x[-1, :, 1] - x[0, :, 1]).mean())  # noqa: E731
     assert lateral(xe) < lateral(xp)
+
+
+# --- stress: exposure within R_fear accumulates; an over-stressed bird bolts -----------------
+
+@pytest.mark.parametrize("dtype,tol", [(np.float64, 1e-10), (np.float32, 1e-4)])
+def test_stress_matches_reference_on_random_states(dtype, tol):
+    rng = np.random.default_rng(11)
+    rp = rsp.ResponseParams.defaults()
+    worst, bolted = 0.0, 0
+    for x, v, x_p, v_p in CASES:
+        n = len(x)
+        s = rng.uniform(0.0, 30.0, n)
+        x, v, x_p, v_p = (np.asarray(a, dtype) for a in (x, v, x_p, v_p))
+        pd = jax.tree_util.tree_map(lambda a: jnp.asarray(a, dtype), P)
+        rpd = jax.tree_util.tree_map(lambda a: jnp.asarray(a, dtype), rp)
+        got = np.asarray(rsp.evasive_acceleration_T(
+            "stress", jnp.asarray(x).T, jnp.asarray(v).T, jnp.asarray(x_p), jnp.asarray(v_p), pd,
+            rpd, jnp.ones(n, bool), stress=jnp.asarray(s, dtype))).T
+        want = np.array([ref.evasion_stress(np.asarray(x[i], float), np.asarray(v[i], float),
+                                            np.asarray(x_p, float), np.asarray(v_p, float),
+                                            10.0, 10.0, 5.0, s[i], 20.0, 2.0, 3.0)
+                         for i in range(n)])
+        assert got.dtype == dtype
+        worst = max(worst, relerr(got, want)) if np.any(want) else worst
+        bolted += int(np.any(s > 20.0))
+        s1 = np.asarray(rsp.stress_step(jnp.asarray(s, dtype), jnp.asarray(x).T,
+                                        jnp.asarray(x_p), pd, rpd, 0.05))
+        np.testing.assert_allclose(s1, ref.stress_step(s, np.asarray(x, float),
+                                                       np.asarray(x_p, float), 10.0, 30.0, 0.05),
+                                   rtol=tol, atol=tol)
+    assert worst <= tol, worst
+    assert bolted >= 10
+
+
+def test_stress_below_threshold_is_eq5_bit_for_bit():
+    for x, v, x_p, v_p in CASES[:12]:
+        n = len(x)
+        got = np.asarray(rsp.evasive_acceleration_T(
+            "stress", jnp.asarray(x).T, jnp.asarray(v).T, jnp.asarray(x_p), jnp.asarray(v_p), P,
+            rsp.ResponseParams.defaults(), jnp.ones(n, bool), stress=jnp.full(n, 19.0)))
+        want = np.asarray(_eq5(jnp.asarray(x).T, jnp.asarray(v).T, jnp.asarray(x_p),
+                               jnp.asarray(v_p), P, jnp.ones(n, bool)))
+        np.testing.assert_array_equal(got, want)
+
+
+def test_a_pursuer_pressing_without_pause_over_stresses_birds():
+    """Herding world, response = stress: a pursuer holding station 10 m from the CG (``hold``)
+    keeps the near birds within R_fear until their stress passes s_th (they bolt), while the
+    same run with s_th out of reach is eq. (5)'s run exactly."""
+    from jaxflock import presets
+    from jaxflock.herding import herd_jit
+
+    kw = dict(n=7, start_distance=300.0, t_max=60.0, policy="hold", stride=0)
+    runs = {}
+    for name, over in (("stress", {}), ("calm", {"response.s_th": 1e9}), ("paper", None)):
+        sets = dict(kw, response="paper") if over is None else dict(kw, response="stress", **over)
+        scen, cfg, _ = presets.build("paper-fig17", sets)
+        runs[name] = {k: float(v) for k, v in herd_jit(jax.random.PRNGKey(0), scen, cfg)[0].items()}
+    assert runs["stress"]["max_stress_s"] > 20.0  # some bird bolted
+    same = {k for k in runs["paper"] if k != "max_stress_s"}
+    assert all(runs["calm"][k] == runs["paper"][k] or (runs["calm"][k] != runs["calm"][k]
+                                                       and runs["paper"][k] != runs["paper"][k])
+               for k in same)
+    assert runs["stress"]["final_radius_m"] > runs["paper"]["final_radius_m"]

@@ -346,15 +346,23 @@ def run_gradient(args):
     for m in messages:
         print(f"jaxflock fit gradient: {m}", file=sys.stderr)
     if args.out is not None:
-        os.makedirs(args.out, exist_ok=True)
-        curve = os.path.join(args.out, "loss_curve.csv")
-        atomic_write(curve, lambda tmp: np.savetxt(
-            tmp, np.column_stack([np.arange(len(res.loss_curve)), np.asarray(res.loss_curve)]),
-            delimiter=",", header="step,loss_m2", comments=""))
-        out["loss_curve"] = curve
-        write_json(os.path.join(args.out, "fit.json"), out, indent=2)
+        _write_gradient_outputs(args.out, res.loss_curve, out)
     emit(out, args)
     return 0
+
+
+def _write_gradient_outputs(folder: str, loss_curve, out: dict) -> None:
+    """The gradient fit's loss curve (CSV) and result (fit.json) in ``folder``; ``out`` gains
+    the curve's path."""
+    import numpy as np
+
+    os.makedirs(folder, exist_ok=True)
+    curve = os.path.join(folder, "loss_curve.csv")
+    atomic_write(curve, lambda tmp: np.savetxt(
+        tmp, np.column_stack([np.arange(len(loss_curve)), np.asarray(loss_curve)]),
+        delimiter=",", header="step,loss_m2", comments=""))
+    out["loss_curve"] = curve
+    write_json(os.path.join(folder, "fit.json"), out, indent=2)
 
 
 def _write_csv(path, df):

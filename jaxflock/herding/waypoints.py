@@ -99,7 +99,7 @@ def _rho_weights(d2, p, model: str, rp):
     elif model == "escape":  # the push fades inside R_esc (a planned node: no approach speed)
         d = jnp.maximum(d2, 1e-6) * inv
         w = w * (1.0 - jnp.clip((rp.R_esc - d) / rp.esc_width, 0.0, 1.0))
-    elif model not in ("paper", "delayed", "heterogeneous"):
+    elif model not in ("paper", "delayed", "heterogeneous", "stress"):
         raise ValueError(f"unknown response model {model!r}")
     return w
 

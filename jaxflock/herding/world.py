@@ -46,8 +46,9 @@ flown past the PZ (along-track beyond R_PZ + R_div).
 """
 from __future__ import annotations
 
+import dataclasses
 import functools
-from typing import Any
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -62,8 +63,8 @@ from jaxflock.herding.policies.base import Context, Observation
 from jaxflock.herding.scenario import HerdConfig, Scenario
 from jaxflock.integrate import step_T
 
-__all__ = ["herd", "herd_batch", "herd_jit", "HerdState", "SUMMARY_FIELDS", "TRACE_COUNT",
-           "observe", "PURSUER_SEPARATION_M"]
+__all__ = ["herd", "herd_batch", "herd_jit", "HerdState", "SUMMARY_FIELDS",
+           "TRACE_COUNT", "observe", "PURSUER_SEPARATION_M"]
 
 TRACE_COUNT = {"herd": 0}
 
@@ -76,6 +77,7 @@ SUMMARY_FIELDS = (
     "min_pursuer_pz_clearance_m", "approach_violation_m", "min_pursuer_separation_m",
     "approach_break_steps", "approach_break_fraction",
     "fly_push_fraction", "nodes_per_refresh_mean", "min_bird_spacing_m", "max_link_m",
+    "max_stress_s",
 )
 
 #: ``success`` needs the approach bound kept within this much (m): eq. (13) is a hard constraint
@@ -114,6 +116,8 @@ class HerdState:
     pptr: Any = None  # int32, its write slot
     obuf: Any = None  # (lag + 1, 6, n) ring buffer of the true birds (the tracker's latency)
     optr: Any = None  # int32, its write (and delayed-read) slot
+    stress: Any = None  # (n,) each bird's stress, s (response "stress")
+    max_stress: Any = None  # the largest stress of any bird so far, s (response "stress")
 
 
 #: host-side progress hook of ``cfg.progress`` (the CLI installs a tqdm bar here)
@@ -228,25 +232,72 @@ def _filter(x_p, u, xT, vT, mask, hp, dt):
     return jnp.stack(out)
 
 
-def herd(key, scenario: Scenario, cfg: HerdConfig, params=None):
-    """Herd one flock with the policy ``cfg.policy`` and ``cfg.n_pursuers`` pursuers.
+class _StepCarry(NamedTuple):
+    """What one integration step of a control period carries: the birds, the pursuers, the
+    per-step least distances and the ring buffers (``HerdState``'s fields of those names)."""
 
-    Args:
-      key: PRNG key (the policy's keys derive from it: module docstring).
-      scenario: Scenario (initial flock, FlockParams, HerdParams, pursuer starts, pursuer_on,
-        policy_params).
-      cfg: HerdConfig (static).
-      params: the policy's parameters (a pytree); None: ``scenario.policy_params``.
-    Returns:
-      (summary, traj): ``summary`` a dict of scalar arrays (``SUMMARY_FIELDS``); ``traj`` None
-      when ``cfg.stride`` is falsy, else a dict with ``t`` (R,), ``x``, ``v`` (R, n_max, 3),
-      ``x_p`` (R, 3) (pursuer 0), ``x_ps`` (R, k, 3) (every pursuer), ``mode`` (R,),
-      ``valid`` (R,) (False after the run ended), sampled every ``cfg.stride`` steps from t = 0.
-    """
-    TRACE_COUNT["herd"] += 1
+    xT: Any
+    vT: Any
+    x_p: Any
+    v_p: Any
+    min_clear: Any
+    min_pd: Any
+    min_pclear: Any
+    min_psep: Any
+    n_break: Any
+    pbuf: Any
+    pptr: Any
+    obuf: Any
+    optr: Any
+    stress: Any
+
+
+@dataclasses.dataclass(frozen=True)
+class _Run:
+    """The constants of one herding run (built once by ``_setup``, read by every step): the
+    policy and its parameters, the flock's and the world's parameters in the run's dtype, the
+    bird mask, the response model, the wind, the tracker, the loop's shape and the objective's
+    side. Not a pytree: the steps close over it."""
+
+    key: Any
+    cfg: HerdConfig
+    policy: Any
+    params: Any
+    ctx: Context
+    k: int
+    dt_: Any
+    p: Any
+    p_dyn: Any
+    hp: Any
+    mask: Any
+    maskf: Any
+    n: Any
+    on: Any
+    mask_on: Any
+    R_div: Any
+    v_hat: Any
+    v_perp: Any
+    v_d: Any
+    resp: Any
+    rp: Any
+    wind: Any
+    delayed: bool
+    n_buf: int
+    d_buf: Any
+    lag: int
+    track: bool
+    op: Any
+    per_block: int
+    ce: int
+    t_period: Any
+    side: Any = None
+    sigma: Any = None
+
+
+def _setup(key, scenario: Scenario, cfg: HerdConfig, params) -> _Run:
+    """The run's constants (``_Run``) from the scenario and the static config."""
     policy = pbase.get(cfg.policy)
     k = int(cfg.n_pursuers)
-    params = scenario.policy_params if params is None else params
     x0 = jnp.asarray(scenario.x0)
     if not jnp.issubdtype(x0.dtype, jnp.floating):
         x0 = x0.astype(jnp.result_type(float))
@@ -257,7 +308,6 @@ def herd(key, scenario: Scenario, cfg: HerdConfig, params=None):
     maskf = mask.astype(dt_)
     n = jnp.maximum(jnp.sum(maskf), 1.0)
     on = jnp.asarray(scenario.pursuer_on, dt_)
-    p_dyn = p.replace(k_p=p.k_p * on)  # --no-pursuer: eq. (5) switched off
     dt = cfg.dt
     R_div = hp.R_PZ + hp.s
     v_hat, v_perp = geometry.unit_axes(p.v_d)
@@ -271,161 +321,189 @@ def herd(key, scenario: Scenario, cfg: HerdConfig, params=None):
     ctx = Context(cfg=cfg, k=k, dtype=dt_, p=p_belief, hp=hp, v_d=v_d, v_hat=v_hat,
                   v_perp=v_perp, R_div=R_div, n=n, maskf=maskf, pursuer_on=on,
                   response=cfg.planning_response, rp=rp)
-    resp = None if cfg.response == "paper" else resp_mod.make(cfg.response, rp, key, mask)
-    wind = None if scenario.wind is None else wind_mod.velocity(_cast(scenario.wind, dt_), dt_)
     delayed = cfg.response == "delayed"
     n_buf = resp_mod.buffer_length(cfg.response_tau_max, dt) if delayed else 0
-    d_buf = resp_mod.delay_steps(rp, dt, n_buf) if delayed else None
-    # the tracker (None: the policy and the safety filter see the true birds, as before)
     lag = tracker.latency_steps(cfg.obs_latency, dt)
-    track = scenario.obs is not None or lag > 0
-    op = _cast(tracker.ObsParams.defaults() if scenario.obs is None else scenario.obs, dt_)
-    per_block = cfg.block // cfg.control_every
-
-    xT0 = x0.T
-    vT0 = jnp.asarray(scenario.v0, dt_).T
-    x_p0 = jnp.asarray(scenario.x_p0, dt_).reshape(-1, 3)
-    if x_p0.shape[0] != k:
-        raise ValueError(f"scenario has {x_p0.shape[0]} pursuer start(s), cfg.n_pursuers={k}")
-    x_cg0, R0, clear0, pd0 = _bird_metrics(xT0, maskf, mask, n, x_p0, hp.R_PZ)
-    side = geometry.choose_side(x_cg0, v_d)
-    sigma = geometry.sigma0(x_cg0, side, R_div, v_d)
     ce = cfg.control_every
     # the clock advances once per period by dt + ... + dt (ce terms, summed in the run's dtype):
     # the constant XLA folded the unrolled loop's per-step t + dt into (the same t bit for bit)
     t_period = np.zeros((), np.dtype(dt_))
     for _ in range(ce):
         t_period = t_period + np.asarray(dt, np.dtype(dt_))
-    i32 = jnp.int32
-    plan = policy.plan
-    after = policy.after
-    mask_on = mask & (on > 0)
+    return _Run(
+        key=key, cfg=cfg, policy=policy, params=params, ctx=ctx, k=k, dt_=dt_, p=p,
+        p_dyn=p.replace(k_p=p.k_p * on),  # --no-pursuer: eq. (5) switched off
+        hp=hp, mask=mask, maskf=maskf, n=n, on=on, mask_on=mask & (on > 0), R_div=R_div,
+        v_hat=v_hat, v_perp=v_perp, v_d=v_d,
+        resp=None if cfg.response == "paper" else resp_mod.make(cfg.response, rp, key, mask),
+        rp=rp,
+        wind=None if scenario.wind is None else wind_mod.velocity(_cast(scenario.wind, dt_),
+                                                                  dt_),
+        delayed=delayed, n_buf=n_buf, d_buf=resp_mod.delay_steps(rp, dt, n_buf) if delayed
+        else None,
+        # the tracker (None: the policy and the safety filter see the true birds, as before)
+        lag=lag, track=scenario.obs is not None or lag > 0,
+        op=_cast(tracker.ObsParams.defaults() if scenario.obs is None else scenario.obs, dt_),
+        per_block=cfg.block // cfg.control_every, ce=ce, t_period=t_period)
 
-    def delayed_birds(xT, vT, obuf, optr):
-        """The true birds the tracker reports on: ``lag`` steps old (now when lag = 0)."""
-        return tracker.buffer_read(obuf, optr) if lag else (xT, vT)
 
-    def view(c, g, b, j):
-        """(Observation, tracker error of measurement g or None) of the state ``c``."""
-        if not track:
-            return observe(c, _cg(c.xT, maskf, n), _cg(c.vT, maskf, n), side, sigma, ctx, b,
-                           j), None
-        err = tracker.measurement_error(key, g, mask, op, dt_)
-        xs, vs = delayed_birds(c.xT, c.vT, c.obuf, c.optr)
+def _delayed_birds(run: _Run, xT, vT, obuf, optr):
+    """The true birds the tracker reports on: ``lag`` steps old (now when lag = 0)."""
+    return tracker.buffer_read(obuf, optr) if run.lag else (xT, vT)
+
+
+def _view(run: _Run, c: HerdState, g, b, j):
+    """Observe: (the policy's Observation, the tracker's error of measurement g or None) of
+    the state ``c``."""
+    if not run.track:
+        return observe(c, _cg(c.xT, run.maskf, run.n), _cg(c.vT, run.maskf, run.n), run.side,
+                       run.sigma, run.ctx, b, j), None
+    err = tracker.measurement_error(run.key, g, run.mask, run.op, run.dt_)
+    xs, vs = _delayed_birds(run, c.xT, c.vT, c.obuf, c.optr)
+    e, ev, seen = err
+    xo, vo = xs + e, vs + ev
+    sf = seen.astype(run.dt_)
+    ns = jnp.maximum(jnp.sum(sf), 1.0)
+    return observe(c, _cg(xo, sf, ns), _cg(vo, sf, ns), run.side, run.sigma, run.ctx, b, j,
+                   birds=(xo, vo, seen)), err
+
+
+def _integration_step(run: _Run, u, err, d: _StepCarry) -> _StepCarry:
+    """Filter, integrate, measure: one integration step of a control period. The commanded
+    velocity ``u`` (k, 3) through the safety filter (the approach bound of eq. 13, on the birds
+    the tracker reports: the true ones without a tracker), the flock stepped by
+    ``integrate.step_T`` (eqs. 4-5), the least distances updated on the true state."""
+    hp, mask, k, dt, cfg = run.hp, run.mask, run.k, run.cfg.dt, run.cfg
+    xT, vT, x_p, v_p, mc, mpd, mpc, msep, nbr, buf, ptr, obuf, optr, stress = d
+    resp = run.resp if stress is None else run.resp.replace(stress=stress)
+    if run.track:
         e, ev, seen = err
-        xo, vo = xs + e, vs + ev
-        sf = seen.astype(dt_)
-        ns = jnp.maximum(jnp.sum(sf), 1.0)
-        return observe(c, _cg(xo, sf, ns), _cg(vo, sf, ns), side, sigma, ctx, b, j,
-                       birds=(xo, vo, seen)), err
+        xs, vs = _delayed_birds(run, xT, vT, obuf, optr)
+        u_s = _filter(x_p, u, xs + e, vs + ev, seen & run.mask_on, hp, dt)
+    else:
+        u_s = _filter(x_p, u, xT, vT, run.mask_on, hp, dt)
+    if k == 1:
+        seen = None
+        if run.delayed:  # the birds see the pursuer of d_buf steps ago (response "delayed")
+            buf, ptr, xs, vs = resp_mod.buffer_push_read(buf, ptr, x_p[0], u_s[0], run.d_buf)
+            seen = (xs, vs)
+        xT, vT, xp = step_T(xT, vT, x_p[0], u_s[0], run.p_dyn, dt, mask, cfg.graph,
+                            cfg.integrator, response=resp, wind=run.wind, seen=seen)
+        x_p = xp[None]
+        if stress is not None:  # response "stress": each bird's exposure integrated
+            stress = jnp.where(run.on > 0, resp_mod.stress_step(stress, xT, x_p, run.p, run.rp,
+                                                                dt, mask), stress)
+    else:  # (HerdConfig refuses response models other than eq. 5 for k > 1)
+        xT, vT, x_p = step_T(xT, vT, x_p, u_s, run.p_dyn, dt, mask, cfg.graph,
+                             cfg.integrator, wind=run.wind)
+    if run.lag:
+        obuf, optr = tracker.buffer_push(obuf, optr, xT, vT)
+    h2 = xT[0] * xT[0] + xT[1] * xT[1]
+    mc = jnp.minimum(mc, jnp.sqrt(jnp.min(jnp.where(mask, h2, jnp.inf))) - hp.R_PZ)
+    pdi = [_least_dist(xT, mask, x_p[i]) for i in range(k)]  # true distances
+    for i in range(k):
+        mpd = jnp.minimum(mpd, pdi[i])
+        mpc = jnp.minimum(mpc, jnp.sqrt(x_p[i, 0] * x_p[i, 0] + x_p[i, 1] * x_p[i, 1])
+                          - hp.R_PZ)
+    if k > 1:
+        msep = jnp.minimum(msep, _least_sep(x_p))
+    broke = (functools.reduce(jnp.minimum, pdi) < hp.R_min - APPROACH_TOL) & (run.on > 0)
+    nbr = nbr + broke.astype(jnp.int32)
+    return _StepCarry(xT, vT, x_p, u_s, mc, mpd, mpc, msep, nbr, buf, ptr, obuf, optr, stress)
 
-    def step(carry, j, b, kb):
-        c, ps = carry
-        g = b * per_block + j  # the tracker's measurement index (global control period)
-        obs, err = view(c, g, b, j)
-        u, ps1 = policy.act(jax.random.fold_in(kb, 2 * j + 1), ps, obs, params, ctx)
-        u = jnp.asarray(u, dt_).reshape(k, 3)
 
-        # the control period: u held (zero-order hold), eq. (4)-(5) stepped by integrate.step_T
-        def dyn(d, _):
-            xT, vT, x_p, v_p, mc, mpd, mpc, msep, nbr, buf, ptr, obuf, optr = d
-            # the approach bound (eq. 13) at every integration step (safety.filter_velocity),
-            # on the birds the tracker reports (the true ones without a tracker)
-            if track:
-                e, ev, seen = err
-                xs, vs = delayed_birds(xT, vT, obuf, optr)
-                u_s = _filter(x_p, u, xs + e, vs + ev, seen & mask_on, hp, dt)
-            else:
-                u_s = _filter(x_p, u, xT, vT, mask_on, hp, dt)
-            if k == 1:
-                seen = None
-                if delayed:  # the birds see the pursuer of d_buf steps ago (response "delayed")
-                    buf, ptr, xs, vs = resp_mod.buffer_push_read(buf, ptr, x_p[0], u_s[0], d_buf)
-                    seen = (xs, vs)
-                xT, vT, xp = step_T(xT, vT, x_p[0], u_s[0], p_dyn, dt, mask, cfg.graph,
-                                    cfg.integrator, response=resp, wind=wind, seen=seen)
-                x_p = xp[None]
-            else:  # (HerdConfig refuses response models other than eq. 5 for k > 1)
-                xT, vT, x_p = step_T(xT, vT, x_p, u_s, p_dyn, dt, mask, cfg.graph,
-                                     cfg.integrator, wind=wind)
-            if lag:
-                obuf, optr = tracker.buffer_push(obuf, optr, xT, vT)
-            h2 = xT[0] * xT[0] + xT[1] * xT[1]
-            mc = jnp.minimum(mc, jnp.sqrt(jnp.min(jnp.where(mask, h2, jnp.inf))) - hp.R_PZ)
-            pdi = [_least_dist(xT, mask, x_p[i]) for i in range(k)]  # true distances
-            for i in range(k):
-                mpd = jnp.minimum(mpd, pdi[i])
-                mpc = jnp.minimum(mpc, jnp.sqrt(x_p[i, 0] * x_p[i, 0] + x_p[i, 1] * x_p[i, 1])
-                                  - hp.R_PZ)
-            if k > 1:
-                msep = jnp.minimum(msep, _least_sep(x_p))
-            broke = (functools.reduce(jnp.minimum, pdi) < hp.R_min - APPROACH_TOL) & (on > 0)
-            nbr = nbr + broke.astype(i32)
-            return (xT, vT, x_p, u_s, mc, mpd, mpc, msep, nbr, buf, ptr, obuf, optr), None
+def _measure_and_terminate(run: _Run, c: HerdState, c1: HerdState, d: _StepCarry, inf):
+    """Measure and terminate at a control period's end: the radius, Alg. 1's termination
+    (line 3), the PZ and passing tests, Theorem 2's heading and premise, eqs. (11)-(12)'s
+    spacing and links, accumulated into the new state."""
+    hp, mask, ce, i32 = run.hp, run.mask, run.ce, jnp.int32
+    xT, vT, x_p, v_p = d.xT, d.vT, d.x_p, d.v_p
+    x_cg1 = _cg(xT, run.maskf, run.n)
+    v_cg1 = _cg(vT, run.maskf, run.n)
+    engaged = inf.engaged
+    dr = xT - x_cg1[:, None]
+    R_F = jnp.sqrt(jnp.max(jnp.where(mask, jnp.sum(dr * dr, axis=0), 0.0)))
+    lat = geometry.lateral_to_line(x_cg1, run.side, run.R_div, run.v_d)
+    dv = x_cg1 - geometry.x_div(run.side, run.R_div, run.v_d, x_cg1[2])
+    crossed = (lat <= 0.0) | (dv[0] * dv[0] + dv[1] * dv[1] <= hp.eps_div ** 2)
+    entered = c.entered | (d.min_clear < 0.0)
+    passed = jnp.dot(x_cg1, run.v_hat) > hp.R_PZ + run.R_div
+    v_g = v_cg1 if run.wind is None else v_cg1 + run.wind  # theta of Theorem 2: ground track
+    heading = jnp.arctan2(run.side * jnp.dot(v_g, run.v_perp), jnp.dot(v_g, run.v_hat))
+    # Theorem 2's premise (no stimulus while flying) and eqs. (11)-(12)'s purpose (spacing,
+    # links), sampled at the period's end: O(k n) and one (n // 2, n) pass per period
+    push = _pushing(xT, vT, x_p, v_p, mask, run.p.R_fear) & (run.on > 0)
+    sp2, ln2 = _pairs(xT, mask)
+    return c1.replace(
+        done=c.done | crossed | entered | passed,
+        crossed=crossed, entered=entered, passed=passed,
+        min_clear=d.min_clear, R_max=jnp.maximum(c.R_max, R_F), min_pd=d.min_pd,
+        min_pclear=d.min_pclear, min_psep=d.min_psep,
+        theta_sum=c.theta_sum + jnp.where(engaged, ce * heading, 0.0),
+        eng_steps=c.eng_steps + ce * engaged.astype(i32),
+        fly_steps=c.fly_steps + ce * inf.flying.astype(i32),
+        push_fly=c.push_fly + ce * (inf.flying & push).astype(i32),
+        min_sp2=jnp.minimum(c.min_sp2, sp2), max_link2=jnp.maximum(c.max_link2, ln2),
+    )
 
-        (xT, vT, x_p, v_p, min_clear, min_pd, min_pclear, min_psep, n_break, pbuf, pptr,
-         obuf, optr), _ = jax.lax.scan(
-            dyn, (c.xT, c.vT, c.x_p, c.v_p, c.min_clear, c.min_pd, c.min_pclear,
-                  c.min_psep, c.n_break, c.pbuf, c.pptr, c.obuf, c.optr),
-            None, length=ce)  # rolled: see the module docstring
-        t = c.t + t_period
-        c1 = c.replace(xT=xT, vT=vT, x_p=x_p, v_p=v_p, t=t, n_break=n_break, pbuf=pbuf,
-                       pptr=pptr, obuf=obuf, optr=optr)
-        x_cg1 = _cg(xT, maskf, n)
-        v_cg1 = _cg(vT, maskf, n)
-        if after is not None:  # (the tracker's next measurement, g + 1, at the period's end)
-            ps1 = after(jax.random.fold_in(kb, 2 * j + 2), ps1, view(c1, g + 1, b, j)[0],
-                        params, ctx)
-        inf = policy.info(ps1)
-        engaged = inf.engaged
-        # metrics and termination on the new state
-        dr = xT - x_cg1[:, None]
-        R_F = jnp.sqrt(jnp.max(jnp.where(mask, jnp.sum(dr * dr, axis=0), 0.0)))
-        lat = geometry.lateral_to_line(x_cg1, side, R_div, v_d)
-        dv = x_cg1 - geometry.x_div(side, R_div, v_d, x_cg1[2])
-        crossed = (lat <= 0.0) | (dv[0] * dv[0] + dv[1] * dv[1] <= hp.eps_div ** 2)
-        entered = c.entered | (min_clear < 0.0)
-        passed = jnp.dot(x_cg1, v_hat) > hp.R_PZ + R_div
-        v_g = v_cg1 if wind is None else v_cg1 + wind  # theta of Theorem 2: the ground track
-        heading = jnp.arctan2(side * jnp.dot(v_g, v_perp), jnp.dot(v_g, v_hat))
-        # Theorem 2's premise (no stimulus while flying) and eqs. (11)-(12)'s purpose (spacing,
-        # links), sampled at the period's end: O(k n) and one (n // 2, n) pass per period
-        push = _pushing(xT, vT, x_p, v_p, mask, p.R_fear) & (on > 0)
-        sp2, ln2 = _pairs(xT, mask)
-        new = c1.replace(
-            done=c.done | crossed | entered | passed,
-            crossed=crossed, entered=entered, passed=passed,
-            min_clear=min_clear, R_max=jnp.maximum(c.R_max, R_F), min_pd=min_pd,
-            min_pclear=min_pclear, min_psep=min_psep,
-            theta_sum=c.theta_sum + jnp.where(engaged, ce * heading, 0.0),
-            eng_steps=c.eng_steps + ce * engaged.astype(i32),
-            fly_steps=c.fly_steps + ce * inf.flying.astype(i32),
-            push_fly=c.push_fly + ce * (inf.flying & push).astype(i32),
-            min_sp2=jnp.minimum(c.min_sp2, sp2), max_link2=jnp.maximum(c.max_link2, ln2),
-        )
-        # freeze a finished scenario; leaves the period left untouched (the same tracer, e.g.
-        # a policy's constant tables) are not copied through a select
-        out = jax.tree_util.tree_map(lambda a, b_: a if a is b_ else jnp.where(c.done, a, b_),
-                                     (c, ps), (new, ps1))
-        return out, None
 
-    def block(carry, b):
-        c, ps = carry
-        kb = jax.random.fold_in(key, b)
-        if plan is not None:
-            zero_j = jnp.zeros((), i32)
-            ps = plan(kb, ps, view(c, b * per_block, b, zero_j)[0], params, ctx)
-        (c, ps), _ = jax.lax.scan(lambda cc, j: step(cc, j, b, kb), (c, ps),
-                                  jnp.arange(cfg.block // ce))
-        frag = jax.lax.cond(
-            (b % cfg.frag_every) == cfg.frag_every - 1,
-            lambda: metrics.n_components(c.xT.T, p.R_com, mask) > 1,
-            lambda: jnp.asarray(False))
-        # (a finished scenario is frozen, so a check after its end sees its final flock)
-        return (c.replace(fragmented=c.fragmented | frag), ps), None
+def _control_period(run: _Run, carry, j, b, kb):
+    """One control period: observe, act (the policy's command, held over the period),
+    filter and integrate ``ce`` steps, the policy's ``after``, measure and terminate; a finished
+    scenario is frozen (its policy state too)."""
+    c, ps = carry
+    policy, params, ctx = run.policy, run.params, run.ctx
+    g = b * run.per_block + j  # the tracker's measurement index (global control period)
+    obs, err = _view(run, c, g, b, j)
+    u, ps1 = policy.act(jax.random.fold_in(kb, 2 * j + 1), ps, obs, params, ctx)
+    u = jnp.asarray(u, run.dt_).reshape(run.k, 3)
+    d, _ = jax.lax.scan(
+        lambda dd, _: (_integration_step(run, u, err, dd), None),
+        _StepCarry(c.xT, c.vT, c.x_p, c.v_p, c.min_clear, c.min_pd, c.min_pclear,
+                   c.min_psep, c.n_break, c.pbuf, c.pptr, c.obuf, c.optr, c.stress),
+        None, length=run.ce)  # rolled: see the module docstring
+    c1 = c.replace(xT=d.xT, vT=d.vT, x_p=d.x_p, v_p=d.v_p, t=c.t + run.t_period,
+                   n_break=d.n_break, pbuf=d.pbuf, pptr=d.pptr, obuf=d.obuf, optr=d.optr)
+    if d.stress is not None:
+        c1 = c1.replace(stress=d.stress, max_stress=jnp.maximum(
+            c.max_stress, jnp.max(jnp.where(run.mask, d.stress, 0.0))))
+    if policy.after is not None:  # (the tracker's next measurement, g + 1, at the period's end)
+        ps1 = policy.after(jax.random.fold_in(kb, 2 * j + 2), ps1, _view(run, c1, g + 1, b, j)[0],
+                           params, ctx)
+    new = _measure_and_terminate(run, c, c1, d, policy.info(ps1))
+    # freeze a finished scenario; leaves the period left untouched (the same tracer, e.g.
+    # a policy's constant tables) are not copied through a select
+    out = jax.tree_util.tree_map(lambda a, b_: a if a is b_ else jnp.where(c.done, a, b_),
+                                 (c, ps), (new, ps1))
+    return out, None
 
-    zero = jnp.zeros((), dt_)
-    c0 = HerdState(
+
+def _planning_block(run: _Run, carry, b):
+    """Plan, then the block's control periods; the fragmentation check every
+    ``cfg.frag_every`` blocks."""
+    c, ps = carry
+    cfg = run.cfg
+    kb = jax.random.fold_in(run.key, b)
+    if run.policy.plan is not None:
+        zero_j = jnp.zeros((), jnp.int32)
+        ps = run.policy.plan(kb, ps, _view(run, c, b * run.per_block, b, zero_j)[0], run.params,
+                             run.ctx)
+    (c, ps), _ = jax.lax.scan(lambda cc, j: _control_period(run, cc, j, b, kb), (c, ps),
+                              jnp.arange(cfg.block // run.ce))
+    frag = jax.lax.cond(
+        (b % cfg.frag_every) == cfg.frag_every - 1,
+        lambda: metrics.n_components(c.xT.T, run.p.R_com, run.mask) > 1,
+        lambda: jnp.asarray(False))
+    # (a finished scenario is frozen, so a check after its end sees its final flock)
+    return (c.replace(fragmented=c.fragmented | frag), ps), None
+
+
+def _initial_state(run: _Run, x0, vT0, x_p0, clear0, R0, pd0) -> HerdState:
+    """The world at t = 0 (every accumulator at its neutral value)."""
+    i32, mask, p, hp = jnp.int32, run.mask, run.p, run.hp
+    xT0 = x0.T
+    zero = jnp.zeros((), run.dt_)
+    return HerdState(
         xT=xT0, vT=vT0, x_p=x_p0, v_p=jnp.zeros_like(x_p0), t=zero, done=jnp.asarray(False),
         crossed=jnp.asarray(False), entered=clear0 < 0.0, passed=jnp.asarray(False),
         fragmented=metrics.n_components(x0, p.R_com, mask) > 1, min_clear=clear0,
@@ -434,21 +512,29 @@ def herd(key, scenario: Scenario, cfg: HerdConfig, params=None):
         min_psep=_least_sep(x_p0), theta_sum=zero, eng_steps=jnp.zeros((), i32),
         fly_steps=jnp.zeros((), i32), n_break=jnp.zeros((), i32), push_fly=jnp.zeros((), i32),
         min_sp2=_pairs(xT0, mask)[0], max_link2=_pairs(xT0, mask)[1],
-        **(dict(zip(("pbuf", "pptr"), resp_mod.buffer_init(x_p0[0], n_buf))) if delayed else {}),
-        **(dict(zip(("obuf", "optr"), tracker.buffer_init(xT0, vT0, lag))) if lag else {}),
+        **(dict(zip(("pbuf", "pptr"), resp_mod.buffer_init(x_p0[0], run.n_buf)))
+           if run.delayed else {}),
+        **(dict(zip(("obuf", "optr"), tracker.buffer_init(xT0, vT0, run.lag)))
+           if run.lag else {}),
+        **(dict(stress=jnp.zeros(mask.shape, run.dt_), max_stress=zero)
+           if run.cfg.response == "stress" else {}),
     )
-    z_i = jnp.zeros((), i32)
-    ps0 = policy.init(key, view(c0, z_i, z_i, z_i)[0], params, ctx)
 
+
+def _run_loop(run: _Run, c0: HerdState, ps0):
+    """The planning blocks in chunks of one record each: a while loop that stops once the
+    scenario is done (``cfg.early_exit``) or a fixed-length scan. Returns ((c, ps), traj)."""
+    cfg, i32 = run.cfg, jnp.int32
     n_blocks = cfg.n_blocks
     per_rec = (int(cfg.stride) // cfg.block) if cfg.record else 1
     n_chunks = -(-n_blocks // per_rec)
 
     def rec_of(c, ps, valid):
-        return (c.t, c.xT.T, c.vT.T, c.x_p, policy.info(ps).mode, valid)
+        return (c.t, c.xT.T, c.vT.T, c.x_p, run.policy.info(ps).mode, valid)
 
     def chunk(carry, j):
-        carry, _ = jax.lax.scan(block, carry, j * per_rec + jnp.arange(per_rec))
+        carry, _ = jax.lax.scan(lambda cc, b: _planning_block(run, cc, b), carry,
+                                j * per_rec + jnp.arange(per_rec))
         c, ps = carry
         if cfg.progress:
             jax.debug.callback(_progress, c.t, c.done)
@@ -482,19 +568,24 @@ def herd(key, scenario: Scenario, cfg: HerdConfig, params=None):
         # a record is valid if the run was still going at the end of the previous chunk
         valid = jnp.concatenate([jnp.ones(1, bool), valid[:-1]])
         traj = dict(t=t, x=xs, v=vs, x_p=xps[:, 0], x_ps=xps, mode=modes, valid=valid)
+    return (c, ps), traj
 
-    x_cg1, R_F, _, _ = _bird_metrics(c.xT, maskf, mask, n, c.x_p, hp.R_PZ)
-    inf = policy.info(ps)
+
+def _summary(run: _Run, c: HerdState, ps, x_cg0, R0) -> dict:
+    """The run's summary (``SUMMARY_FIELDS``) from the final state."""
+    hp, mask, p, on, k, dt, dt_ = run.hp, run.mask, run.p, run.on, run.k, run.cfg.dt, run.dt_
+    x_cg1, R_F, _, _ = _bird_metrics(c.xT, run.maskf, mask, run.n, c.x_p, hp.R_PZ)
+    inf = run.policy.info(ps)
     # the end of the run is checked too: a flock that split in its last block is fragmented
     fragmented = c.fragmented | (metrics.n_components(c.xT.T, p.R_com, mask) > 1)
     violation = jnp.where(on > 0, jnp.maximum(hp.R_min - c.min_pd, 0.0), 0.0)
     success = c.crossed & ~c.entered & ~fragmented & (violation <= APPROACH_TOL)
-    start = -jnp.dot(x_cg0, v_hat)
-    herd_dist = jnp.dot(x_cg1 - x_cg0, v_hat)
+    start = -jnp.dot(x_cg0, run.v_hat)
+    herd_dist = jnp.dot(x_cg1 - x_cg0, run.v_hat)
     nan = jnp.asarray(jnp.nan, dt_)
     n_eng = inf.n_engagements
     n_e = jnp.maximum(n_eng, 1).astype(dt_)
-    summary = dict(
+    return dict(
         success=success,
         entered_pz=c.entered,
         fragmented=fragmented,
@@ -507,14 +598,14 @@ def herd(key, scenario: Scenario, cfg: HerdConfig, params=None):
         min_pursuer_distance_m=jnp.where(on > 0, c.min_pd, nan),
         sim_time_s=c.t,
         reached_line=c.crossed,
-        side=side,
+        side=run.side,
         theta_rad=jnp.where((c.eng_steps > 0) & (on > 0),
                             c.theta_sum / jnp.maximum(c.eng_steps, 1), nan),
         tau_e_s=jnp.where((n_eng > 0) & (on > 0), c.eng_steps * dt / n_e, nan),
         tau_f_s=jnp.where((n_eng > 0) & (on > 0), c.fly_steps * dt / n_e, nan),
         n_engagements=jnp.where(on > 0, n_eng, 0),
         n_refreshes=inf.n_refreshes,
-        final_lateral_m=geometry.lateral_to_line(x_cg1, side, R_div, v_d),
+        final_lateral_m=geometry.lateral_to_line(x_cg1, run.side, run.R_div, run.v_d),
         # Section VIII: "the pursuer itself may end up intruding into PZ" (Fig. 16)
         pursuer_entered_pz=(on > 0) & (c.min_pclear < 0.0),
         min_pursuer_pz_clearance_m=jnp.where(on > 0, c.min_pclear, nan),
@@ -536,8 +627,52 @@ def herd(key, scenario: Scenario, cfg: HerdConfig, params=None):
         # run (sampled at every control period's end and at the start; NaN for one bird)
         min_bird_spacing_m=jnp.where(jnp.isfinite(c.min_sp2), _sqrt0(c.min_sp2), nan),
         max_link_m=jnp.where(jnp.isfinite(c.min_sp2), _sqrt0(c.max_link2), nan),
+        # response "stress": the largest stress any bird reached (s; s_th is where it bolts)
+        max_stress_s=nan if c.max_stress is None else c.max_stress,
     )
-    return summary, traj
+
+
+def herd(key, scenario: Scenario, cfg: HerdConfig, params=None):
+    """Herd one flock with the policy ``cfg.policy`` and ``cfg.n_pursuers`` pursuers.
+
+    The named steps: ``_setup`` (the run's constants), ``_initial_state``, then
+    ``_run_loop`` over planning blocks (``_planning_block``: plan, then control periods,
+    ``_control_period``: observe (``_view``), act, filter and integrate
+    (``_integration_step``), measure and terminate (``_measure_and_terminate``)), and
+    ``_summary``.
+
+    Args:
+      key: PRNG key (the policy's keys derive from it: module docstring).
+      scenario: Scenario (initial flock, FlockParams, HerdParams, pursuer starts, pursuer_on,
+        policy_params).
+      cfg: HerdConfig (static).
+      params: the policy's parameters (a pytree); None: ``scenario.policy_params``.
+    Returns:
+      (summary, traj): ``summary`` a dict of scalar arrays (``SUMMARY_FIELDS``); ``traj`` None
+      when ``cfg.stride`` is falsy, else a dict with ``t`` (R,), ``x``, ``v`` (R, n_max, 3),
+      ``x_p`` (R, 3) (pursuer 0), ``x_ps`` (R, k, 3) (every pursuer), ``mode`` (R,),
+      ``valid`` (R,) (False after the run ended), sampled every ``cfg.stride`` steps from t = 0.
+    """
+    TRACE_COUNT["herd"] += 1
+    params = scenario.policy_params if params is None else params
+    run = _setup(key, scenario, cfg, params)
+    x0 = jnp.asarray(scenario.x0)
+    if not jnp.issubdtype(x0.dtype, jnp.floating):
+        x0 = x0.astype(jnp.result_type(float))
+    vT0 = jnp.asarray(scenario.v0, run.dt_).T
+    x_p0 = jnp.asarray(scenario.x_p0, run.dt_).reshape(-1, 3)
+    if x_p0.shape[0] != run.k:
+        raise ValueError(f"scenario has {x_p0.shape[0]} pursuer start(s), "
+                         f"cfg.n_pursuers={run.k}")
+    x_cg0, R0, clear0, pd0 = _bird_metrics(x0.T, run.maskf, run.mask, run.n, x_p0, run.hp.R_PZ)
+    side = geometry.choose_side(x_cg0, run.v_d)
+    run = dataclasses.replace(run, side=side,
+                              sigma=geometry.sigma0(x_cg0, side, run.R_div, run.v_d))
+    c0 = _initial_state(run, x0, vT0, x_p0, clear0, R0, pd0)
+    z_i = jnp.zeros((), jnp.int32)
+    ps0 = run.policy.init(key, _view(run, c0, z_i, z_i, z_i)[0], params, run.ctx)
+    (c, ps), traj = _run_loop(run, c0, ps0)
+    return _summary(run, c, ps, x_cg0, R0), traj
 
 
 herd_jit = jax.jit(herd, static_argnames="cfg")

@@ -208,18 +208,8 @@ def fit_lstsq_arrays(x, dt, x_p=None, smoothing: Smoothing | None = None,
             messages.append(f"{names[j]} not identifiable: no bird has a neighbour within R_com")
     Xa = Xr[:, active]
     sc = np.maximum(np.linalg.norm(Xa, axis=0), 1e-300)
-    coef, *_ = np.linalg.lstsq(Xa / sc, y, rcond=None)
-    coef = coef / sc
-    resid = y - Xa @ coef
-    dof = max(y.size - Xa.shape[1], 1)
-    s2 = float(resid @ resid) / dof
-    G = (Xa / sc).T @ (Xa / sc)
-    cov_a = s2 * np.linalg.pinv(G) / np.outer(sc, sc)
-    theta = np.full(7, np.nan)
-    theta[active] = coef
-    cov = np.full((7, 7), np.nan)
+    theta, cov, resid = _solve(Xa, sc, y, active)
     idx = np.flatnonzero(active)
-    cov[np.ix_(idx, idx)] = cov_a
     se = np.sqrt(np.maximum(np.diag(cov), 0.0))
     # collinear columns: the covariance is singular there and their errors are undefined
     from jaxflock.identify.step_response import singular_parameters
@@ -240,23 +230,7 @@ def fit_lstsq_arrays(x, dt, x_p=None, smoothing: Smoothing | None = None,
             continue
         stderr[name] = float(se[j]) if active[j] and not singular[j] else None
     k_g = val(2)
-    v_d = None
-    if k_g is not None and all(active[3:6]) and not singular[3:6].any():
-        b = theta[3:6]
-        v_d = (b / k_g).tolist()
-        # delta method for v_d = b / k_g: dv/db = I / k_g, dv/dk_g = -b / k_g^2
-        Jd = np.zeros((3, 7))
-        Jd[:, 3:6] = np.eye(3) / k_g
-        Jd[:, 2] = -b / k_g**2
-        C = np.nan_to_num(cov)
-        stderr["v_d"] = (None if singular[2:6].any() else
-                         np.sqrt(np.maximum(np.diag(Jd @ C @ Jd.T), 0.0)).tolist())
-        if abs(k_g) < 2 * se[2]:
-            messages.append(f"k_g = {k_g:.3g} +- {se[2]:.2g} is not significantly different from "
-                            f"0: v_d = b / k_g is not identifiable (cf. the loons, Sec. VII-B)")
-            v_d = None
-            stderr["v_d"] = None
-    stderr.setdefault("v_d", None)
+    v_d, stderr["v_d"] = _preferred_velocity(k_g, theta, cov, se, active, singular, messages)
     for j in (0, 1, 2, 6):
         if active[j] and theta[j] < 0:
             messages.append(f"{names[j]} = {theta[j]:.3g} < 0 is not a valid gain of eq. (4): "
@@ -268,6 +242,45 @@ def fit_lstsq_arrays(x, dt, x_p=None, smoothing: Smoothing | None = None,
                        rms_residual=float(np.sqrt(np.mean(resid**2))), r_squared=r2,
                        rows=int(y.size), dropped_rows=dropped, engaged_rows=engaged_rows,
                        k_p_identifiable=bool(active[6]), messages=messages, theta=theta, cov=cov)
+
+
+def _solve(Xa, sc, y, active):
+    """Least squares on the column-scaled active regressors -> (theta (7,), its covariance
+    (7, 7), the residuals); NaN where a column is inactive."""
+    coef, *_ = np.linalg.lstsq(Xa / sc, y, rcond=None)
+    coef = coef / sc
+    resid = y - Xa @ coef
+    dof = max(y.size - Xa.shape[1], 1)
+    s2 = float(resid @ resid) / dof
+    G = (Xa / sc).T @ (Xa / sc)
+    cov_a = s2 * np.linalg.pinv(G) / np.outer(sc, sc)
+    theta = np.full(7, np.nan)
+    theta[active] = coef
+    cov = np.full((7, 7), np.nan)
+    idx = np.flatnonzero(active)
+    cov[np.ix_(idx, idx)] = cov_a
+    return theta, cov, resid
+
+
+def _preferred_velocity(k_g, theta, cov, se, active, singular, messages):
+    """v_d = b / k_g and its standard error by the delta method -> (v_d or None, stderr or
+    None); a k_g not significantly different from 0 leaves v_d unidentified (a message)."""
+    if k_g is None or not all(active[3:6]) or singular[3:6].any():
+        return None, None
+    b = theta[3:6]
+    v_d = (b / k_g).tolist()
+    # delta method for v_d = b / k_g: dv/db = I / k_g, dv/dk_g = -b / k_g^2
+    Jd = np.zeros((3, 7))
+    Jd[:, 3:6] = np.eye(3) / k_g
+    Jd[:, 2] = -b / k_g**2
+    C = np.nan_to_num(cov)
+    se_v = (None if singular[2:6].any() else
+            np.sqrt(np.maximum(np.diag(Jd @ C @ Jd.T), 0.0)).tolist())
+    if abs(k_g) < 2 * se[2]:
+        messages.append(f"k_g = {k_g:.3g} +- {se[2]:.2g} is not significantly different from "
+                        f"0: v_d = b / k_g is not identifiable (cf. the loons, Sec. VII-B)")
+        return None, None
+    return v_d, se_v
 
 
 def fit_lstsq(tracks: BirdTracks, pursuer_x=None, **kw) -> LstsqResult:

@@ -169,10 +169,49 @@ def load_spec(path: str | os.PathLike, kinds: Mapping[str, Any] | None = None,
 
 def parse_spec(data: Mapping[str, Any], source: str = "<spec>",
                kinds: Mapping[str, Any] | None = None) -> SweepSpec:
-    """Validate a spec given as a dict (the parsed TOML)."""
+    """Validate a spec given as a dict (the parsed TOML): its sections, its [sweep] settings,
+    the parameters of [base] and the axes of [grid], [zip] and [random] (against the kind),
+    [config], [dpmin], and every distinct row of the scenario table it makes."""
     if kinds is None:
         kinds = KINDS
     src = source
+    data, sw, kind_name, kind, mode = _sections(data, src, kinds)
+    # count the scenarios from the raw axes first: a billion repeats must not even become a
+    # tuple of seeds before it is refused (on a spec that validates, the raw count is
+    # count_scenarios(spec), so this one check covers the validated table too)
+    _check_table_size(src, _raw_count(data), kind, sw, data)
+    seed, seeds, buckets, lanes, chunk_size = _sweep_settings(sw, src)
+    chk = _KeyChecker(src, kind, kind_name)
+    base = dict(data.get("base", {}))
+    for key, value in base.items():
+        chk.key("base", key)
+        chk.value("base", key, value)
+    try:
+        config = kind.check_config(dict(data.get("config", {})))
+    except (ParameterError, ValueError, TypeError) as exc:
+        msg = exc.args[0] if exc.args else str(exc)
+        raise _err(src, "[config]", msg) from None
+    grid = _list_axes(data, "grid", chk)
+    zipped = _list_axes(data, "zip", chk)
+    lengths = {len(v) for v in zipped.values()}
+    if len(lengths) > 1:
+        desc = ", ".join(f"{k}: {len(v)}" for k, v in zipped.items())
+        raise _err(src, "[zip]", f"axes must have one length, got {desc}")
+    random = _random_axes(dict(data.get("random", {})), chk)
+    for key in base:
+        if key in chk.seen:
+            raise _err(src, f"[base] {key}", f"is also varied in [{chk.seen[key]}]")
+    dpmin = _dpmin_settings(dict(data.get("dpmin", {})), mode, chk.seen, src)
+    spec = SweepSpec(name=str(sw.get("name", os.path.splitext(os.path.basename(src))[0])),
+                     kind=kind_name, mode=mode, seed=seed, seeds=seeds, buckets=buckets,
+                     chunk_size=chunk_size, lanes=lanes, base=base, config=config, grid=grid,
+                     zip=zipped, random=random, dpmin=dpmin, source=src)
+    return _check_table(spec, kind, config)
+
+
+def _sections(data: Mapping[str, Any], src: str, kinds):
+    """The spec's sections checked (known, tables), dotted keys flattened, the kind resolved
+    (and its ``expand_spec`` applied) -> (data, [sweep], kind name, kind, mode)."""
     for section in data:
         if section not in _SECTIONS:
             raise _err(src, f"[{section}]", f"unknown section (known: {', '.join(_SECTIONS)})")
@@ -195,10 +234,12 @@ def parse_spec(data: Mapping[str, Any], source: str = "<spec>",
         raise _err(src, "[sweep] mode", f"must be one of {', '.join(_MODES)}, got {mode!r}")
     if mode == "dpmin" and not getattr(kind, "supports_dpmin", False):
         raise _err(src, "[sweep] mode", f"kind {kind_name!r} has no start distance to search")
-    # count the scenarios from the raw axes first: a billion repeats must not even become a
-    # tuple of seeds before it is refused (on a spec that validates, the raw count is
-    # count_scenarios(spec), so this one check covers the validated table too)
-    _check_table_size(src, _raw_count(data), kind, sw, data)
+    return data, sw, kind_name, kind, mode
+
+
+def _sweep_settings(sw: Mapping[str, Any], src: str):
+    """[sweep]'s seed, seeds (a count or a list; or repeats), buckets, lanes and chunk size,
+    checked -> (seed, seeds, buckets, lanes, chunk_size)."""
     seed = sw.get("seed", 0)
     if not (isinstance(seed, int) and not isinstance(seed, bool) and 0 <= seed < 2**31):
         raise _err(src, "[sweep] seed", f"must be an integer in [0, 2^31), got {seed!r}")
@@ -233,105 +274,97 @@ def parse_spec(data: Mapping[str, Any], source: str = "<spec>",
     chunk_size = sw.get("chunk_size", 16)
     if not (isinstance(chunk_size, int) and not isinstance(chunk_size, bool) and chunk_size >= 1):
         raise _err(src, "[sweep] chunk_size", f"must be an integer >= 1, got {chunk_size!r}")
+    return seed, seeds, buckets, lanes, chunk_size
 
-    known = kind.parameters()
+
+class _KeyChecker:
+    """A spec's parameter keys and values against its kind; ``seen`` records which section
+    varies each key (a key may be varied once)."""
+
     reserved = {"seed", "scenario_id"}
 
-    def check_key(section: str, key: str):
-        if key in reserved:
-            raise _err(src, f"[{section}] {key}", "is reserved (use [sweep] seeds/repeats)")
-        if key not in known:
-            raise _err(src, f"[{section}] {key}", f"unknown parameter for kind {kind_name!r} "
-                       f"(known: {', '.join(sorted(known))})")
+    def __init__(self, src: str, kind, kind_name: str):
+        self.src, self.kind, self.kind_name = src, kind, kind_name
+        self.known = kind.parameters()
+        self.seen: dict[str, str] = {}
 
-    def check_value(section: str, key: str, value):
+    def key(self, section: str, key: str):
+        if key in self.reserved:
+            raise _err(self.src, f"[{section}] {key}", "is reserved (use [sweep] seeds/repeats)")
+        if key not in self.known:
+            raise _err(self.src, f"[{section}] {key}", f"unknown parameter for kind "
+                       f"{self.kind_name!r} (known: {', '.join(sorted(self.known))})")
+
+    def value(self, section: str, key: str, value):
         try:
-            kind.check_value(key, value)
+            self.kind.check_value(key, value)
         except (ParameterError, ValueError, TypeError) as exc:
             msg = exc.args[0] if exc.args else str(exc)
-            raise _err(src, f"[{section}] {key}", f"invalid value {value!r}: {msg}") from None
+            raise _err(self.src, f"[{section}] {key}", f"invalid value {value!r}: {msg}") from None
 
-    base = dict(data.get("base", {}))
-    for key, value in base.items():
-        check_key("base", key)
-        check_value("base", key, value)
-    try:
-        config = kind.check_config(dict(data.get("config", {})))
-    except (ParameterError, ValueError, TypeError) as exc:
-        msg = exc.args[0] if exc.args else str(exc)
-        raise _err(src, "[config]", msg) from None
+    def claim(self, section: str, key: str):
+        if key in self.seen:
+            raise _err(self.src, f"[{section}] {key}", f"already varied in [{self.seen[key]}]")
+        self.seen[key] = section
 
-    seen: dict[str, str] = {}
 
-    def claim(section: str, key: str):
-        if key in seen:
-            raise _err(src, f"[{section}] {key}", f"already varied in [{seen[key]}]")
-        seen[key] = section
-
-    grid: dict[str, tuple] = {}
-    for key, values in data.get("grid", {}).items():
-        check_key("grid", key)
-        claim("grid", key)
+def _list_axes(data: Mapping[str, Any], section: str, chk: _KeyChecker) -> dict[str, tuple]:
+    """The axes of [grid] or [zip]: each a non-empty list of valid values."""
+    out: dict[str, tuple] = {}
+    for key, values in data.get(section, {}).items():
+        chk.key(section, key)
+        chk.claim(section, key)
         if not isinstance(values, list):
-            raise _err(src, f"[grid] {key}", "must be a list of values")
+            raise _err(chk.src, f"[{section}] {key}", "must be a list of values")
         if not values:
-            raise _err(src, f"[grid] {key}", "is an empty axis")
+            raise _err(chk.src, f"[{section}] {key}", "is an empty axis")
         for v in values:
-            check_value("grid", key, v)
-        grid[key] = tuple(values)
-    zipped: dict[str, tuple] = {}
-    for key, values in data.get("zip", {}).items():
-        check_key("zip", key)
-        claim("zip", key)
-        if not isinstance(values, list):
-            raise _err(src, f"[zip] {key}", "must be a list of values")
-        if not values:
-            raise _err(src, f"[zip] {key}", "is an empty axis")
-        for v in values:
-            check_value("zip", key, v)
-        zipped[key] = tuple(values)
-    lengths = {len(v) for v in zipped.values()}
-    if len(lengths) > 1:
-        desc = ", ".join(f"{k}: {len(v)}" for k, v in zipped.items())
-        raise _err(src, "[zip]", f"axes must have one length, got {desc}")
-    rnd_in = dict(data.get("random", {}))
+            chk.value(section, key, v)
+        out[key] = tuple(values)
+    return out
+
+
+def _random_axes(rnd_in: dict, chk: _KeyChecker) -> dict[str, Any]:
+    """[random]: ``samples`` and, per key, [lo, hi] or {lo, hi, log} (uniform or log-uniform)."""
+    src = chk.src
     random: dict[str, Any] = {}
-    if rnd_in:
-        samples = rnd_in.pop("samples", None)
-        if not (isinstance(samples, int) and not isinstance(samples, bool) and samples >= 1):
-            raise _err(src, "[random] samples", f"must be an integer >= 1, got {samples!r}")
-        if not rnd_in:
-            raise _err(src, "[random]", "has samples but no parameter to draw")
-        random["samples"] = samples
-        for key, rng in rnd_in.items():
-            check_key("random", key)
-            claim("random", key)
-            log = False
-            if isinstance(rng, dict):
-                extra = set(rng) - {"lo", "hi", "log"}
-                if extra:
-                    raise _err(src, f"[random] {key}", f"unknown field(s) {sorted(extra)} "
-                               "(known: lo, hi, log)")
-                log = rng.get("log", False)
-                if not isinstance(log, bool):
-                    raise _err(src, f"[random] {key}", "log must be true or false")
-                rng = [rng.get("lo"), rng.get("hi")]
-            if not (isinstance(rng, list) and len(rng) == 2 and all(_is_number(v) for v in rng)):
-                raise _err(src, f"[random] {key}", f"must be [lo, hi] (numbers), got {rng!r}")
-            lo, hi = float(rng[0]), float(rng[1])
-            if not lo < hi:
-                raise _err(src, f"[random] {key}", f"is an empty range: need lo < hi, got "
-                           f"[{lo}, {hi}]")
-            if log and lo <= 0:
-                raise _err(src, f"[random] {key}", "log-uniform needs lo > 0")
-            check_value("random", key, lo)
-            check_value("random", key, hi)
-            random[key] = (lo, hi, log)
-    for key in base:
-        if key in seen:
-            raise _err(src, f"[base] {key}", f"is also varied in [{seen[key]}]")
+    if not rnd_in:
+        return random
+    samples = rnd_in.pop("samples", None)
+    if not (isinstance(samples, int) and not isinstance(samples, bool) and samples >= 1):
+        raise _err(src, "[random] samples", f"must be an integer >= 1, got {samples!r}")
+    if not rnd_in:
+        raise _err(src, "[random]", "has samples but no parameter to draw")
+    random["samples"] = samples
+    for key, rng in rnd_in.items():
+        chk.key("random", key)
+        chk.claim("random", key)
+        log = False
+        if isinstance(rng, dict):
+            extra = set(rng) - {"lo", "hi", "log"}
+            if extra:
+                raise _err(src, f"[random] {key}", f"unknown field(s) {sorted(extra)} "
+                           "(known: lo, hi, log)")
+            log = rng.get("log", False)
+            if not isinstance(log, bool):
+                raise _err(src, f"[random] {key}", "log must be true or false")
+            rng = [rng.get("lo"), rng.get("hi")]
+        if not (isinstance(rng, list) and len(rng) == 2 and all(_is_number(v) for v in rng)):
+            raise _err(src, f"[random] {key}", f"must be [lo, hi] (numbers), got {rng!r}")
+        lo, hi = float(rng[0]), float(rng[1])
+        if not lo < hi:
+            raise _err(src, f"[random] {key}", f"is an empty range: need lo < hi, got "
+                       f"[{lo}, {hi}]")
+        if log and lo <= 0:
+            raise _err(src, f"[random] {key}", "log-uniform needs lo > 0")
+        chk.value("random", key, lo)
+        chk.value("random", key, hi)
+        random[key] = (lo, hi, log)
+    return random
 
-    dp_in = dict(data.get("dpmin", {}))
+
+def _dpmin_settings(dp_in: dict, mode: str, seen: dict, src: str) -> "DpminSettings":
+    """[dpmin] (only in mode "dpmin", where start_distance must not be varied)."""
     if dp_in and mode != "dpmin":
         raise _err(src, "[dpmin]", "given but [sweep] mode is not \"dpmin\"")
     for key in dp_in:
@@ -341,21 +374,23 @@ def parse_spec(data: Mapping[str, Any], source: str = "<spec>",
         raise _err(src, f"[{seen['start_distance']}] start_distance",
                    "is what mode \"dpmin\" searches; do not vary it")
     try:
-        dpmin = DpminSettings(**dp_in)
+        return DpminSettings(**dp_in)
     except TypeError as exc:
         raise _err(src, "[dpmin]", str(exc)) from None
     except SpecError as exc:
         raise SpecError(f"{src}: {exc.args[0]}") from None
 
-    spec = SweepSpec(name=str(sw.get("name", os.path.splitext(os.path.basename(src))[0])),
-                     kind=kind_name, mode=mode, seed=seed, seeds=seeds, buckets=buckets,
-                     chunk_size=chunk_size, lanes=lanes, base=base, config=config, grid=grid, zip=zipped,
-                     random=random, dpmin=dpmin, source=src)
-    # The largest flock must fit the largest bucket; every row must build valid parameters.
+
+def _check_table(spec: SweepSpec, kind, config: dict) -> SweepSpec:
+    """The largest flock fits the largest bucket and every distinct row builds valid
+    parameters; the kind's config completed (``finalize_config``); the run's size and step
+    checked. Returns the final spec."""
+    src = spec.source
     table = scenario_table(spec, kind)
     n_big = int(table["n"].max())
-    if n_big > buckets[-1]:
-        raise _err(src, "[sweep] buckets", f"largest bucket {buckets[-1]} < largest n {n_big}")
+    if n_big > spec.buckets[-1]:
+        raise _err(src, "[sweep] buckets", f"largest bucket {spec.buckets[-1]} < largest n "
+                   f"{n_big}")
     varied = [k for k in spec.varied]
     check = table.drop_duplicates(subset=varied) if varied else table.iloc[:1]
     for row in check.drop(columns=["scenario_id", "bucket"]).to_dict("records"):
