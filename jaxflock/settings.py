@@ -311,12 +311,13 @@ KEYS: dict[str, Key] = {k.name: k for k in _KEY_LIST + _belief_keys()}
 
 
 def policy_keys() -> dict[str, Key]:
-    """The ``policy.KEY`` keys the registered policies declare (imports the registry)."""
-    from jaxflock.herding import policies
+    """The ``policy.KEY`` keys the registered policies declare (``jaxflock.catalog``: their
+    declarations as data, checked against the registry by a test)."""
+    from jaxflock.catalog import POLICY_KEYS
 
     owners: dict[str, list[str]] = {}
-    for name in policies.names():
-        for k in policies.get(name).keys:
+    for name, keys in POLICY_KEYS.items():
+        for k in keys:
             owners.setdefault(POLICY_PREFIX + k, []).append(name)
     return {k: Key(k, "policy", "float", "", None, False,
                    f"Scenario.policy_params ({', '.join(o)})",

@@ -74,10 +74,24 @@ def test_the_response_models_are_the_registry():
 
 
 def test_the_policy_keys_are_declared_by_the_policies():
+    from jaxflock import catalog
     from jaxflock.herding import policies
 
+    assert {n: tuple(policies.get(n).keys) for n in policies.names()} == catalog.POLICY_KEYS
     declared = {settings.POLICY_PREFIX + k for n in policies.names() for k in policies.get(n).keys}
     assert set(settings.policy_keys()) == declared and "policy.theta" in declared
+
+
+def test_the_key_table_answers_without_jax():
+    import subprocess
+    import sys
+
+    code = ("import sys; from jaxflock import settings; settings.describe(); "
+            "from jaxflock.cli import main; main(['keys']); "
+            "assert 'jax' not in sys.modules, 'jax imported'")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert "policy.theta" in r.stdout
 
 
 def test_unknown_keys_say_did_you_mean():
