@@ -387,7 +387,7 @@ def test_stress_matches_reference_on_random_states(dtype, tol):
     assert bolted >= 10
 
 
-def test_stress_below_threshold_is_eq5_bit_for_bit():
+def test_stress_below_threshold_is_eq5():
     for x, v, x_p, v_p in CASES[:12]:
         n = len(x)
         got = np.asarray(rsp.evasive_acceleration_T(
@@ -395,13 +395,14 @@ def test_stress_below_threshold_is_eq5_bit_for_bit():
             rsp.ResponseParams.defaults(), jnp.ones(n, bool), stress=jnp.full(n, 19.0)))
         want = np.asarray(_eq5(jnp.asarray(x).T, jnp.asarray(v).T, jnp.asarray(x_p),
                                jnp.asarray(v_p), P, jnp.ones(n, bool)))
-        np.testing.assert_array_equal(got, want)
+        # the same expression plus a zero bolt: equal to rounding (XLA fuses it differently)
+        np.testing.assert_allclose(got, want, rtol=1e-14, atol=1e-17)
 
 
 def test_a_pursuer_pressing_without_pause_over_stresses_birds():
     """Herding world, response = stress: a pursuer holding station 10 m from the CG (``hold``)
     keeps the near birds within R_fear until their stress passes s_th (they bolt), while the
-    same run with s_th out of reach is eq. (5)'s run exactly."""
+    same run with s_th out of reach is eq. (5)'s run (to rounding)."""
     from jaxflock import presets
     from jaxflock.herding import herd_jit
 
@@ -412,8 +413,7 @@ def test_a_pursuer_pressing_without_pause_over_stresses_birds():
         scen, cfg, _ = presets.build("paper-fig17", sets)
         runs[name] = {k: float(v) for k, v in herd_jit(jax.random.PRNGKey(0), scen, cfg)[0].items()}
     assert runs["stress"]["max_stress_s"] > 20.0  # some bird bolted
-    same = {k for k in runs["paper"] if k != "max_stress_s"}
-    assert all(runs["calm"][k] == runs["paper"][k] or (runs["calm"][k] != runs["calm"][k]
-                                                       and runs["paper"][k] != runs["paper"][k])
-               for k in same)
+    for k in runs["paper"]:
+        if k != "max_stress_s":
+            np.testing.assert_allclose(runs["calm"][k], runs["paper"][k], rtol=1e-9, err_msg=k)
     assert runs["stress"]["final_radius_m"] > runs["paper"]["final_radius_m"]
