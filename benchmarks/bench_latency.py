@@ -71,14 +71,15 @@ def _env(tree: str, cache: str | None) -> dict:
 
 def _wall(cmd: list[str], env: dict) -> float:
     t = time.perf_counter()
-    subprocess.run(cmd, env=env, cwd=ROOT, capture_output=True, check=False)
+    # run in the tree itself: `python -m` and `-c` put the working folder first on sys.path
+    subprocess.run(cmd, env=env, cwd=env["PYTHONPATH"], capture_output=True, check=False)
     return time.perf_counter() - t
 
 
 def _simulate(tree: str, cache: str) -> dict:
     t = time.perf_counter()
     proc = subprocess.run([sys.executable, "-c", _PROBE, *SIMULATE], env=_env(tree, cache),
-                          cwd=ROOT, capture_output=True, text=True)
+                          cwd=tree, capture_output=True, text=True)
     wall = time.perf_counter() - t
     line = [ln for ln in proc.stderr.splitlines() if ln.startswith("LATENCY ")]
     if proc.returncode != 0 or not line:

@@ -246,13 +246,10 @@ def _check_gradient_args(args, need: int) -> None:
 def run_gradient(args):
     _x64(args)
     import jax
-    import jax.numpy as jnp
     import numpy as np
-
     from jaxflock.identify import gradient as G
     from jaxflock.identify.lstsq import check_spacing, engaged_samples, fit_lstsq_arrays
     from jaxflock.identify.tracks import derivatives
-
     _check_gradient_args(args, G.min_segment(not args.fixed_initial))
     if args.out is not None:
         check_out_dir(args.out)
@@ -290,7 +287,7 @@ def run_gradient(args):
                            free_initial=not args.fixed_initial)
     print(f"jaxflock fit gradient: {birds.n} birds, {len(birds.t)} samples, "
           f"{data.x0.shape[0]} segments of {args.segment}; compiling...", file=sys.stderr)
-    res = G.fit_jit(jnp.asarray(phi0), data, cfg)
+    res = G.fit_jit(jax.numpy.asarray(phi0), data, cfg)
     jax.block_until_ready(res)
     phi = np.asarray(res.phi)
     se = np.asarray(res.stderr).astype(object)
