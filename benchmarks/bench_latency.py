@@ -115,6 +115,11 @@ def _med(xs):
     return statistics.median(xs)
 
 
+def _same_common(a: dict, b: dict) -> bool:
+    ra, rb = a["cold"][0]["result"], b["cold"][0]["result"]
+    return all(ra[k] == rb[k] for k in set(ra) & set(rb))
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--repeats", type=int, default=2, help="runs of each figure (median)")
@@ -150,7 +155,7 @@ def main(argv=None) -> int:
         print(f"\n{tree}")
         print(f"  jaxflock --help                          {_med(r['help']):6.2f} s")
         print(f"  jaxflock simulate --no-such-option       {_med(r['error']):6.2f} s")
-        print(f"  simulate --preset paper-fig17 --json")
+        print("  simulate --preset paper-fig17 --json")
         print(f"    cold  {c['wall_s']:6.2f} s  {c['compiles']:3.0f} compilations, backend "
               f"{c['backend_s']:5.2f} s, tracing {c['trace_s']:4.2f} s, lowering "
               f"{c['lower_s']:4.2f} s, cache hits {c['cache_hits']:.0f}")
@@ -164,7 +169,7 @@ def main(argv=None) -> int:
               f"--help {_med(a['help']) / _med(b['help']):.2f}, "
               f"cold {_med([x['wall_s'] for x in a['cold']]) / _med([x['wall_s'] for x in b['cold']]):.2f}, "
               f"warm {_med([x['wall_s'] for x in a['warm']]) / _med([x['wall_s'] for x in b['warm']]):.2f}; "
-              f"same JSON: {a['cold'][0]['result'] == b['cold'][0]['result']}")
+              f"same numbers in the fields both print: {_same_common(a, b)}")
     return 0
 
 
