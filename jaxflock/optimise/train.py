@@ -305,11 +305,16 @@ def _load_ckpt(out: Path, h: str):
     try:
         with np.load(f, allow_pickle=False) as z:
             got = {k: z[k] for k in z.files}
+        if "spec_hash" in got and str(got["spec_hash"]) != h:
+            raise ParameterError(f"{out} holds a checkpoint of a different spec; use another "
+                                 "--out")
         state = es.ESState(got["mean"], got["m"], got["v"], int(got["step"]))
         loaded = (state, int(got["gen"]), got["best_theta"], float(got["best_f"]),
                   [list(r) for r in got["hist"]])
         ck_hash = str(got["spec_hash"])
         ck_x64 = bool(got["x64"]) if "x64" in got else None
+    except ParameterError:
+        raise
     except Exception as exc:  # noqa: BLE001 - any unreadable checkpoint is damaged
         why = " ".join(str(exc).split())[:160] or type(exc).__name__
         raise ParameterError(f"checkpoint {f} is damaged ({why}); move it aside to start "

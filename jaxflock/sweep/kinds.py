@@ -28,7 +28,7 @@ import numpy as np
 
 from jaxflock.integrate import step_T
 from jaxflock.params import DEFAULT_V_D, FlockParams, PAPER_TABLE_I, ParameterError, parse_graph
-from jaxflock import flocks, metrics
+from jaxflock import flocks, metrics, validate
 from jaxflock.validate import check_number
 
 __all__ = ["FlockKind", "FlockKindConfig", "FLOCK_FIELDS", "flock_params_from_row",
@@ -204,3 +204,20 @@ class FlockKind:
             least_pair_distance_m=metrics.least_pair_distance(x, mask),
             sim_time_s=jnp.asarray(cfg.steps * cfg.dt, x.dtype),
         )
+
+
+def check_rows(spec, kind, n_big: int, rows) -> None:
+    """Every distinct row's policy parameters (``kind.check_policy``) and dt against the
+    explicit step's stability limit for its gains (``validate.check_step``)."""
+    if not hasattr(kind, "step_model"):
+        return
+    cfg = kind.make_config(dict(spec.config), n_big)
+    for row in rows.drop(columns=["scenario_id", "bucket"]).to_dict("records"):
+        try:
+            if hasattr(kind, "check_policy"):
+                kind.check_policy(row, cfg)
+            validate.check_step(f"{spec.source}: [config] dt", float(cfg.dt),
+                                **kind.step_model(row, cfg))
+        except ParameterError as exc:
+            vals = ", ".join(f"{k}={row[k]!r}" for k in spec.varied if k in row)
+            raise ParameterError(exc.args[0] + (f" (scenario {vals})" if vals else "")) from None

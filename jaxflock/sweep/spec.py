@@ -63,6 +63,7 @@ from jaxflock.params import ParameterError
 from jaxflock import validate
 from jaxflock.validate import check_number, flatten_dotted as _dotted
 from jaxflock.sweep.registry import DEFAULT_KIND, KINDS
+from jaxflock.sweep.kinds import check_rows
 
 __all__ = ["SweepSpec", "SpecError", "load_spec", "parse_spec", "scenario_table", "count_scenarios",
            "DEFAULT_BUCKETS", "DpminSettings", "tomllib"]
@@ -366,8 +367,7 @@ def parse_spec(data: Mapping[str, Any], source: str = "<spec>",
             raise _err(src, "scenario" + (f" ({vals})" if vals else ""), msg) from None
     if hasattr(kind, "finalize_config"):
         spec = dataclasses.replace(spec, config=kind.finalize_config(dict(config), table, spec))
-    _check_run_size(spec, kind, n_big)
-    _check_steps(spec, kind, n_big, check)
+    _check_run_size(spec, kind, n_big, check)
     return spec
 
 
@@ -429,33 +429,16 @@ def _check_table_size(src: str, rows: int, kind, sw: Mapping[str, Any],
         raise SpecError(exc.args[0]) from None
 
 
-def _check_run_size(spec: SweepSpec, kind, n_big: int) -> None:
-    """Steps per scenario, as the kind's config for the largest flock has them, against the
-    limits in force."""
+def _check_run_size(spec: SweepSpec, kind, n_big: int, rows) -> None:
+    """Steps per scenario (the config for the largest flock), then each row's step (check_rows)."""
     try:
         steps = kind.make_config(dict(spec.config), n_big).steps
         validate.check_run(f"{spec.source}: [config]", steps=steps)
+        check_rows(spec, kind, n_big, rows)
     except (ParameterError, ValueError, TypeError) as exc:
         msg = exc.args[0] if exc.args else str(exc)
         raise SpecError(msg if msg.startswith(spec.source) else f"{spec.source}: [config]: {msg}") \
             from None
-
-
-def _check_steps(spec: SweepSpec, kind, n_big: int, rows) -> None:
-    """Every distinct row's policy parameters (``kind.check_policy``) and dt against the
-    explicit step's stability limit for its gains (``validate.check_step``)."""
-    if not hasattr(kind, "step_model"):
-        return
-    cfg = kind.make_config(dict(spec.config), n_big)
-    for row in rows.drop(columns=["scenario_id", "bucket"]).to_dict("records"):
-        try:
-            if hasattr(kind, "check_policy"):
-                kind.check_policy(row, cfg)
-            validate.check_step(f"{spec.source}: [config] dt", float(cfg.dt),
-                                **kind.step_model(row, cfg))
-        except ParameterError as exc:
-            vals = ", ".join(f"{k}={row[k]!r}" for k in spec.varied if k in row)
-            raise SpecError(exc.args[0] + (f" (scenario {vals})" if vals else "")) from None
 
 
 def _lhs(samples: int, dims: int, seed: int) -> np.ndarray:
