@@ -122,6 +122,8 @@ def test_sweep_manifest_records_the_policy_folder(param_folder):
     (["flock", "--set", "k_g=100"], ["stable step"]),
     (["simulate", "--preset", "paper-fig18", "--set", "k_g=45"], ["stable step", "rk4"]),
     (["dpmin", "--preset", "paper-fig17", "--set", "k_a=5"], ["stable step"]),
+    (["policy", "eval", SHIPPED, "--set", "dt=0.5"], ["stable step"]),
+    (["analyse", "behaviour", "hold", "--start", "100", "--set", "k_g=45"], ["stable step"]),
 ])
 def test_time_step_above_the_stability_limit_is_refused(argv, words):
     refused(argv, *words, "--no-limits")
@@ -404,6 +406,19 @@ def test_a_failed_run_leaves_its_out_folder_as_it_was(tmp_path, monkeypatch):
     assert rc != 0
     assert sorted(os.listdir(out)) == ["summary.json"] and (out / "summary.json").read_text() \
         == "{}\n"
+
+
+def test_training_and_sweep_never_write_into_each_others_folders(tmp_path, shipped_copy):
+    spec = smoke_spec(tmp_path)
+    before = tree_hash(shipped_copy)
+    refused(["sweep", spec, "--out", shipped_copy], "trained policy")
+    assert tree_hash(shipped_copy) == before
+    _store_with_part(tmp_path / "sw", "a" * 64)
+    before = tree_hash(tmp_path / "sw")
+    train = tmp_path / "s.toml"
+    train.write_text("[es]\ngenerations = 1\n")
+    refused(["policy", "train", train, "--out", tmp_path / "sw"], "sweep's results")
+    assert tree_hash(tmp_path / "sw") == before
 
 
 def test_fit_synthetic_refuses_to_replace_tracks_without_force(tmp_path):

@@ -72,6 +72,7 @@ def run_eval(args):
     n_est = args.n or int(presets.get(args.preset).get("n", 16))
     check_run("policy eval", steps=1.5 * args.hi / 0.05, bytes_=estimate_run_bytes(
         n_est, lanes=args.candidates, scenarios=args.seeds * args.candidates))
+    _check_step(args, n_est)
     rec = load(args.folder)
     print(f"jaxflock policy eval: {rec['policy']} from {args.folder} vs mwaypoint, "
           f"{args.preset}, seeds {args.seed0}..{args.seed0 + args.seeds - 1}", file=sys.stderr)
@@ -79,3 +80,25 @@ def run_eval(args):
                           args.candidates, args.tol, sets=parse_sets(args.sets))
     emit(res, args)
     return 0
+
+
+def _check_step(args, n: int) -> None:
+    """The eval's time step against the stability limit of its flock (``validate.step_limit``)
+    before any search starts."""
+    from jaxflock import presets
+    from jaxflock.params import FlockParams
+    from jaxflock.validate import check_step
+
+    vals = dict(presets.get(args.preset), **parse_sets(args.sets))
+    p = FlockParams.paper(**{k: vals[k] for k in ("k_s", "k_a", "k_g", "k_p", "R_safe", "R_com",
+                                                  "R_fear", "R_agg") if k in vals})
+    R_min = vals.get("R_min")
+    R_min = float(R_min) if isinstance(R_min, (int, float)) and R_min > 0 else float(p.R_agg)
+    dt = vals.get("dt", 0.05)
+    if isinstance(dt, (int, float)) and not isinstance(dt, bool) and dt > 0:
+        check_step("policy eval", float(dt), n=n, k_s=float(p.k_s), k_a=float(p.k_a),
+                   k_g=float(p.k_g), R_safe=float(p.R_safe), R_com=float(p.R_com),
+                   k_p=float(p.k_p), R_min=R_min,
+                   n_pursuers=int(vals.get("n_pursuers", 1)) if isinstance(
+                       vals.get("n_pursuers", 1), int) else 1,
+                   integrator=str(vals.get("integrator", "euler")))
