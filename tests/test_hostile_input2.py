@@ -621,3 +621,22 @@ def test_diverged_gradient_fit_says_so(synthetic, monkeypatch):
     rc, out, err = run(argv + ["--json"])
     r = json.loads(out)
     assert rc == 0 and r["diverged"] is True and r["k_g"] is None and "diverged" in err
+
+
+def test_report_page_never_carries_a_traceback(tmp_path, monkeypatch):
+    from jaxflock.report import build
+
+    def boom(ctx):
+        raise KeyError("deep inside")
+
+    def bad_input(ctx):
+        raise ParameterError("results.parquet has no column 'dpmin_m'")
+
+    monkeypatch.setitem(build.BUILDERS, "table1", boom)
+    monkeypatch.setitem(build.BUILDERS, "bounds", bad_input)
+    with contextlib.redirect_stderr(io.StringIO()):
+        build.build_report(str(tmp_path / "r"), quick=True, only=["table1", "bounds"],
+                           progress=False)
+    page = (tmp_path / "r" / "index.md").read_text()
+    assert "Traceback" not in page and 'File "' not in page
+    assert "KeyError" in page and "no column 'dpmin_m'" in page

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import os
 import time
-import traceback
 from typing import Any, Callable
 
 import jax
@@ -113,11 +112,16 @@ def build_report(out: str, quick: bool = False, dpmin_results: str | None = None
         except Missing as exc:
             sec = Section(key, TITLES[key], status="missing", error=str(exc))
         except Exception as exc:  # a failed piece is reported on the page, never silently
-            tb = traceback.format_exc(limit=3)
-            log(f"section {key} failed: {type(exc).__name__}: {exc}")
+            # one line on the page (no traceback): bad input names its file or key; anything
+            # else its kind
+            line = " ".join(str(exc).split())[:500]
+            known = isinstance(exc, (ParameterError, OSError))
+            log(f"section {key} failed: {type(exc).__name__}: {line}")
             sec = Section(key, TITLES[key], status="failed",
-                          error=f"{type(exc).__name__}: {exc}")
-            sec.body.append("```\n" + tb.strip() + "\n```")
+                          error=line if known else f"{type(exc).__name__}: {line}")
+            if not known:
+                sec.body.append("An unexpected error (a bug, not bad input): please report "
+                                "it with the command line that gave it.")
         sec.seconds = time.monotonic() - t0
         log(f"section {key}: {sec.status} in {sec.seconds:.0f} s")
         sections.append(sec)
