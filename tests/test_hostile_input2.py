@@ -548,6 +548,11 @@ def test_bad_training_spec_is_one_line(tmp_path, body):
     assert not (tmp_path / "t").exists()
 
 
+@pytest.mark.parametrize("sets", ["n_pursuers=x", "m=2.5", "n_samples=true", "block=abc"])
+def test_policy_eval_counts_of_the_wrong_type_are_one_line(sets):
+    refused(["policy", "eval", SHIPPED, "--set", sets], sets.split("=")[0], "integer")
+
+
 @pytest.mark.parametrize("flag, value", [("--lo", "inf"), ("--hi", "inf"), ("--hi", "-inf"),
                                          ("--lo", "nan"), ("--tol", "inf"), ("--seed0", "-1"),
                                          ("--hi", "1e12")])

@@ -229,6 +229,11 @@ class HerdConfig(StaticConfig):
     min_steps: ClassVar[int] = 1
 
     def check_fields(self) -> None:
+        from jaxflock.validate import check_int
+
+        for name in ("m", "n_samples", "block", "frag_every", "abort_every", "control_every",
+                     "n_pursuers") + (("n_pool",) if self.n_pool is not None else ()):
+            check_int(name, getattr(self, name))  # a count: "x", 1.5, true are one line
         for name in ("m", "n_samples", "block", "frag_every", "abort_every", "control_every"):
             if int(getattr(self, name)) < 1:
                 raise ParameterError(f"{name} must be >= 1, got {getattr(self, name)}")
