@@ -383,8 +383,11 @@ def run_behaviour(args):
                         progress=lambda p, s: print(f"analyse behaviour: {p} seed {s} done",
                                                     file=sys.stderr))
     body = {p: dict(median=r["median"], runs=r["runs"], R_min=r["R_min"]) for p, r in res.items()}
+    from jaxflock.optimise.store import describe
+
     body = dict(preset=args.preset, start_distance_m=args.start, n=args.n, seeds=args.seeds,
-                seed0=args.seed0, policies=body)
+                seed0=args.seed0, policies=body,
+                policy_folders={p: d for p in args.policies if (d := describe(p))})
     if args.out:
         from jaxflock.fsio import atomic_write_text
 

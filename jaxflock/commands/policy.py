@@ -2,6 +2,7 @@
 (issue 13: herding policies optimised on the batch simulator)."""
 from __future__ import annotations
 
+import os
 import sys
 
 from jaxflock.commands._shared import UsageError, emit, parse_sets
@@ -78,6 +79,10 @@ def run_eval(args):
           f"{args.preset}, seeds {args.seed0}..{args.seed0 + args.seeds - 1}", file=sys.stderr)
     res = evaluate_policy(rec, args.preset, args.n, args.seeds, args.seed0, args.lo, args.hi,
                           args.candidates, args.tol, sets=parse_sets(args.sets))
+    from jaxflock.optimise.store import describe
+
+    res.update(describe(str(args.folder) if os.sep in str(args.folder)
+                        else os.path.join(".", str(args.folder))))
     emit(res, args)
     return 0
 
