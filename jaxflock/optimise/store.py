@@ -24,7 +24,8 @@ def load(folder) -> dict:
 
     f = Path(folder) / POLICY_FILE
     if not Path(folder).is_dir():
-        raise ParameterError(f"{folder} is not a trained policy folder (not a folder)")
+        raise ParameterError(f"{folder} is not a trained policy folder (no {POLICY_FILE}: "
+                             f"{'not a folder' if os.path.exists(folder) else 'no such folder'})")
     if not f.is_file():
         raise ParameterError(f"{folder} is not a trained policy folder (no {POLICY_FILE})")
     text = read_text(f, "policy file")
