@@ -1,4 +1,4 @@
-"""Hostile input, second round: no silent wrong answer, no overwritten work, every size refused
+"""Hostile input: no silent wrong answer, no overwritten work, every size refused
 up front, strict values, one line (exit 2) naming the file or key at fault.
 
 Grouped as the harms are: wrong answers (a trained policy's folder named like a registered
