@@ -399,9 +399,9 @@ def test_a_failed_run_leaves_its_out_folder_as_it_was(tmp_path, monkeypatch):
     (out / "summary.json").write_text("{}\n")
 
     def full(*a, **k):
-        raise OSError(28, "No space left on device", "flock.png")
+        raise OSError(28, "No space left on device", "summary.json")
 
-    monkeypatch.setattr(F, "flock_figure", full)
+    monkeypatch.setattr(F, "write_json", full)  # the figure is written, then the disk is full
     rc, _, err = run(["flock", "--t", "1", "--out", out])
     assert rc != 0
     assert sorted(os.listdir(out)) == ["summary.json"] and (out / "summary.json").read_text() \
@@ -602,11 +602,13 @@ def test_slurm_scheduler_without_sbatch_leaves_the_folder_untouched(tmp_path, mo
 
 
 def test_spec_with_a_key_the_policy_does_not_take_creates_nothing(tmp_path):
-    bad = smoke_spec(tmp_path, "bad.toml", extra='policy = "hold"\n')
-    bad.write_text(bad.read_text().replace("[config]", '[config]\n').replace(
-        '[base]\n', '[base]\n"policy.bogus" = 1.0\n'))
-    refused(["sweep", bad, "--out", tmp_path / "o"], "bogus")
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[sweep]\nrepeats = 1\n[base]\npreset = "paper-fig18"\n'
+                   '"policy.radius" = 5.0\n[config]\nt_max = 50.0\n')
+    refused(["sweep", bad, "--out", tmp_path / "o"], "policy.radius")
     assert not (tmp_path / "o").exists()
+    # the corrected spec then runs into a new folder (nothing of the bad one was left behind)
+    assert not list(tmp_path.glob(".tmp*"))
 
 
 def test_diverged_gradient_fit_says_so(synthetic, monkeypatch):
