@@ -1,4 +1,4 @@
-"""Hostile input, second round: no silent wrong answer, no overwritten work, every size refused
+"""Hostile input: no silent wrong answer, no overwritten work, every size refused
 up front, strict values, one line (exit 2) naming the file or key at fault.
 
 Grouped as the harms are: wrong answers (a trained policy's folder named like a registered
@@ -122,6 +122,8 @@ def test_sweep_manifest_records_the_policy_folder(param_folder):
     (["flock", "--set", "k_g=100"], ["stable step"]),
     (["simulate", "--preset", "paper-fig18", "--set", "k_g=45"], ["stable step", "rk4"]),
     (["dpmin", "--preset", "paper-fig17", "--set", "k_a=5"], ["stable step"]),
+    (["policy", "eval", SHIPPED, "--set", "dt=0.5"], ["stable step"]),
+    (["analyse", "behaviour", "hold", "--start", "100", "--set", "k_g=45"], ["stable step"]),
 ])
 def test_time_step_above_the_stability_limit_is_refused(argv, words):
     refused(argv, *words, "--no-limits")
@@ -397,13 +399,26 @@ def test_a_failed_run_leaves_its_out_folder_as_it_was(tmp_path, monkeypatch):
     (out / "summary.json").write_text("{}\n")
 
     def full(*a, **k):
-        raise OSError(28, "No space left on device", "flock.png")
+        raise OSError(28, "No space left on device", "summary.json")
 
-    monkeypatch.setattr(F, "flock_figure", full)
+    monkeypatch.setattr(F, "write_json", full)  # the figure is written, then the disk is full
     rc, _, err = run(["flock", "--t", "1", "--out", out])
     assert rc != 0
     assert sorted(os.listdir(out)) == ["summary.json"] and (out / "summary.json").read_text() \
         == "{}\n"
+
+
+def test_training_and_sweep_never_write_into_each_others_folders(tmp_path, shipped_copy):
+    spec = smoke_spec(tmp_path)
+    before = tree_hash(shipped_copy)
+    refused(["sweep", spec, "--out", shipped_copy], "trained policy")
+    assert tree_hash(shipped_copy) == before
+    _store_with_part(tmp_path / "sw", "a" * 64)
+    before = tree_hash(tmp_path / "sw")
+    train = tmp_path / "s.toml"
+    train.write_text("[es]\ngenerations = 1\n")
+    refused(["policy", "train", train, "--out", tmp_path / "sw"], "sweep's results")
+    assert tree_hash(tmp_path / "sw") == before
 
 
 def test_fit_synthetic_refuses_to_replace_tracks_without_force(tmp_path):
@@ -533,6 +548,11 @@ def test_bad_training_spec_is_one_line(tmp_path, body):
     assert not (tmp_path / "t").exists()
 
 
+@pytest.mark.parametrize("sets", ["n_pursuers=x", "m=2.5", "n_samples=true", "block=abc"])
+def test_policy_eval_counts_of_the_wrong_type_are_one_line(sets):
+    refused(["policy", "eval", SHIPPED, "--set", sets], sets.split("=")[0], "integer")
+
+
 @pytest.mark.parametrize("flag, value", [("--lo", "inf"), ("--hi", "inf"), ("--hi", "-inf"),
                                          ("--lo", "nan"), ("--tol", "inf"), ("--seed0", "-1"),
                                          ("--hi", "1e12")])
@@ -582,11 +602,13 @@ def test_slurm_scheduler_without_sbatch_leaves_the_folder_untouched(tmp_path, mo
 
 
 def test_spec_with_a_key_the_policy_does_not_take_creates_nothing(tmp_path):
-    bad = smoke_spec(tmp_path, "bad.toml", extra='policy = "hold"\n')
-    bad.write_text(bad.read_text().replace("[config]", '[config]\n').replace(
-        '[base]\n', '[base]\n"policy.bogus" = 1.0\n'))
-    refused(["sweep", bad, "--out", tmp_path / "o"], "bogus")
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[sweep]\nrepeats = 1\n[base]\npreset = "paper-fig18"\n'
+                   '"policy.radius" = 5.0\n[config]\nt_max = 50.0\n')
+    refused(["sweep", bad, "--out", tmp_path / "o"], "policy.radius")
     assert not (tmp_path / "o").exists()
+    # the corrected spec then runs into a new folder (nothing of the bad one was left behind)
+    assert not list(tmp_path.glob(".tmp*"))
 
 
 def test_diverged_gradient_fit_says_so(synthetic, monkeypatch):
@@ -606,3 +628,22 @@ def test_diverged_gradient_fit_says_so(synthetic, monkeypatch):
     rc, out, err = run(argv + ["--json"])
     r = json.loads(out)
     assert rc == 0 and r["diverged"] is True and r["k_g"] is None and "diverged" in err
+
+
+def test_report_page_never_carries_a_traceback(tmp_path, monkeypatch):
+    from jaxflock.report import build
+
+    def boom(ctx):
+        raise KeyError("deep inside")
+
+    def bad_input(ctx):
+        raise ParameterError("results.parquet has no column 'dpmin_m'")
+
+    monkeypatch.setitem(build.BUILDERS, "table1", boom)
+    monkeypatch.setitem(build.BUILDERS, "bounds", bad_input)
+    with contextlib.redirect_stderr(io.StringIO()):
+        build.build_report(str(tmp_path / "r"), quick=True, only=["table1", "bounds"],
+                           progress=False)
+    page = (tmp_path / "r" / "index.md").read_text()
+    assert "Traceback" not in page and 'File "' not in page
+    assert "KeyError" in page and "no column 'dpmin_m'" in page

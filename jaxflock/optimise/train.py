@@ -318,6 +318,8 @@ def _load_ckpt(out: Path, h: str):
                   [list(r) for r in got["hist"]])
         ck_hash = str(got["spec_hash"])
         ck_x64 = bool(got["x64"]) if "x64" in got else None
+    except ParameterError:
+        raise
     except Exception as exc:  # noqa: BLE001 - any unreadable checkpoint is damaged
         why = " ".join(str(exc).split())[:160] or type(exc).__name__
         raise ParameterError(f"checkpoint {f} is damaged ({why}); move it aside to start "
