@@ -159,6 +159,11 @@ _KEY_LIST: list[Key] = [
     _k("node_advance", "mwaypoint", "switch", "", "paper", _H + ".node_advance",
        "Alg. 1 lines 9/17: latched (FLY, ENGAGE tau_e, next) or paper (re-tested each period)",
        choices=("latched", "paper")),
+    _k("fly_path", "mwaypoint", "switch", "", "inside", _H + ".fly_path",
+       "FLY between waypoints: inside (round the flock at the node's clearance) or outside "
+       "(R_fear + fly_fear_margin from every bird)", choices=("inside", "outside")),
+    _k("fly_fear_margin", "mwaypoint", "float", "m", 1.0, _H + ".fly_fear_margin",
+       "fly_path = outside: the margin beyond R_fear the pursuer keeps", lo=0),
     _k("m", "mwaypoint", "int", "", 5, _C + ".m", "number of waypoints of Alg. 2", static=True,
        lo=1),
     _k("n_samples", "mwaypoint", "int", "", 200, _C + ".n_samples",
