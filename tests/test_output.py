@@ -276,17 +276,21 @@ def test_region_and_law_on_any_columns(tiny_sweep, tmp_path):
     # law on a column other than D_p,min: labelled after it, and it runs to the end
     rng = np.random.default_rng(0)
     n = np.repeat([2, 4, 8, 16, 32], 3)
-    table = pd.DataFrame(dict(n=n, herding_distance_m=150 + 5 * n + rng.normal(0, 3, n.size)))
+    d = 150 + 5 * n + rng.normal(0, 3, n.size)
+    d[[1, 7]] = np.nan  # failed runs have no herding distance: left out, with a note
+    table = pd.DataFrame(dict(n=n, herding_distance_m=d))
     path = tmp_path / "t.csv"
     table.to_csv(path, index=False)
     rc, out, err = _cli(["analyse", "law", path, "--y", "herding_distance_m", "--bootstrap", "20",
                          "--out", tmp_path / "law"])
     assert rc == 0, err
+    assert "2 rows with no herding_distance_m" in err and "paper: c0 = 150 m" not in out
     assert (tmp_path / "law" / "law_herding_distance_m.png").stat().st_size > 0
     from jaxflock.analysis import law
 
-    fits = {"hinge": law.fit_law(n.astype(float), table["herding_distance_m"].to_numpy())}
-    fig = law.plot_law(n, table["herding_distance_m"], fits, x="n", y="herding_distance_m")
+    ok = np.isfinite(d)
+    fits = {"hinge": law.fit_law(n[ok].astype(float), d[ok])}
+    fig = law.plot_law(n[ok], d[ok], fits, x="n", y="herding_distance_m")
     ax = fig.axes[0]
     assert ax.get_ylabel() == "herding distance (m)" and "D_p,min" not in ax.get_title()
     assert not any("paper" in t.get_text() for t in ax.get_legend().get_texts())

@@ -33,7 +33,8 @@ give the per-size table (medians, quartiles, eq. 20) that ``make run`` writes.
 Rows: ``dpmin_status`` (when the column exists) ``ok`` rows are used; ``below_lo`` rows carry the
 search's lower bound (D_p,min <= lo) and are kept at that value; ``above_hi`` rows (NaN: no
 success within the search range) are left out and counted. NaN elsewhere is an error unless
-``--drop-nan``.
+``--drop-nan``; in a column other than ``dpmin_m`` (``--y herding_distance_m``: a failed run
+has none) the rows without a value are left out and counted.
 """
 from __future__ import annotations
 
@@ -224,6 +225,11 @@ def load_rows(path: str, x: str = "n", y: str = "dpmin_m", drop_nan: bool = Fals
     xs = pd.to_numeric(df[x], errors="coerce").to_numpy(float)
     ys = pd.to_numeric(df[y], errors="coerce").to_numpy(float)
     bad = keep & ~(np.isfinite(xs) & np.isfinite(ys))
+    failed = keep & np.isfinite(xs) & ~np.isfinite(ys)
+    if y != "dpmin_m" and failed.any():  # e.g. the herding distance of a failed run: none
+        notes.append(f"{int(failed.sum())} rows with no {y} (NaN: a failed run) left out")
+        keep &= ~failed
+        bad &= ~failed
     if bad.any():
         if not drop_nan:
             raise AnalysisError(f"{int(bad.sum())} rows of {path} have a non-finite {x} or {y} "

@@ -251,8 +251,9 @@ def run_law(args):
         print(f"{name}: c0 = {fit['c0_m']:.4g} m{ci.get('c0_m', '')}, slope = "
               f"{fit['slope_m_per_bird']:.4g} m/bird{ci.get('slope_m_per_bird', '')}, n* = "
               f"{fit['n_star']:.4g}{ci.get('n_star', '')}, rmse = {fit['rmse_m']:.4g} m")
-    print(f"paper: c0 = {law.PAPER['c0_m']:g} m, slope = {law.PAPER['slope_m_per_bird']:g} "
-          f"m/bird, n* = {law.PAPER['n_star']:.2f}")
+    if (args.x, args.y) == ("n", "dpmin_m"):  # the paper's law is one of D_p,min against n
+        print(f"paper: c0 = {law.PAPER['c0_m']:g} m, slope = {law.PAPER['slope_m_per_bird']:g} "
+              f"m/bird, n* = {law.PAPER['n_star']:.2f}")
     for path in (out.get("files") or {}).values():
         print(f"wrote {path}")
     return 0
