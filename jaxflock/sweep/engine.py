@@ -199,8 +199,9 @@ def _run_in_store(store, spec, table, manifest, out, chunk_size, devices, schedu
 
     if store.manifest.get("x64", manifest["x64"]) != manifest["x64"]:
         raise ParameterError(
-            f"{out} was written with jax_enable_x64={store.manifest.get('x64')}, this run has "
-            f"{manifest['x64']}; resume with the same precision or use a new --out folder")
+            f"{out} was written in {_precision(store.manifest.get('x64'))}, this run is "
+            f"{_precision(manifest['x64'])}; resume with the same precision (--precision "
+            f"{_precision(store.manifest.get('x64'))}) or use a new --out folder")
     done = store.completed_ids() & set(table["scenario_id"].tolist())
     store.start_run(dict(device=_device_desc(devices), devices=devices, scheduler=scheduler,
                          chunk_size=chunk_size, resumed_with=len(done)))
@@ -233,6 +234,10 @@ def _run_in_store(store, spec, table, manifest, out, chunk_size, devices, schedu
     store.write_manifest(completed=int(len(df)))
     return dict(scenarios=int(len(table)), completed=int(len(df)),
                 results=os.path.abspath(store.results_path))
+
+
+def _precision(x64) -> str:
+    return "float64" if x64 else "float32"
 
 
 def scenario_table_for(spec) -> pd.DataFrame:
