@@ -30,8 +30,8 @@ print(f"success: {summary['success']}, herding distance: {summary['herding_dista
 # The figure of `jaxflock simulate`: top view with snapshots, the PZ and the chosen locus, and
 # the flock radius against time.
 traj = {k: np.asarray(v) for k, v in traj.items()}
-path = plot.herding_figure(
-    traj, np.asarray(scenario.mask), os.path.join(out, "herd_preset.png"),
-    R_PZ=info["R_PZ"], R_div=info["R_PZ"] + info["s"], side=summary["side"],
-    v_d=np.asarray(scenario.flock.v_d), title="paper-fig17")
+# It takes the run's own objects (the Scenario gives the PZ and the locus, the summary the side
+# chosen) and returns the matplotlib Figure; with a path it also writes the PNG.
+path = os.path.join(out, "herd_preset.png")
+fig = plot.herding_figure(traj, scenario, path, summary=summary, title="paper-fig17")
 print("figure:", path)

@@ -45,10 +45,8 @@ for k in ("success", "herding_distance_m", "min_pursuer_distance_m", "sim_time_s
 
 # %%
 traj = {k: np.asarray(v) for k, v in traj.items()}
-fig_path = plot.herding_figure(
-    traj, np.asarray(scenario.mask), os.path.join(out, "quickstart.png"),
-    R_PZ=info["R_PZ"], R_div=info["R_PZ"] + info["s"], side=summary["side"],
-    v_d=np.asarray(scenario.flock.v_d), title="paper-fig17")
+fig_path = os.path.join(out, "quickstart.png")
+fig = plot.herding_figure(traj, scenario, fig_path, summary=summary, title="paper-fig17")
 print("figure:", fig_path)
 try:  # shown inline in a notebook; a plain script just writes the file
     from IPython import get_ipython
