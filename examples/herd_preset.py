@@ -23,15 +23,13 @@ scenario, cfg, info = presets.build("paper-fig17", {})
 
 # One pure, compiled herding run. The key drives m-waypoint's waypoint sampling.
 summary, traj = herd_jit(jax.random.PRNGKey(0), scenario, cfg)
-summary = {k: np.asarray(v).item() for k, v in summary.items()}
+summary = {k: np.asarray(v).item() for k, v in summary.items()}   # plain Python numbers
 print(f"success: {summary['success']}, herding distance: {summary['herding_distance_m']:.1f} m, "
       f"least pursuer distance: {summary['min_pursuer_distance_m']:.2f} m")
 
 # The figure of `jaxflock simulate`: top view with snapshots, the PZ and the chosen locus, and
-# the flock radius against time.
-traj = {k: np.asarray(v) for k, v in traj.items()}
-path = plot.herding_figure(
-    traj, np.asarray(scenario.mask), os.path.join(out, "herd_preset.png"),
-    R_PZ=info["R_PZ"], R_div=info["R_PZ"] + info["s"], side=summary["side"],
-    v_d=np.asarray(scenario.flock.v_d), title="paper-fig17")
+# the flock radius against time. It takes the run's scenario and summary directly, writes the PNG
+# and returns the matplotlib Figure (pass ax=... to draw on your own axes).
+path = os.path.join(out, "herd_preset.png")
+fig = plot.herding_figure(traj, scenario, path, summary=summary)
 print("figure:", path)

@@ -43,20 +43,15 @@ summary = {k: np.asarray(v).item() for k, v in summary.items()}
 for k in ("success", "herding_distance_m", "min_pursuer_distance_m", "sim_time_s"):
     print(f"{k:24s} {summary[k]:.4g}")
 
+# %% [markdown]
+# The figure of `jaxflock simulate`: it takes the run's scenario and summary, writes the PNG and
+# returns the matplotlib Figure, which a notebook shows inline (the last line of the cell).
+
 # %%
-traj = {k: np.asarray(v) for k, v in traj.items()}
-fig_path = plot.herding_figure(
-    traj, np.asarray(scenario.mask), os.path.join(out, "quickstart.png"),
-    R_PZ=info["R_PZ"], R_div=info["R_PZ"] + info["s"], side=summary["side"],
-    v_d=np.asarray(scenario.flock.v_d), title="paper-fig17")
+fig_path = os.path.join(out, "quickstart.png")
+fig = plot.herding_figure(traj, scenario, fig_path, summary=summary)
 print("figure:", fig_path)
-try:  # shown inline in a notebook; a plain script just writes the file
-    from IPython import get_ipython
-    from IPython.display import Image, display
-    if get_ipython() is not None:
-        display(Image(fig_path))
-except ImportError:
-    pass
+fig
 
 # %% [markdown]
 # The same run over four flock seeds: one Scenario per seed, stacked, and `jax.vmap` over

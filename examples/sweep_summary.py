@@ -8,9 +8,8 @@ resumable: rerun it with the same spec and folder and it carries on where it sto
 """
 import os
 
-import matplotlib.pyplot as plt
-import pandas as pd
-
+import jaxflock
+from jaxflock.analysis.summary import markdown, plot_summary, summarise
 from jaxflock.sweep import parse_spec, run_sweep
 
 from _common import out_dir, quick
@@ -30,21 +29,15 @@ res = run_sweep(spec, results_dir, progress=False)
 print(f"{res['completed']} of {res['scenarios']} scenarios done: {res['results']}")
 
 # One row per scenario: the swept values, then every summary field of the herding run.
-df = pd.read_parquet(res["results"])
-summary = (df.groupby(["n", "start_distance"])
-             .agg(runs=("success", "size"), success_rate=("success", "mean"),
-                  median_herding_distance_m=("herding_distance_m", "median"))
-             .reset_index())
-print(summary.to_string(index=False))
+df = jaxflock.load(results_dir)
+print(df[["n", "start_distance", "seed", "success", "herding_distance_m"]].to_string(index=False))
 
-fig, ax = plt.subplots(figsize=(6, 4))
-for n, g in summary.groupby("n"):
-    ax.plot(g["start_distance"], g["success_rate"], "o-", label=f"n = {n}")
-ax.set_xlabel("start distance (m)")
-ax.set_ylabel("success rate")
-ax.set_ylim(-0.05, 1.05)
-ax.set_title("paper-fig17 flock: success against start distance")
-ax.legend()
+# Success rates (Wilson intervals) and medians (bootstrap intervals) by the swept columns: the
+# same as `jaxflock analyse summary DIR --by n,start_distance` on the command line.
+out_summary = summarise(df, by=["n", "start_distance"], metrics=["herding_distance_m"], B=200)
+print(markdown(out_summary))
+
+fig = plot_summary(out_summary)
 path = os.path.join(out, "sweep_summary.png")
 fig.savefig(path, dpi=110)
 print("figure:", path)
