@@ -3,7 +3,7 @@
 Each example takes ``--out DIR`` (default: ``$JAXFLOCK_EXAMPLES_OUT``, else a ``jaxflock-examples``
 folder in the system's temporary folder) and writes its figure there. ``JAXFLOCK_EXAMPLES_QUICK=1``
 shrinks every run (fewer seeds, generations, scenarios) so that the test suite can run them all in
-about a minute; the numbers then mean less, the code is the same.
+about two minutes of CPU; the numbers then mean less, the code is the same.
 """
 import argparse
 import os

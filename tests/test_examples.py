@@ -3,7 +3,8 @@
 paired with its script (same cells) and runs under nbmake (slow suite).
 
 The examples run with ``JAXFLOCK_EXAMPLES_QUICK=1`` (fewer seeds, generations and scenarios):
-together about 1.5-2 minutes on 2 shared cores, most of it compilation."""
+together about 2 minutes of CPU time (most of it compilation), 6-7 minutes of wall time on
+2 cores shared with other jobs (load 11-13)."""
 import json
 import os
 import re
