@@ -40,6 +40,7 @@ def _files():
     files += glob.glob(os.path.join(ROOT, "docs", "**", "*.md"), recursive=True)
     files += glob.glob(os.path.join(ROOT, "examples", "*.py"))
     files += glob.glob(os.path.join(ROOT, "examples", "*.ipynb"))
+    files += glob.glob(os.path.join(ROOT, "examples", "*.md"))
     files += [os.path.join(ROOT, "README.md")]
     return sorted(files)
 
