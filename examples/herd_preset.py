@@ -23,15 +23,13 @@ scenario, cfg, info = presets.build("paper-fig17", {})
 
 # One pure, compiled herding run. The key drives m-waypoint's waypoint sampling.
 summary, traj = herd_jit(jax.random.PRNGKey(0), scenario, cfg)
-summary = {k: np.asarray(v).item() for k, v in summary.items()}
+summary = {k: np.asarray(v).item() for k, v in summary.items()}   # plain Python numbers
 print(f"success: {summary['success']}, herding distance: {summary['herding_distance_m']:.1f} m, "
       f"least pursuer distance: {summary['min_pursuer_distance_m']:.2f} m")
 
 # The figure of `jaxflock simulate`: top view with snapshots, the PZ and the chosen locus, and
-# the flock radius against time.
-traj = {k: np.asarray(v) for k, v in traj.items()}
-# It takes the run's own objects (the Scenario gives the PZ and the locus, the summary the side
-# chosen) and returns the matplotlib Figure; with a path it also writes the PNG.
+# the flock radius against time. It takes the run's scenario and summary directly, writes the PNG
+# and returns the matplotlib Figure (pass ax=... to draw on your own axes).
 path = os.path.join(out, "herd_preset.png")
-fig = plot.herding_figure(traj, scenario, path, summary=summary, title="paper-fig17")
+fig = plot.herding_figure(traj, scenario, path, summary=summary)
 print("figure:", path)

@@ -1,5 +1,5 @@
 """A small sweep from Python: 8 herding runs (flock size x start distance x 2 seeds), then its
-summary by column (success rates, medians, their intervals) and a figure.
+summary by column and a figure.
 
     python examples/sweep_summary.py [--out DIR]      # writes DIR/sweep_summary.png
 
@@ -28,18 +28,16 @@ results_dir = os.path.join(out, "sweep_summary_runs")
 res = run_sweep(spec, results_dir, progress=False)
 print(f"{res['completed']} of {res['scenarios']} scenarios done: {res['results']}")
 
-# One row per scenario: the swept values, then every summary field of the herding run
-# (jaxflock.load also adds the spec's fixed settings, e.g. the preset, as columns).
+# One row per scenario: the swept values, then every summary field of the herding run.
 df = jaxflock.load(results_dir)
 print(df[["n", "start_distance", "seed", "success", "herding_distance_m"]].to_string(index=False))
 
-# Success rates (Wilson intervals) and median herding distances (bootstrap intervals) by column:
-# the same table as `jaxflock analyse summary DIR --by start_distance,n`.
-table = summarise(df, by=["start_distance", "n"], metrics=["herding_distance_m"], B=200)
-print(markdown(table))
-fig = plot_summary(table)
-fig.suptitle("paper-fig17 flock: success and herding distance against start distance",
-             fontsize=10)
+# Success rates (Wilson intervals) and medians (bootstrap intervals) by the swept columns: the
+# same as `jaxflock analyse summary DIR --by n,start_distance` on the command line.
+out_summary = summarise(df, by=["n", "start_distance"], metrics=["herding_distance_m"], B=200)
+print(markdown(out_summary))
+
+fig = plot_summary(out_summary)
 path = os.path.join(out, "sweep_summary.png")
 fig.savefig(path, dpi=110)
 print("figure:", path)
