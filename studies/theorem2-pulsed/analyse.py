@@ -1,6 +1,7 @@
 """Tables of the pulsed-pursuer study from the sweeps' results (README.md has the commands).
 
     python studies/theorem2-pulsed/analyse.py PRESETS.parquet KG.parquet,KG_HI.parquet BOUND8.parquet
+    python studies/theorem2-pulsed/analyse.py remark2:studies/theorem2-pulsed/raw/remark2
 
 An argument A,B concatenates the files, keeping of each (fly_path, k_g, seed) the row with
 status ok (a wider bracket's rerun of a row above the narrower bracket's hi). Any argument may be
@@ -72,9 +73,38 @@ def dpmin_table(df, label):
     return "\n".join(out)
 
 
+def remark2_table(folder):
+    """D_p,min and nodes per refresh against m: FOLDER/m{1..8}.parquet (or FOLDER/mK/results.parquet)."""
+    import glob
+    import os
+    import re
+
+    rows = []
+    for f in sorted(glob.glob(os.path.join(folder, "m*.parquet"))
+                    + glob.glob(os.path.join(folder, "m*", "results.parquet"))):
+        m = int(re.search(r"m(\d+)", os.path.relpath(f, folder)).group(1))
+        rows.append(pd.read_parquet(f).assign(m=m))
+    if not rows:
+        return f"({folder}: no m*.parquet)"
+    df = pd.concat(rows, ignore_index=True)
+    out = [f"### Remark 2: {folder}", "",
+           "| preset | FLY | m | searches ok | D_p,min (m) | nodes per refresh | eq.20 / sim |",
+           "|---|---|---|---|---|---|---|"]
+    for (p, f, m), g in df.groupby(["preset", "fly_path", "m"], sort=True):
+        ok = g[g["dpmin_status"] == "ok"]
+        out.append(f"| {p} | {f} | {m} | {len(ok)}/{len(g)} | {rng(ok['dpmin_m'])} | "
+                   f"{rng(ok['nodes_per_refresh_mean'])} | "
+                   f"{rng(ok['dpmin_theorem2_m'] / ok['dpmin_m'])} |")
+    return "\n".join(out)
+
+
 def main(argv):
     paths = argv[1:]
     for i, p in enumerate(paths):
+        if p.startswith("remark2:"):
+            print(remark2_table(p[len("remark2:"):]))
+            print()
+            continue
         try:
             df = pd.concat([pd.read_parquet(q) for q in p.split(",")], ignore_index=True)
         except (FileNotFoundError, OSError):
