@@ -14,6 +14,11 @@ Samples: a (pool, 2|3) uniform table drawn at ``init`` from ``fold_in(key, 2**31
 ``fold_in(key, b)``. The numbers are those of the pre-interface rollout (bit-identical in
 float64: tests/test_policies.py).
 
+FLY between nodes has two readings (``HerdParams.fly_path``, docs/interpretations.md): ``inside``
+slides round the flock at the node's clearance; ``outside`` keeps R_fear + fly_fear_margin from
+every bird and enters the node from its gate as ENGAGE (``pursuer.outside_gate``; the flag
+``MWState.clear`` allows one entry per pass outside).
+
 k pursuers (issue 12; the paper gives k = 1): one Alg. 2 call selects k*m waypoints (the same
 rho and delta_w separation), node i of the sorted set belongs to pursuer i mod k, so every
 pursuer gets m nodes interleaved in rho order; each pursuer runs its own Alg. 1 state machine on
@@ -188,7 +193,10 @@ def after(key, s: MWState, obs, params, ctx):
         # line 14. latched: after a node ends when it was the last or the set is stale, and
         # during FLY when stale. paper: the test runs every period (stale refreshes at once)
         need = jnp.where(paper_adv, (eng_end & (node >= cnt)) | stale,
-                         (eng_end & ((node >= cnt) | stale)) | ((mode == FLY) & stale)) | ~has
+                         (eng_end & ((node >= cnt) | stale))
+                         | (((mode == FLY) | ~started) & stale)) | ~has
+        # (latched: an outside entry not yet arrived counts as flying for the stale refresh;
+        # otherwise ENGAGE implies arrived and the test is the one above)
         rows.append(dict(node=node, mode=mode, started=started, need_refresh=need,
                          clear=s.clear[i] & ~eng_end))
     return s.replace(**_stack(rows))
