@@ -434,8 +434,9 @@ def check(name: str, value: Any) -> Any:
                                  f"got {value!r}")
         return [float(c) for c in value]
     if not _is_number(value) or not math.isfinite(float(value)):
-        raise ParameterError(f"{n} must be a finite number{f' ({key.unit})' if key.unit else ''}"
-                             f", got {value!r}")
+        what = "an integer" if t == "int" else "a finite number"
+        raise ParameterError(f"{n} must be {what}{f' ({key.unit})' if key.unit else ''}, got "
+                             f"{value!r}")
     if t == "int":
         if float(value) != int(value):
             raise ParameterError(f"{n} must be an integer, got {value!r}")

@@ -392,7 +392,7 @@ def test_staged_folder_commits_all_or_nothing(tmp_path):
 
 def test_a_failed_run_leaves_its_out_folder_as_it_was(tmp_path, monkeypatch):
     """flock --out on a full disk (the figure fails): nothing half-written lands in --out."""
-    import jaxflock.plot as F
+    import jaxflock.commands.flock as F
 
     out = tmp_path / "o"
     out.mkdir()

@@ -77,8 +77,10 @@ def test_the_policy_keys_are_declared_by_the_policies():
     from jaxflock import catalog
     from jaxflock.herding import policies
 
-    assert {n: tuple(policies.get(n).keys) for n in policies.names()} == catalog.POLICY_KEYS
-    declared = {settings.POLICY_PREFIX + k for n in policies.names() for k in policies.get(n).keys}
+    shipped = [n for n in policies.names()  # (tests may register policies of their own)
+               if policies.get(n).act.__module__.startswith("jaxflock.")]
+    assert {n: tuple(policies.get(n).keys) for n in shipped} == catalog.POLICY_KEYS
+    declared = {settings.POLICY_PREFIX + k for n in shipped for k in policies.get(n).keys}
     assert set(settings.policy_keys()) == declared and "policy.theta" in declared
 
 

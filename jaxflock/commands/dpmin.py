@@ -101,7 +101,7 @@ def run(args):
         seed=args.seed, n=int(scenario["n"]), R_div_m=float(KINDS["herding"].R_div(scenario)),
         herding_distance_m=row.get("herding_distance_m"),
     )
-    from jaxflock.optimise.store import describe
+    from jaxflock.herding.policies.store import describe
 
     result.update(describe(parse_sets(args.sets).get("policy")))  # a trained policy's folder
     emit({k: (v.item() if hasattr(v, "item") else v) for k, v in result.items()}, args)

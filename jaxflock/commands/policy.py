@@ -89,7 +89,7 @@ def run_eval(args):
           f"{args.preset}, seeds {_seeds_text(seeds)}", file=sys.stderr)
     res = evaluate_policy(rec, args.preset, args.n, seeds, args.seed0, args.lo, args.hi,
                           args.candidates, args.tol, sets=parse_sets(args.sets))
-    from jaxflock.optimise.store import describe
+    from jaxflock.herding.policies.store import describe
 
     res.update(describe(str(args.folder) if os.sep in str(args.folder)
                         else os.path.join(".", str(args.folder))))
