@@ -1,4 +1,4 @@
-"""Issue 10: the tables of docs/interpretations.md from the two sweeps of the Alg. 1-2 readings.
+"""The tables of docs/interpretations.md from the two sweeps of the Alg. 1-2 readings.
 
     jaxflock sweep sweeps/interpretations.toml --out OUT
     jaxflock sweep sweeps/interpretations_dpmin.toml --out OUT_D

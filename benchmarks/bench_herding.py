@@ -1,4 +1,4 @@
-"""Herding rollout throughput vs the bare flock rollout (issue 3's performance target).
+"""Herding rollout throughput vs the bare flock rollout.
 
 Both run n birds x B scenarios x S steps under vmap in one process, float32:
   * bare:    ``integrate.flock_rollout`` (eq. 4-5, a pursuer at constant velocity), vmapped;
@@ -10,7 +10,7 @@ Target: herding throughput >= 50 % of bare.
 ``--response paper,saturated,...`` (or ``all``) also runs the herding rollout under each
 evasion-response model (jaxflock/response.py, default parameters; ``delayed`` with its ring
 buffer for tau_max = 1 s: 21 slots) interleaved with eq. (5)'s, and prints each model's
-throughput over eq. (5)'s (issue 14's target: >= 0.80).
+throughput over eq. (5)'s (target: >= 0.80).
 
     python benchmarks/bench_herding.py [--n 16] [--batch 1024] [--steps 1000] [--repeats 3]
         [--legacy] [--response all]

@@ -1,4 +1,4 @@
-"""Large flocks: cost per step and memory against the flock size n (issue 16, item 4).
+"""Large flocks: cost per step and memory against the flock size n.
 
 For each n (default 2, 4, ..., 1024) one process compiles and times, float32, vmapped over B
 scenarios, with a batch chosen so that one call does comparable pair work

@@ -1,4 +1,4 @@
-"""m-waypoint through the policy interface vs the pre-interface rollout, same process (issue 12).
+"""m-waypoint through the policy interface vs the pre-interface rollout, same process.
 
 The "before" is ``jaxflock/herding/rollout.py`` read from git at ``--ref`` (default 9b32422,
 main just before the split into world + policies) and imported as a separate module; it runs on

@@ -1,4 +1,4 @@
-"""The sweep engine's figures of merit (issue 4), written to benchmarks/RESULTS-sweep.md:
+"""The sweep engine's figures of merit, written to benchmarks/RESULTS-sweep.md:
 
 1. throughput: scenarios per hour for a slice of sweeps/dpmin_vs_n.toml (one D_p,min search per
    scenario; rollouts per hour too), after a warm-up that compiles the buckets;

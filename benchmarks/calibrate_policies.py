@@ -1,5 +1,5 @@
-"""Calibration grid of the hold and drive policies on the Fig. 17 flock from 500 m (issue 12;
-docs/results.md section 7): one herd_batch per policy over (seed 0-1) x parameter grid, float32.
+"""Calibration grid of the hold and drive policies on the Fig. 17 flock from 500 m
+(studies/HISTORY.md section 7): one herd_batch per policy over (seed 0-1) x parameter grid, float32.
 
     python benchmarks/calibrate_policies.py
 """

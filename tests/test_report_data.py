@@ -28,3 +28,19 @@ def test_pyproject_declares_the_package_data():
     with open(os.path.join(ROOT, "pyproject.toml")) as f:
         text = f.read()
     assert '"jaxflock.report" = ["data/*.csv", "data/sweeps/*.toml", "data/behaviour/*/*"]' in text
+
+
+def test_made_by_lines_are_jaxflock_commands():
+    """The report's "Made by" lines name commands a pip install has (``jaxflock analyse ...``),
+    never the repository's study scripts."""
+    import ast
+    import pathlib
+
+    pkg = pathlib.Path(__file__).parent.parent / "jaxflock" / "report"
+    bad = []
+    for f in sorted(pkg.glob("*.py")):
+        for node in ast.walk(ast.parse(f.read_text())):
+            if isinstance(node, ast.Constant) and isinstance(node.value, str) \
+                    and "python analysis/" in node.value:
+                bad.append(f"{f.name}: {node.value.strip()[:60]}")
+    assert not bad, bad

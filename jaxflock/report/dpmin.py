@@ -87,7 +87,7 @@ def section_dpmin(ctx) -> Section:
     rel = shown(path, out)
     s.figures.append(dict(path=fig, caption="D_p,min(n): per-seed searches, medians, the fitted "
                                             "hinge and max(c0, k n) laws, the paper's max(150 m, 17 n)",
-                          command=then(cmd, f"python analysis/dpmin_law.py {rel} --model both "
+                          command=then(cmd, f"jaxflock analyse law {rel} --model both "
                                              f"--bootstrap {B} --plot fig/dpmin_law.png")))
     rows = []
     for name, f in res["fits"].items():
@@ -117,7 +117,7 @@ def section_dpmin(ctx) -> Section:
     rfig = remark1.plot_remark1(rem, os.path.join(out, "fig", "remark1.png"),
                            title="Remark 1: independent of n (small), proportional to n (large)")
     s.figures.append(dict(path=rfig, caption="Remark 1 on log-log axes and D_p,min / n",
-                          command=f"python analysis/remark1.py {rel} --bootstrap {B} "
+                          command=f"jaxflock analyse remark1 {rel} --bootstrap {B} "
                                   f"--plot fig/remark1.png"))
     s.body.append("**Remark 1** (stratified bootstrap, 95 %):\n\n" +
                   "\n".join(f"- {line}" for line in rem["findings"]))
@@ -182,8 +182,10 @@ def section_theorem2(ctx) -> Section:
     rel = shown(path, out)
     s.figures.append(dict(path=fig, caption="(a) eq. (20) vs simulated D_p,min, with the "
                                             "lag-corrected prediction; (b) the ratio against "
-                                            "the first-order CG-lag factor L",
-                          command=then(cmd, f"python analysis/theorem2_check.py {rel} "
+                                            "the first-order CG-lag factor L (the lag model "
+                                            "holds only where the pursuer does not push while "
+                                            "it flies: fly_push_fraction, docs/theorem2.md)",
+                          command=then(cmd, f"jaxflock analyse theorem2 {rel} "
                                              f"--bootstrap {B} --out tables/theorem2")))
     s.body.append(f"Data: {source}; {res['rows']} of {res['rows_total']} rows usable.")
     s.body.append("\n".join(f"- {line}" for line in res["findings"]))

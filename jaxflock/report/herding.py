@@ -109,8 +109,9 @@ def section_ratios(ctx) -> Section:
         graphs, seeds = list(ratios.GRAPHS), [0, 1, 2]
     res = ratios.study(graphs, seeds, progress=log)
     path = ratios.plot_study(res, os.path.join(out, "fig", "preset_ratios.png"))
-    cmd = (f"python analysis/preset_ratios.py --graphs {' '.join(graphs)} --seeds "
-           f"{' '.join(map(str, seeds))} --plot fig/preset_ratios.png")
+    seeds_txt = " ".join(map(str, seeds)) if len(seeds) > 1 else f"{seeds[0]},"
+    cmd = (f"jaxflock analyse ratios --graphs {' '.join(graphs)} --seeds {seeds_txt} "
+           f"--plot fig/preset_ratios.png")
     s.figures.append(dict(path=path, command=cmd, caption=(
         "Left: the two herding-distance ratios, one point per neighbour graph, against the "
         "paper's. Right: rho_F(5 m) / rho_F(8 m) of eq. (18) for the initial Fig. 16-17 flock "
