@@ -141,7 +141,8 @@ def run(args):
                  fly_push_fraction=float(summary["fly_push_fraction"]),
                  nodes_per_refresh_mean=float(summary["nodes_per_refresh_mean"]),
                  min_bird_spacing_m=float(summary["min_bird_spacing_m"]),
-                 max_link_m=float(summary["max_link_m"]))
+                 max_link_m=float(summary["max_link_m"]),
+                 max_stress_s=float(summary["max_stress_s"]))
     result.update(extra)
     result.update(preset=args.preset, seed=seed, pursuer=not args.no_pursuer,
                   policy=cfg.policy, n_pursuers=int(cfg.n_pursuers), n=int(info["n"]),
