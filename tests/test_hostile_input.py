@@ -7,9 +7,7 @@ unless the row needs a run.
 """
 from __future__ import annotations
 
-import contextlib
 import hashlib
-import io
 import json
 import math
 import os
@@ -27,25 +25,7 @@ from jaxflock.identify.tracks import PointTrack, birds_to_frame, point_to_frame
 from jaxflock.params import FlockParams, ParameterError
 
 
-def run(argv):
-    """(rc, stdout, stderr) of ``jaxflock ARGV`` in-process."""
-    out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        try:
-            rc = cli.main([str(a) for a in argv])
-        except SystemExit as exc:
-            rc = exc.code
-    return rc, out.getvalue(), err.getvalue()
-
-
-def refused(argv, *words):
-    rc, out, err = run(argv)
-    assert rc == 2, (argv, rc, err)
-    assert "Traceback" not in err
-    last = err.strip().splitlines()[-1]
-    for w in words:
-        assert w in last, (argv, last)
-    return last
+from cli_helpers import refused, run  # noqa: E402,F401
 
 
 def tree_hash(folder):

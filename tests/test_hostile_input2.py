@@ -21,33 +21,14 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from jaxflock import cli, validate
+from jaxflock import validate
 from jaxflock.params import ParameterError
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SHIPPED = os.path.join(ROOT, "policies", "param-fig17")
 
 
-def run(argv):
-    """(rc, stdout, stderr) of ``jaxflock ARGV`` in-process."""
-    out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        try:
-            rc = cli.main([str(a) for a in argv])
-        except SystemExit as exc:
-            rc = exc.code
-    return rc, out.getvalue(), err.getvalue()
-
-
-def refused(argv, *words):
-    """The command exits 2 with one line (no traceback) holding every one of ``words``."""
-    rc, out, err = run(argv)
-    assert rc == 2, (argv, rc, err)
-    assert "Traceback" not in err and "unexpected error" not in err, err
-    last = err.strip().splitlines()[-1]
-    for w in words:
-        assert w in last, (argv, last)
-    return last
+from cli_helpers import refused, run  # noqa: E402,F401
 
 
 def tree_hash(folder):
