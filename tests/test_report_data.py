@@ -25,9 +25,22 @@ def test_the_report_specs_equal_the_repositorys():
 
 
 def test_pyproject_declares_the_package_data():
-    with open(os.path.join(ROOT, "pyproject.toml")) as f:
-        text = f.read()
-    assert '"jaxflock.report" = ["data/*.csv", "data/sweeps/*.toml", "data/behaviour/*/*"]' in text
+    """Every file under jaxflock/report/data/ matches a package-data glob (so a wheel has it)."""
+    import tomllib
+    from pathlib import PurePosixPath as P
+
+    with open(os.path.join(ROOT, "pyproject.toml"), "rb") as f:
+        globs = tomllib.load(f)["tool"]["setuptools"]["package-data"]["jaxflock.report"]
+    base = os.path.join(ROOT, "jaxflock", "report")
+    files = [os.path.relpath(os.path.join(d, n), base)
+             for d, _, names in os.walk(os.path.join(base, "data")) for n in names
+             if not n.endswith(".pyc")]
+    assert len(files) > 5
+    def covered(p, g):  # setuptools' globs: "*" never crosses a "/"
+        return len(P(p).parts) == len(P(g).parts) and P(p).match(g)
+
+    missing = [p for p in files if not any(covered(p, g) for g in globs)]
+    assert not missing, missing
 
 
 def test_made_by_lines_are_jaxflock_commands():
@@ -44,3 +57,23 @@ def test_made_by_lines_are_jaxflock_commands():
                     and "python analysis/" in node.value:
                 bad.append(f"{f.name}: {node.value.strip()[:60]}")
     assert not bad, bad
+
+
+def test_the_recorded_kg_study_separates_the_lag_from_the_pulse_term():
+    """The report's k_g table (package data, the recorded float64 study): with the pulsed
+    pursuer the lag model explains eq. (20) at every k_g; with the default FLY eq.20 / sim
+    follows 1 + tau_f/tau_e while L falls with k_g."""
+    from jaxflock.report.dpmin import _kg_rows
+
+    header, rows = _kg_rows("unused")
+    col = {h: i for i, h in enumerate(header)}
+    by = {(r[col["FLY"]], float(r[col["k_g (1/s)"]])): r for r in rows}
+    assert set(by) == {(f, k) for f in ("inside", "outside") for k in (0.2, 0.5, 1.0)}
+    for k in (0.2, 0.5, 1.0):
+        out = by[("outside", k)]
+        assert 0.9 <= float(out[col["eq.20 / L / sim"]]) <= 1.0
+        assert float(out[col["fly_push_fraction"]]) == 0.0
+        ins = by[("inside", k)]
+        ratio, one_plus = float(ins[col["eq.20 / sim"]]), float(ins[col["1 + τ_f/τ_e"]])
+        assert abs(ratio / one_plus - 1) < 0.1
+    assert float(by[("inside", 1.0)][col["eq.20 / L / sim"]]) > 1.3

@@ -435,3 +435,34 @@ def write_outputs(out: dict[str, Any], out_dir: str, title: str | None = None,
 
 
 
+
+
+def kg_table(df) -> list[dict]:
+    """Theorem 2 on the k_g axis, per FLY reading: one dict per (fly_path, k_g) of a dpmin
+    table with ``fly_path``, ``k_g``, ``dpmin_m``, ``dpmin_theorem2_m``, ``dpmin_eq18_m``,
+    ``tau_e_s``, ``tau_f_s``, ``fly_push_fraction``: the searches that found a D_p,min, and the
+    medians over seeds of D_p,min, eq.20/sim, the lag factor L, eq.20/L/sim, 1 + tau_f/tau_e,
+    eq.18/sim and fly_push_fraction. The lag model explains eq.20/sim where eq.20/L/sim is
+    near 1; where the pursuer pushes while it flies, eq.20/sim follows 1 + tau_f/tau_e instead."""
+    import pandas as pd
+
+    common.require_columns(df, ["fly_path", "k_g", "dpmin_m", "dpmin_theorem2_m", "tau_e_s",
+                                "tau_f_s", "fly_push_fraction"], "k_g table")
+    d = pd.DataFrame(df)
+    if "dpmin_status" in d:
+        d = d[d["dpmin_status"] == "ok"]
+    d = d.assign(eq20_sim=d["dpmin_theorem2_m"] / d["dpmin_m"],
+                 L=lag_factor(d["k_g"].to_numpy(float), d["tau_e_s"].to_numpy(float),
+                              d["tau_f_s"].to_numpy(float)),
+                 one_plus=1.0 + d["tau_f_s"] / d["tau_e_s"])
+    d = d.assign(eq20_L_sim=d["eq20_sim"] / d["L"])
+    if "dpmin_eq18_m" in d:
+        d = d.assign(eq18_sim=d["dpmin_eq18_m"] / d["dpmin_m"])
+    out = []
+    for (fly, k_g), g in d.groupby(["fly_path", "k_g"], sort=True):
+        row = dict(fly_path=str(fly), k_g=float(k_g), searches=int(len(g)))
+        for c in ("dpmin_m", "eq20_sim", "L", "eq20_L_sim", "one_plus", "eq18_sim",
+                  "fly_push_fraction"):
+            row[c] = float(np.nanmedian(g[c])) if c in g and len(g) else float("nan")
+        out.append(row)
+    return out

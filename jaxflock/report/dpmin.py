@@ -156,6 +156,23 @@ def section_dpmin(ctx) -> Section:
     return s
 
 
+def _kg_rows(out: str):
+    """(header, rows) of the recorded k_g study (package data), or None when it is absent."""
+    import pandas as pd
+
+    rec = resources.files("jaxflock.report").joinpath("data", "theorem2_kg.parquet")
+    if not rec.is_file():
+        return None
+    with resources.as_file(rec) as f:
+        rows = theorem2.kg_table(pd.read_parquet(f))
+    header = ["FLY", "k_g (1/s)", "searches", "sim D_p,min (m)", "eq.20 / sim", "lag L",
+              "eq.20 / L / sim", "1 + τ_f/τ_e", "eq.18 / sim", "fly_push_fraction"]
+    return header, [[r["fly_path"], f"{r['k_g']:g}", r["searches"], f"{r['dpmin_m']:.0f}",
+                     f"{r['eq20_sim']:.2f}", f"{r['L']:.2f}", f"{r['eq20_L_sim']:.2f}",
+                     f"{r['one_plus']:.2f}", f"{r['eq18_sim']:.2f}",
+                     f"{r['fly_push_fraction']:.2f}"] for r in rows]
+
+
 def section_theorem2(ctx) -> Section:
     s = Section("theorem2", TITLES["theorem2"])
     out = ctx["out"]
@@ -204,14 +221,24 @@ def section_theorem2(ctx) -> Section:
     if res["groups"]:
         s.body.append(theorem2.groups_markdown(res))
     s.body.append(
-        "Why eq. (20) is conservative: it assumes instantaneous switching (eq. 19), the flock on "
-        "v_d^par during an engagement and back on v_d at once after it. The simulated centroid "
-        "relaxes with time constant 1/k_g = 5 s, comparable with τ_e and τ_f, so it keeps "
-        "turning between engagements and the heading θ measured during ENGAGE understates the "
-        "cycle's lateral progress. The first-order pulse model e' = -k_g e + F_p 1[engaged] "
-        "gives the over-prediction factor L(k_g τ_e, k_g τ_f) with no free parameter "
-        "(analysis/theorem2_check.py); L -> 1 when k_g τ_e >> 1, L -> 1 + τ_f/τ_e when the "
-        "cycle is short against 1/k_g. The simulation is not tuned towards eq. (20).")
+        "What the ratio measures depends on what the pursuer does between waypoints. Eq. (19) "
+        "assumes no stimulus while it flies; the default FLY (`fly_path = inside`) keeps pushing "
+        "(`fly_push_fraction` above), so the simulated D_p,min is close to R_div cot θ (eq. 20 "
+        "with τ_f = 0) and eq. (20)'s 1 + τ_f/τ_e over-counts a stimulus-free flight. At "
+        "Table I's k_g = 0.2 /s that factor equals the CG's first-order lag factor L, so the "
+        "two cannot be told apart here; varying k_g does (recorded below).")
+    kg = _kg_rows(out)
+    if kg:
+        header, rows = kg
+        s.tables += write_table(out, "theorem2_kg", header, rows)
+        s.body.append(
+            "**Theorem 2 on the k_g axis** (recorded: `jaxflock sweep "
+            "sweeps/theorem2_pulsed_kg.toml` and `..._kg_hi.toml`, paper-fig17, 5 m bound, "
+            "seeds 0-2, float64; medians over seeds). With the pulsed pursuer (`outside`: no "
+            "bird under eq. 5 while it flies) the lag model explains eq. (20)'s over-prediction "
+            "at every k_g (eq.20 / L / sim near 1); with the default (`inside`) eq.20 / sim "
+            "follows 1 + τ_f/τ_e, not L. Eq. (18) with ρ_F is far too short under both.")
+        s.body.append(md_table(header, rows))
     s.data = {k: v for k, v in res.items() if k != "table"}
     return s
 
