@@ -26,3 +26,19 @@ def refused(argv, *words):
     for w in words:
         assert w in last, (argv, last)
     return last
+
+
+def tree_hash(folder):
+    """{relative path: sha256} of every file under ``folder`` but the lock: a folder's content,
+    to show that a refused command left it as it was."""
+    import hashlib
+    import os
+
+    h = {}
+    for root, _, names in os.walk(folder):
+        for f in names:
+            if f != ".lock":
+                p = os.path.join(root, f)
+                with open(p, "rb") as fh:
+                    h[os.path.relpath(p, folder)] = hashlib.sha256(fh.read()).hexdigest()
+    return h

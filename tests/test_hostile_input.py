@@ -7,7 +7,6 @@ unless the row needs a run.
 """
 from __future__ import annotations
 
-import hashlib
 import json
 import math
 import os
@@ -25,17 +24,7 @@ from jaxflock.identify.tracks import PointTrack, birds_to_frame, point_to_frame
 from jaxflock.params import FlockParams, ParameterError
 
 
-from cli_helpers import refused, run  # noqa: E402,F401
-
-
-def tree_hash(folder):
-    h = {}
-    for root, _, files in os.walk(folder):
-        for f in files:
-            if f != ".lock":
-                p = os.path.join(root, f)
-                h[os.path.relpath(p, folder)] = hashlib.sha256(open(p, "rb").read()).hexdigest()
-    return h
+from cli_helpers import refused, run, tree_hash  # noqa: E402,F401
 
 
 @pytest.fixture(scope="module")

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import contextlib
 import glob
-import hashlib
 import io
 import json
 import os
@@ -28,18 +27,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SHIPPED = os.path.join(ROOT, "policies", "param-fig17")
 
 
-from cli_helpers import refused, run  # noqa: E402,F401
-
-
-def tree_hash(folder):
-    h = {}
-    for root, _, names in os.walk(folder):
-        for f in names:
-            if f != ".lock":
-                p = os.path.join(root, f)
-                with open(p, "rb") as fh:
-                    h[os.path.relpath(p, folder)] = hashlib.sha256(fh.read()).hexdigest()
-    return h
+from cli_helpers import refused, run, tree_hash  # noqa: E402,F401
 
 
 def smoke_spec(d, name="smoke.toml", extra=""):
