@@ -55,6 +55,10 @@ per-bird multipliers). ``KINDS`` is the one registry.
   pursuer that pushes half the time holds s below tau_s / 2 = 15 s and never triggers it. The
   bolt (3 m/s^2, above the cohesion the spring term gives a bird a few metres out) can take a
   bird out of R_com of the others: fragmentation, which fails the run.
+- ``escape+stress``: both at once (the close-range escape of ``escape`` and the bolt of
+  ``stress``, with their parameters): ``(1 - b) k_p H + b a_esc s e_up + clip((s_i - s_th) /
+  s_w, 0, 1) a_bolt r_hat_h``. The evaluation protocols' close-range bird: pressing inside R_esc
+  weakens the push, pressing without pause makes birds bolt.
 
 Wind is not a response model: see ``jaxflock.wind``.
 """
@@ -73,10 +77,13 @@ from jaxflock.dynamics import DISTANCE_FLOOR, evasion_T
 from jaxflock.params import ParameterError, numeric_overrides
 
 __all__ = ["KINDS", "ResponseParams", "Response", "make", "evasive_acceleration_T", "draw_birds",
-           "stress_step",
+           "stress_step", "STRESS_KINDS",
            "buffer_length", "delay_steps", "buffer_init", "buffer_push_read", "BIRD_KEY"]
 
-KINDS = ("paper", "saturated", "delayed", "smooth", "heterogeneous", "escape", "stress")
+KINDS = ("paper", "saturated", "delayed", "smooth", "heterogeneous", "escape", "stress",
+         "escape+stress")
+#: the kinds whose birds carry a stress level (the world integrates it: ``stress_step``)
+STRESS_KINDS = ("stress", "escape+stress")
 #: fold_in constant of the heterogeneous draw (herd's other draws use 0..n_blocks and 2**31 - 1)
 BIRD_KEY = 2**31 - 2
 
@@ -241,8 +248,12 @@ def _stress_T(xT, vT, x_p, v_p, p, rp, mask, stress):
     """``stress`` (module docstring): k_p H plus the bolt of the birds whose stress is above
     s_th, birds-last (3, n)."""
     a = p.k_p * evasion_T(xT, vT, x_p, v_p, p, mask)
-    if stress is None:
-        return a
+    return a if stress is None else a + _bolt_T(xT, x_p, rp, mask, stress)
+
+
+def _bolt_T(xT, x_p, rp, mask, stress):
+    """The bolt of ``stress``: clip((s - s_th) / s_w, 0, 1) a_bolt along the horizontal unit
+    vector from the pursuer to each bird, birds-last (3, n)."""
     r = xT - x_p[:, None]
     h2 = r[0] * r[0] + r[1] * r[1]
     ok = h2 > 0
@@ -251,7 +262,7 @@ def _stress_T(xT, vT, x_p, v_p, p, rp, mask, stress):
     if mask is not None:
         b = jnp.where(mask, b, 0.0)
     away = jnp.stack([r[0] * inv, r[1] * inv, jnp.zeros_like(inv)])
-    return a + (b * rp.a_bolt)[None, :] * away
+    return (b * rp.a_bolt)[None, :] * away
 
 
 def stress_step(stress, xT, x_p, p, rp, dt, mask=None):
@@ -285,6 +296,9 @@ def evasive_acceleration_T(kind, xT, vT, x_p, v_p, p, rp, mask=None, k_mult=None
         return _escape_T(xT, vT, x_p, v_p, p, rp, mask)
     if kind == "stress":
         return _stress_T(xT, vT, x_p, v_p, p, rp, mask, stress)
+    if kind == "escape+stress":
+        a = _escape_T(xT, vT, x_p, v_p, p, rp, mask)
+        return a if stress is None else a + _bolt_T(xT, x_p, rp, mask, stress)
     raise ValueError(f"unknown response kind {kind!r}")
 
 

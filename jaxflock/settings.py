@@ -50,7 +50,7 @@ POLICY_PREFIX = "policy."
 SECTION_PREFIXES = ("base.", "config.")
 
 _RESPONSE_MODELS = ("paper", "saturated", "delayed", "smooth", "heterogeneous", "escape",
-                    "stress")
+                    "stress", "escape+stress")
 
 
 @dataclass(frozen=True)

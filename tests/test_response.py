@@ -417,3 +417,49 @@ def test_a_pursuer_pressing_without_pause_over_stresses_birds():
         if k != "max_stress_s":
             np.testing.assert_allclose(runs["calm"][k], runs["paper"][k], rtol=1e-9, err_msg=k)
     assert runs["stress"]["final_radius_m"] > runs["paper"]["final_radius_m"]
+
+
+@pytest.mark.parametrize("dtype,tol", [(np.float64, 1e-10), (np.float32, 1e-4)])
+def test_escape_plus_stress_is_escape_plus_the_bolt(dtype, tol):
+    """``escape+stress`` against the NumPy references: eq. (5)'s escape blend (evasion_escape)
+    plus the bolt of evasion_stress (its value minus eq. 5's push)."""
+    rng = np.random.default_rng(12)
+    rp = rsp.ResponseParams.defaults()
+    worst, both = 0.0, 0
+    for x, v, x_p, v_p in CASES:
+        n = len(x)
+        s = rng.uniform(0.0, 30.0, n)
+        x, v, x_p, v_p = (np.asarray(a, dtype) for a in (x, v, x_p, v_p))
+        pd = jax.tree_util.tree_map(lambda a: jnp.asarray(a, dtype), P)
+        rpd = jax.tree_util.tree_map(lambda a: jnp.asarray(a, dtype), rp)
+        got = np.asarray(rsp.evasive_acceleration_T(
+            "escape+stress", jnp.asarray(x).T, jnp.asarray(v).T, jnp.asarray(x_p),
+            jnp.asarray(v_p), pd, rpd, jnp.ones(n, bool), stress=jnp.asarray(s, dtype))).T
+        xf, vf, xpf, vpf = (np.asarray(a, float) for a in (x, v, x_p, v_p))
+        esc = _escape_reference(xf, vf, xpf, vpf, rp)
+        bolt = np.array([ref.evasion_stress(xf[i], vf[i], xpf, vpf, 10.0, 10.0, 5.0, s[i],
+                                            20.0, 2.0, 3.0)
+                         - 10.0 * ref.evasion(xf[i], vf[i], xpf, vpf, 10.0, 5.0)
+                         for i in range(n)])
+        want = esc + bolt
+        assert got.dtype == dtype
+        if np.any(want):
+            worst = max(worst, relerr(got, want))
+        both += int(np.any(np.abs(esc[:, 2]) > 0) and np.any(s > 20.0))
+    assert worst <= tol, worst
+    assert both >= 3  # cases where the escape band and the bolt act together
+
+
+def test_escape_plus_stress_runs_in_the_world_and_carries_stress():
+    """The herding world integrates the birds' stress for ``escape+stress`` as for ``stress``,
+    and the planner plans it as ``escape`` (a held pursuer: stress passes s_th)."""
+    from jaxflock import presets
+    from jaxflock.herding import herd_jit
+
+    kw = dict(n=7, start_distance=300.0, t_max=60.0, policy="hold", stride=0)
+    out = {}
+    for kind in ("escape", "escape+stress"):
+        scen, cfg, _ = presets.build("paper-fig17", dict(kw, response=kind))
+        out[kind] = {k: float(v) for k, v in herd_jit(jax.random.PRNGKey(0), scen, cfg)[0].items()}
+    assert np.isnan(out["escape"]["max_stress_s"])
+    assert out["escape+stress"]["max_stress_s"] > 20.0

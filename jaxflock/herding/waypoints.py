@@ -96,7 +96,7 @@ def _rho_weights(d2, p, model: str, rp):
     if model == "saturated":  # k_p ||H|| = k_p / d^2 clipped to a_max
         mag = p.k_p * inv * inv
         w = w * jnp.where(mag > rp.a_max, rp.a_max / jnp.maximum(mag, 1e-30), 1.0)
-    elif model == "escape":  # the push fades inside R_esc (a planned node: no approach speed)
+    elif model in ("escape", "escape+stress"):  # the push fades inside R_esc (a planned node: no approach speed)
         d = jnp.maximum(d2, 1e-6) * inv
         w = w * (1.0 - jnp.clip((rp.R_esc - d) / rp.esc_width, 0.0, 1.0))
     elif model not in ("paper", "delayed", "heterogeneous", "stress"):

@@ -517,7 +517,7 @@ def _initial_state(run: _Run, x0, vT0, x_p0, clear0, R0, pd0) -> HerdState:
         **(dict(zip(("obuf", "optr"), tracker.buffer_init(xT0, vT0, run.lag)))
            if run.lag else {}),
         **(dict(stress=jnp.zeros(mask.shape, run.dt_), max_stress=zero)
-           if run.cfg.response == "stress" else {}),
+           if run.cfg.response in resp_mod.STRESS_KINDS else {}),
     )
 
 
