@@ -2,7 +2,7 @@
 or a mistyped option answers in a fraction of a second. The modules that define what each name
 means (``jaxflock.presets``, ``jaxflock.stability``, the policy registry) agree with this list (a test checks it)."""
 
-__all__ = ["PRESET_NAMES", "STABILITY_SHAPES", "POLICY_KEYS"]
+__all__ = ["PRESET_NAMES", "STABILITY_SHAPES", "POLICY_KEYS", "PROTOCOL_NAMES"]
 
 #: the named scenarios of ``jaxflock.presets`` (its ``names()``, in that order)
 PRESET_NAMES = ("paper-fig16", "paper-fig17", "paper-fig18", "paper")
@@ -19,3 +19,6 @@ POLICY_KEYS = {
     "mlp": ("theta",),
     "mwaypoint": (),
 }
+
+#: the evaluation protocols of ``jaxflock.optimise.protocol`` (its ``names()``, in that order)
+PROTOCOL_NAMES = ("heldout-v1", "heldout-v1-half", "smoke-v1")

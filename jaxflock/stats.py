@@ -10,7 +10,7 @@ import numpy as np
 
 from jaxflock.errors import ParameterError
 
-__all__ = ["bootstrap_ci", "bootstrap_median", "wilson"]
+__all__ = ["bootstrap_ci", "bootstrap_median", "wilson", "iqm", "performance_profile"]
 
 
 def bootstrap_ci(stat: Callable[[np.ndarray], np.ndarray], x: np.ndarray, B: int = 2000,
@@ -84,3 +84,28 @@ def bootstrap_median(a, b=None, reps: int = 2000, seed: int = 0, level: float = 
 
     ci = bootstrap_ci(stat, x, B=reps, seed=seed, level=level)
     return (float("nan"), float("nan")) if ci is None else (ci[0], ci[1])
+
+
+def iqm(x, axis: int = -1):
+    """Interquartile mean (the mean of the middle 50 %, rliable's recommended aggregate: Agarwal
+    et al. 2021, "Deep RL at the edge of the statistical precipice"): robust to a quarter of the
+    values at either end being outliers or +inf. ``x`` (..., N) along ``axis``; NaNs are not
+    allowed (a value the caller cannot rank must be +inf or dropped)."""
+    x = np.sort(np.asarray(x, float), axis=axis)
+    n = x.shape[axis]
+    if n == 0:
+        return float("nan")
+    g = int(math.floor(0.25 * n))  # scipy.stats.trim_mean(x, 0.25): cut floor(n / 4) each end
+    keep = np.take(x, np.arange(g, n - g), axis=axis)
+    with np.errstate(invalid="ignore"):
+        return np.mean(keep, axis=axis)
+
+
+def performance_profile(x, taus) -> np.ndarray:
+    """The share of the values of ``x`` at or below each threshold tau (a performance profile,
+    rliable's ``create_performance_profile`` for a lower-is-better score): (len(taus),)."""
+    x = np.asarray(x, float).ravel()
+    taus = np.asarray(taus, float)
+    if x.size == 0:
+        return np.full(taus.shape, np.nan)
+    return (x[None, :] <= taus[:, None]).mean(axis=1)
