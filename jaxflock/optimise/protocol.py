@@ -109,7 +109,7 @@ PROTOCOLS: dict[str, Protocol] = {p.name: p for p in (
     Protocol("smoke-v1", 1, "two 5-bird cells at the 5 m bound, one flock each (tests; "
              "not a result)", generators=("hex", "line"), sizes=(5,), sigmas=(0.0,),
              responses=("paper",), bounds=(5.0,), flocks=1,
-             search=((5.0, (20.0, 420.0, 4, 40.0)),)),
+             search=((5.0, (20.0, 320.0, 4, 40.0)),)),
 )}
 
 

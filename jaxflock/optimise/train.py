@@ -158,6 +158,13 @@ def check_spec(data: dict) -> dict:
     _int_list("scenarios.flock_seeds", s["flock_seeds"], 0)
     if max(s["flock_seeds"]) >= 2**31:
         raise ParameterError("scenarios.flock_seeds must be in [0, 2^31)")
+    from jaxflock.optimise.protocol import SEED_BASE, SEED_SPAN
+
+    held = [f for f in s["flock_seeds"] if SEED_BASE <= int(f) < SEED_BASE + SEED_SPAN]
+    if held:
+        raise ParameterError(f"scenarios.flock_seeds {held[0]} lies in [{SEED_BASE}, "
+                             f"{SEED_BASE + SEED_SPAN}), the evaluation protocols' flocks: a "
+                             "policy never trains on the flocks it is judged on")
     lo, _ = _range("scenarios.start_distance", s["start_distance"])
     if lo <= 0:
         raise ParameterError("scenarios.start_distance must be > 0 m")
