@@ -432,3 +432,64 @@ def test_policy_eval_when_the_policy_never_succeeds(monkeypatch):
     mw_status["value"] = ["above_hi", "above_hi", "ok"]
     with pytest.raises(ParameterError, match="raise --hi"):
         evaluate_policy(rec, "paper-fig17", 3, S, 1000)
+
+
+# ------------------------------------------------------- CMA-ES and the wide training distribution
+WIDE = TINY.replace("seed = 3\n", "seed = 3\nmethod = \"cma\"\n").replace(
+    "population = 4", "population = 5").replace("per_generation = 2", """per_generation = 4
+generators = ["hex", "line"]
+responses = ["paper", "escape+stress"]
+obs_sigma = [0.0, 0.5]
+belief_spread = 0.2
+random_heading = true""")
+
+
+def test_cma_resume_replays_to_the_same_state(tmp_path):
+    """es.method = "cma" (the ``cma`` package) on the wide distribution (two generators, eq. 5
+    and escape+stress, tracker noise, belief errors, random headings): stopped after one
+    generation and resumed, it ends where the uninterrupted run ends, bit for bit."""
+    from jaxflock.optimise.train import check_spec, train
+    import tomllib
+
+    spec = check_spec(tomllib.loads(WIDE))
+    ref, part = tmp_path / "ref", tmp_path / "part"
+    r = train(spec, ref, progress=False)
+    assert r["generations"] == 3
+    train(spec, part, progress=False, stop_after=1)
+    assert int(np.load(part / "ckpt.npz")["gen"]) == 1
+    train(spec, part, progress=False)
+    a, b = np.load(part / "ckpt.npz"), np.load(ref / "ckpt.npz")
+    for k in ("mean", "best_theta", "best_f", "gen", "cma_told"):
+        np.testing.assert_array_equal(a[k], b[k])
+    np.testing.assert_array_equal(a["hist"][:, :5], b["hist"][:, :5])
+    assert b["cma_told"].shape == (3, 5)
+    assert not np.array_equal(b["mean"], np.zeros(4))  # it moved
+
+
+def test_wide_distribution_draws_what_it_says():
+    """Each program (graph x response) gets its share of scenarios; the draws set the tracker
+    noise and the belief per scenario; a plain spec keeps its one program."""
+    import tomllib
+
+    from jaxflock.optimise.train import _Problem, check_spec
+
+    spec = check_spec(tomllib.loads(WIDE))
+    prob = _Problem(spec)
+    assert [(c.graph, c.response) for c, _, _ in prob.programs] == [
+        ("undirected", "paper"), ("undirected", "escape+stress")]
+    draws = prob.scenarios(3, 0, 4, spec["scenarios"])
+    assert [len(l0) for _, _, l0 in draws] == [2, 2]
+    sig = np.concatenate([np.asarray(b.obs.sigma) for _, b, _ in draws])
+    assert np.all((sig >= 0) & (sig <= 0.5)) and np.ptp(sig) > 0
+    kp = np.concatenate([np.asarray(b.belief.k_p) for _, b, _ in draws])
+    assert np.ptp(kp) > 0
+    heads = {tuple(np.round(np.asarray(sc.flock.v_d), 6)) for sc in prob.programs[0][2]}
+    assert len(heads) == 2  # hex and line bases, each with its own heading
+    plain = _Problem(check_spec(tomllib.loads(TINY)))
+    assert len(plain.programs) == 1 and plain.programs[0][0].response == "paper"
+    from jaxflock.errors import ParameterError
+
+    with pytest.raises(ParameterError, match="multiple"):
+        check_spec(tomllib.loads(WIDE.replace("per_generation = 4", "per_generation = 3")))
+    with pytest.raises(ParameterError, match="generators"):
+        check_spec(tomllib.loads(WIDE.replace('"hex", "line"', '"hexx"')))

@@ -69,6 +69,18 @@ DEFAULTS = {
     "fitness": {"progress_weight": 0.3},
 }
 
+#: keys a spec may add (merged into the spec only when given, so the specs and checkpoints
+#: written before they existed keep their hash): the ES method and a training distribution
+#: wider than one flock generator and eq. (5)
+OPTIONAL = {
+    "es": {"method": "openai"},
+    "scenarios": {"generators": ["hex"], "responses": ["paper"], "obs_sigma": [0.0, 0.0],
+                  "belief_spread": 0.0, "random_heading": False},
+}
+#: generator -> (shape, graph) of the training flocks (the protocols' generators)
+_GENERATORS = {"hex": ("dense", "undirected"), "sparse": ("dense", "sknn:3"),
+               "line": ("linear", "undirected")}
+
 
 def load_spec(path) -> dict:
     """The spec file merged over DEFAULTS, checked (ParameterError on a bad key or value)."""
@@ -123,9 +135,9 @@ def check_spec(data: dict) -> dict:
         if table not in DEFAULTS or not isinstance(vals, dict):
             raise ParameterError(f"unknown spec table [{table}] (known: {', '.join(DEFAULTS)})")
         for k, v in vals.items():
-            if k not in DEFAULTS[table]:
-                raise ParameterError(f"unknown key {table}.{k} (known: "
-                                     f"{', '.join(DEFAULTS[table])})")
+            if k not in DEFAULTS[table] and k not in OPTIONAL.get(table, {}):
+                known = list(DEFAULTS[table]) + list(OPTIONAL.get(table, {}))
+                raise ParameterError(f"unknown key {table}.{k} (known: {', '.join(known)})")
             spec[table][k] = v
     from jaxflock.herding.policies.learned import param_dim
     from jaxflock import presets
@@ -140,9 +152,13 @@ def check_spec(data: dict) -> dict:
                              f"{spec['scenarios']['preset']!r}")
     presets.get(spec["scenarios"]["preset"])
     e = spec["es"]
+    method = e.get("method", "openai")
+    if method not in ("openai", "cma"):
+        raise ParameterError(f"es.method must be 'openai' or 'cma', got {method!r}")
     if not (isinstance(e["population"], int) and not isinstance(e["population"], bool)
-            and e["population"] >= 2 and e["population"] % 2 == 0):
-        raise ParameterError(f"es.population must be an even integer >= 2, got {e['population']!r}")
+            and e["population"] >= 2 and (e["population"] % 2 == 0 or method == "cma")):
+        raise ParameterError(f"es.population must be an even integer >= 2 (any integer >= 2 "
+                             f"with es.method = 'cma'), got {e['population']!r}")
     check_int("es.generations", e["generations"], 1)
     check_int("es.seed", e["seed"], 0)
     if e["seed"] >= 2**31:
@@ -170,6 +186,7 @@ def check_spec(data: dict) -> dict:
         raise ParameterError("scenarios.start_distance must be > 0 m")
     _range("scenarios.lateral_offset", s["lateral_offset"])
     check_int("scenarios.per_generation", s["per_generation"], 1)
+    _check_distribution(s)
     t_max = check_number("scenarios.t_max", s["t_max"], lo=0, lo_open=True)
     check_number("fitness.progress_weight", spec["fitness"]["progress_weight"], lo=0)
     # sizes, before anything is compiled: counts, steps, memory, the time step
@@ -193,6 +210,33 @@ def check_spec(data: dict) -> dict:
                             R_safe=float(flock.R_safe), R_com=float(flock.R_com),
                             k_p=float(flock.k_p), R_min=float(base.get("R_min", flock.R_agg)))
     return spec
+
+
+def _opt(s: dict, k: str):
+    return s.get(k, OPTIONAL["scenarios"][k])
+
+
+def _check_distribution(s: dict) -> None:
+    """The optional training-distribution keys of [scenarios]."""
+    from jaxflock.response import KINDS
+    from jaxflock.validate import check_number
+
+    for key, known in (("generators", _GENERATORS), ("responses", KINDS)):
+        v = _opt(s, key)
+        if not (isinstance(v, list) and v and all(isinstance(x, str) and x in known for x in v)
+                and len(set(v)) == len(v)):
+            raise ParameterError(f"scenarios.{key} must be a list of distinct names from "
+                                 f"{', '.join(known)}, got {v!r}")
+    lo, hi = _range("scenarios.obs_sigma", _opt(s, "obs_sigma"))
+    if lo < 0:
+        raise ParameterError("scenarios.obs_sigma must be >= 0 m")
+    check_number("scenarios.belief_spread", _opt(s, "belief_spread"), lo=0)
+    if not isinstance(_opt(s, "random_heading"), bool):
+        raise ParameterError("scenarios.random_heading must be true or false")
+    programs = len({_GENERATORS[g][1] for g in _opt(s, "generators")}) * len(_opt(s, "responses"))
+    if int(s["per_generation"]) % programs:
+        raise ParameterError(f"scenarios.per_generation ({s['per_generation']}) must be a "
+                             f"multiple of the {programs} (neighbour graph x response) programs")
 
 
 def spec_hash(spec: dict) -> str:
@@ -225,7 +269,8 @@ def _compiled(cfg):
 
 
 class _Problem:
-    """The compiled fitness of a population on a generation's scenarios."""
+    """The compiled fitness of a population on a generation's scenarios: one program per
+    (neighbour graph, response) of the training distribution (one for the plain specs)."""
 
     def __init__(self, spec: dict):
         from jaxflock.sweep.registry import KINDS
@@ -234,58 +279,108 @@ class _Problem:
         s = spec["scenarios"]
         self.name = spec["policy"]["name"]
         self.n_max = max(s["n"])
-        self.cfg = kind.make_config({"policy": self.name, "t_max": float(s["t_max"])}, self.n_max)
-        bases = []
-        for n in s["n"]:
-            for fs in s["flock_seeds"]:
-                row = kind.resolve_row({"preset": s["preset"], "n": int(n), "seed": int(fs),
-                                        "policy": self.name})
-                bases.append(kind.build(dict(row, start_distance=100.0), self.cfg))
-        self.bases = bases
-        self.R_div = kind.R_div(row)
         self.weight = float(spec["fitness"]["progress_weight"])
-        self._run = _compiled(self.cfg)
+        # a spec without the distribution keys runs the one program it always ran
+        self.wide = any(k in s for k in OPTIONAL["scenarios"])
+        gens, resps = _opt(s, "generators"), _opt(s, "responses")
+        self.programs = []
+        for graph in dict.fromkeys(_GENERATORS[g][1] for g in gens):
+            for resp in resps:
+                conf = {"policy": self.name, "t_max": float(s["t_max"])}
+                if self.wide:
+                    conf.update(graph=graph, response=resp)
+                cfg = kind.make_config(conf, self.n_max)
+                bases = []
+                for gi, g in enumerate(gens):
+                    if _GENERATORS[g][1] != graph:
+                        continue
+                    for n in s["n"]:
+                        for fs in s["flock_seeds"]:
+                            row = {"preset": s["preset"], "n": int(n), "seed": int(fs),
+                                   "policy": self.name}
+                            if self.wide:
+                                row.update(self._wide_row(s, g, gi, int(n), int(fs)))
+                            row = kind.resolve_row(row)
+                            bases.append(kind.build(dict(row, start_distance=100.0), cfg))
+                self.programs.append((cfg, _compiled(cfg), bases))
+        self.R_div = kind.R_div(row)
+
+    @staticmethod
+    def _wide_row(s: dict, g: str, gi: int, n: int, fs: int) -> dict:
+        """The keys of a flock base of the wide distribution: its generator's shape, a heading
+        (random_heading) and a line angle drawn from the flock seed, a tracker and a belief
+        (both set, so every base has the same structure; each scenario draws its values)."""
+        from jaxflock import presets
+
+        rng = np.random.default_rng([fs, n, gi, 11])
+        h = math.radians(float(rng.uniform(0.0, 360.0))) if _opt(s, "random_heading") else 0.0
+        base = presets.get(s["preset"])
+        row = {"shape": _GENERATORS[g][0], "v_d": [math.cos(h), math.sin(h), 0.0],
+               "obs.sigma": 0.0,
+               "belief.k_p": float(base.get("k_p", 10.0)),
+               "belief.R_fear": float(base.get("R_fear", 10.0))}
+        if g == "line":
+            row["linear_angle_deg"] = float(rng.uniform(0.0, 180.0))
+        return row
 
     def scenarios(self, seed: int, gen: int, count: int, s: dict):
-        """The generation's scenarios (stacked), keys and their initial lateral distances."""
+        """The generation's scenarios: per program, (keys, stacked scenarios, initial lateral
+        distances)."""
         import jax
         import jax.numpy as jnp
 
-        rng = np.random.default_rng([int(seed), int(gen), 1])
-        idx = rng.integers(0, len(self.bases), count)
-        d = rng.uniform(*map(float, s["start_distance"]), count)
-        lat = rng.uniform(*map(float, s["lateral_offset"]), count)
-        scs, lat0 = [], []
-        for i, di, li in zip(idx, d, lat):
-            sc = self.bases[int(i)]
-            v_d = np.asarray(sc.flock.v_d, dtype=np.float64)
-            vh = np.array([v_d[0], v_d[1], 0.0]) / math.hypot(v_d[0], v_d[1])
-            vp = np.cross([0.0, 0.0, 1.0], vh)
-            shift = (100.0 - di) * vh + li * vp
-            mask = np.asarray(sc.mask, bool)
-            x0 = np.where(mask[:, None], sc.x0 + shift[None, :], 0.0)
-            scs.append(sc.replace(x0=x0, x_p0=sc.x_p0 + shift))
-            cg = x0[mask].mean(axis=0)
-            side = 1.0 if np.dot(cg, vp) >= 0 else -1.0
-            lat0.append(side * (side * self.R_div - np.dot(cg, vp)))
-        batch = jax.tree_util.tree_map(lambda *a: jnp.stack([jnp.asarray(x) for x in a]), *scs)
-        keys = jax.vmap(lambda i: jax.random.fold_in(jax.random.PRNGKey(int(seed)), i))(
-            jnp.asarray(gen * 100003 + np.arange(count), jnp.uint32))
-        return keys, batch, np.asarray(lat0)
+        out = []
+        per = count // len(self.programs)
+        for pi, (_, _, bases) in enumerate(self.programs):
+            rng = np.random.default_rng([int(seed), int(gen), 1] + ([pi] if self.wide else []))
+            idx = rng.integers(0, len(bases), per)
+            d = rng.uniform(*map(float, s["start_distance"]), per)
+            lat = rng.uniform(*map(float, s["lateral_offset"]), per)
+            if self.wide:
+                sig = rng.uniform(*map(float, _opt(s, "obs_sigma")), per)
+                mult = np.exp(float(_opt(s, "belief_spread")) * rng.standard_normal((per, 2)))
+            scs, lat0 = [], []
+            for j, (i, di, li) in enumerate(zip(idx, d, lat)):
+                sc = bases[int(i)]
+                if self.wide:
+                    sc = sc.replace(obs=sc.obs.replace(sigma=sig[j]),
+                                    belief=sc.belief.replace(k_p=sc.belief.k_p * mult[j, 0],
+                                                             R_fear=sc.belief.R_fear * mult[j, 1]))
+                v_d = np.asarray(sc.flock.v_d, dtype=np.float64)
+                vh = np.array([v_d[0], v_d[1], 0.0]) / math.hypot(v_d[0], v_d[1])
+                vp = np.cross([0.0, 0.0, 1.0], vh)
+                shift = (100.0 - di) * vh + li * vp
+                mask = np.asarray(sc.mask, bool)
+                x0 = np.where(mask[:, None], sc.x0 + shift[None, :], 0.0)
+                scs.append(sc.replace(x0=x0, x_p0=sc.x_p0 + shift))
+                cg = x0[mask].mean(axis=0)
+                side = 1.0 if np.dot(cg, vp) >= 0 else -1.0
+                lat0.append(side * (side * self.R_div - np.dot(cg, vp)))
+            batch = jax.tree_util.tree_map(lambda *a: jnp.stack([jnp.asarray(x) for x in a]),
+                                           *scs)
+            keys = jax.vmap(lambda i: jax.random.fold_in(jax.random.PRNGKey(int(seed)), i))(
+                jnp.asarray(gen * 100003 + pi * per + np.arange(per), jnp.uint32))
+            out.append((keys, batch, np.asarray(lat0)))
+        return out
 
-    def fitness(self, keys, batch, lat0, thetas):
-        """(P,) fitness, (P,) success rate of each theta on the batch."""
+    def fitness(self, draws, thetas):
+        """(P,) fitness, (P,) success rate of each theta on the generation's scenarios (the
+        programs' scenarios weigh alike: each holds the same count)."""
         import jax.numpy as jnp
 
-        summ = self._run(keys, batch, jnp.asarray(thetas))
-        # strict success: the world's (Section II-C) and the pursuer never inside the PZ
-        succ = np.asarray(summ["success"], bool) & ~np.asarray(summ["pursuer_entered_pz"], bool)
-        final = np.asarray(summ["final_lateral_m"], np.float64)
-        prog = np.clip(1.0 - final / np.maximum(lat0[None, :], 1e-6), 0.0, 1.0)
-        prog = np.where(np.asarray(summ["fragmented"], bool)
-                        | np.asarray(summ["pursuer_entered_pz"], bool), 0.0, prog)
-        f = succ.mean(axis=1) + self.weight * np.where(succ, 1.0, prog).mean(axis=1)
-        return f, succ.mean(axis=1)
+        fs, ss = [], []
+        for (_, run, _), (keys, batch, lat0) in zip(self.programs, draws):
+            summ = run(keys, batch, jnp.asarray(thetas))
+            # strict success: the world's (Section II-C) and the pursuer never inside the PZ
+            succ = np.asarray(summ["success"], bool) & ~np.asarray(summ["pursuer_entered_pz"],
+                                                                   bool)
+            final = np.asarray(summ["final_lateral_m"], np.float64)
+            prog = np.clip(1.0 - final / np.maximum(lat0[None, :], 1e-6), 0.0, 1.0)
+            prog = np.where(np.asarray(summ["fragmented"], bool)
+                            | np.asarray(summ["pursuer_entered_pz"], bool), 0.0, prog)
+            fs.append(succ.mean(axis=1) + self.weight * np.where(succ, 1.0, prog).mean(axis=1))
+            ss.append(succ.mean(axis=1))
+        return np.mean(fs, axis=0), np.mean(ss, axis=0)
 
 
 def _x64() -> bool:
@@ -294,12 +389,14 @@ def _x64() -> bool:
     return bool(jax.config.read("jax_enable_x64"))
 
 
-def _save_ckpt(out: Path, state: es.ESState, gen: int, best_theta, best_f, hist, h):
+def _save_ckpt(out: Path, state: es.ESState, gen: int, best_theta, best_f, hist, h,
+               told=None):
     buf = io.BytesIO()
+    extra = {} if told is None else {"cma_told": np.asarray(told, np.float64)}
     np.savez(buf, mean=state.mean, m=state.m, v=state.v, step=np.int64(state.step),
              gen=np.int64(gen), best_theta=best_theta, best_f=np.float64(best_f),
              hist=np.asarray(hist, np.float64).reshape(-1, 6), spec_hash=np.asarray(h),
-             x64=np.bool_(_x64()))
+             x64=np.bool_(_x64()), **extra)
     atomic_write_bytes(out / "ckpt.npz", buf.getvalue())
 
 
@@ -322,7 +419,8 @@ def _load_ckpt(out: Path, h: str):
                 got = {k: z[k] for k in z.files}
         state = es.ESState(got["mean"], got["m"], got["v"], int(got["step"]))
         loaded = (state, int(got["gen"]), got["best_theta"], float(got["best_f"]),
-                  [list(r) for r in got["hist"]])
+                  [list(r) for r in got["hist"]],
+                  [np.asarray(r) for r in got["cma_told"]] if "cma_told" in got else [])
         ck_hash = str(got["spec_hash"])
         ck_x64 = bool(got["x64"]) if "x64" in got else None
     except ParameterError:
@@ -421,15 +519,22 @@ def _train(spec: dict, out: Path, progress: bool, stop_after: int | None) -> dic
 
     h = spec_hash(spec)
     e, s = spec["es"], spec["scenarios"]
+    method = e.get("method", "openai")
+    theta0 = init_theta(spec["policy"]["name"], int(spec["policy"]["init_seed"]))
     loaded = _load_ckpt(out, h)
     if loaded is None:
-        state = es.init(init_theta(spec["policy"]["name"], int(spec["policy"]["init_seed"])))
-        gen0, best_theta, best_f, hist = 0, state.mean.copy(), -np.inf, []
+        state = es.init(theta0)
+        gen0, best_theta, best_f, hist, told = 0, state.mean.copy(), -np.inf, [], []
         write_json(out / "spec.json", spec, indent=1, sort_keys=True)
     else:
-        state, gen0, best_theta, best_f, hist = loaded
+        state, gen0, best_theta, best_f, hist, told = loaded
     prob = _Problem(spec)
     P, G = int(e["population"]), int(e["generations"])
+    opt = None
+    if method == "cma":  # the strategy rebuilt by replaying the recorded generations
+        from jaxflock.optimise.cmaes import CMA
+
+        opt = CMA.replay(theta0, float(e["sigma"]), P, int(e["seed"]), told)
     bar = None
     if progress:
         from tqdm import tqdm
@@ -441,22 +546,32 @@ def _train(spec: dict, out: Path, progress: bool, stop_after: int | None) -> dic
         if stop_after is not None and done >= stop_after:
             break
         t0 = time.perf_counter()
-        eps, pop = es.ask(state, int(e["seed"]), g, P, float(e["sigma"]))
-        keys, batch, lat0 = prob.scenarios(int(e["seed"]), g, int(s["per_generation"]), s)
-        f, succ = prob.fitness(keys, batch, lat0, np.concatenate([pop, state.mean[None]]))
+        if opt is None:
+            eps, pop = es.ask(state, int(e["seed"]), g, P, float(e["sigma"]))
+            mean = state.mean
+        else:
+            mean, pop = opt.mean, opt.ask()
+        draws = prob.scenarios(int(e["seed"]), g, int(s["per_generation"]), s)
+        f, succ = prob.fitness(draws, np.concatenate([pop, mean[None]]))
         dt = time.perf_counter() - t0
         rollouts += (P + 1) * int(s["per_generation"])
         t_roll += dt
         fm = float(f[-1])
         if fm > best_f:
-            best_f, best_theta = fm, state.mean.copy()
+            best_f, best_theta = fm, mean.copy()
         hist.append([g, float(f[:P].max()), float(f[:P].mean()), fm, float(succ[-1]),
                      (hist[-1][5] if hist else 0.0) + dt])
-        state = es.tell(state, eps, f[:P], float(e["sigma"]), float(e["lr"]), ties=e["ties"])
+        if opt is None:
+            state = es.tell(state, eps, f[:P], float(e["sigma"]), float(e["lr"]),
+                            ties=e["ties"])
+        else:
+            opt.tell(f[:P])
+            state = es.ESState(opt.mean, np.zeros_like(mean), np.zeros_like(mean), g + 1)
         if e["select"] == "final":
             best_theta = state.mean.copy()
         _write_policy(out, spec, best_theta, best_f, g + 1, hist)
-        _save_ckpt(out, state, g + 1, best_theta, best_f, hist, h)
+        _save_ckpt(out, state, g + 1, best_theta, best_f, hist, h,
+                   None if opt is None else opt.told)
         done += 1
         if bar is not None:
             bar.set_postfix(best=f"{f[:P].max():.3f}", mean=f"{f[:P].mean():.3f}")
