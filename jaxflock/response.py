@@ -48,16 +48,21 @@ per-bird multipliers). ``KINDS`` is the one registry.
   manoeuvres that fragment it). Each bird carries a stress level s_i (s), which grows at rate 1
   while the pursuer is within R_fear of it and relaxes with time constant tau_s:
   ds_i/dt = [||r_pi|| < R_fear] - s_i / tau_s (the world integrates it with the flock: its
-  scan carry holds s; ``stress_step``). Above s_th the bird bolts: a horizontal acceleration
-  a_bolt directly away from the pursuer is added, blended in over s_w,
-  ``k_p H + clip((s_i - s_th) / s_w, 0, 1) a_bolt r_hat_h``. Continuous exposure reaches s_th
+  scan carry holds s; ``stress_step``). Above s_th the bird breaks through: it stops evading
+  and makes for its destination (as Fig. 12's egrets "continue to fly to their destination"),
+  blended in over s_w, ``(1 - b) k_p H + b a_bolt v_hat``, b = clip((s_i - s_th) / s_w, 0, 1),
+  v_hat the horizontal unit vector of v_d. (A bolt directly away from the pursuer, the first
+  reading, was measured to help the herder: it pushes the bird the way the pursuer pushes, and
+  cut m-waypoint's D_p,min of a 5-bird flock from 162 m to 60 m; see docs/model.md.)
+  Continuous exposure reaches s_th
   after -tau_s ln(1 - s_th / tau_s) = 33 s with the defaults (tau_s = 30 s, s_th = 20 s); a
   pursuer that pushes half the time holds s below tau_s / 2 = 15 s and never triggers it. The
-  bolt (3 m/s^2, above the cohesion the spring term gives a bird a few metres out) can take a
-  bird out of R_com of the others: fragmentation, which fails the run.
-- ``escape+stress``: both at once (the close-range escape of ``escape`` and the bolt of
-  ``stress``, with their parameters): ``(1 - b) k_p H + b a_esc s e_up + clip((s_i - s_th) /
-  s_w, 0, 1) a_bolt r_hat_h``. The evaluation protocols' close-range bird: pressing inside R_esc
+  break-through (a_bolt = 1 m/s^2: with eq. 4's k_g = 0.2 1/s a bird at full stress cruises
+  at ||v_d|| + a_bolt / k_g = 6 m/s) leaves the flock that the pursuer pushes aside, towards the
+  PZ: fragmentation or a failed diversion, both of which fail the run.
+- ``escape+stress``: both at once (the close-range escape of ``escape`` and the break-through of
+  ``stress``, with their parameters): ``(1 - b) E + b a_bolt v_hat`` with E the ``escape``
+  response and b the stress blend. The evaluation protocols' close-range bird: pressing inside R_esc
   weakens the push, pressing without pause makes birds bolt.
 
 Wind is not a response model: see ``jaxflock.wind``.
@@ -106,7 +111,8 @@ class ResponseParams:
       tau_s: ``stress``: relaxation time of a bird's stress, s.
       s_th: ``stress``: stress above which a bird bolts, s (of exposure).
       s_w: ``stress``: width of the blend into the bolt, s.
-      a_bolt: ``stress``: horizontal acceleration of a bolting bird away from the pursuer, m/s^2.
+      a_bolt: ``stress``: acceleration of an over-stressed bird along v_d (its break-through
+        towards its destination), m/s^2.
     """
 
     a_max: Any
@@ -122,13 +128,13 @@ class ResponseParams:
     tau_s: Any = 30.0
     s_th: Any = 20.0
     s_w: Any = 2.0
-    a_bolt: Any = 3.0
+    a_bolt: Any = 1.0
 
     @classmethod
     def defaults(cls, **overrides: float) -> "ResponseParams":
         values = dict(a_max=2.0, tau_r=0.5, width=1.0, rate_width=0.1, spread=0.5, spread_R=0.2,
                       R_esc=7.0, esc_width=3.0, esc_time=1.0, a_esc=2.0, tau_s=30.0,
-                      s_th=20.0, s_w=2.0, a_bolt=3.0)
+                      s_th=20.0, s_w=2.0, a_bolt=1.0)
         values = numeric_overrides("response", values, overrides)
         rp = cls(**values)
         rp.validate()
@@ -245,24 +251,25 @@ def _escape_T(xT, vT, x_p, v_p, p, rp, mask):
 
 
 def _stress_T(xT, vT, x_p, v_p, p, rp, mask, stress):
-    """``stress`` (module docstring): k_p H plus the bolt of the birds whose stress is above
-    s_th, birds-last (3, n)."""
+    """``stress`` (module docstring): k_p H, and the break-through of the birds whose stress is
+    above s_th, birds-last (3, n)."""
     a = p.k_p * evasion_T(xT, vT, x_p, v_p, p, mask)
-    return a if stress is None else a + _bolt_T(xT, x_p, rp, mask, stress)
+    return a if stress is None else _bolt_T(a, p, rp, mask, stress)
 
 
-def _bolt_T(xT, x_p, rp, mask, stress):
-    """The bolt of ``stress``: clip((s - s_th) / s_w, 0, 1) a_bolt along the horizontal unit
-    vector from the pursuer to each bird, birds-last (3, n)."""
-    r = xT - x_p[:, None]
-    h2 = r[0] * r[0] + r[1] * r[1]
-    ok = h2 > 0
-    inv = jnp.where(ok, jax.lax.rsqrt(jnp.where(ok, h2, 1.0)), 0.0)  # double where at 0
+def _bolt_T(a, p, rp, mask, stress):
+    """The break-through of ``stress`` applied to the response ``a`` (3, n): with b =
+    clip((s - s_th) / s_w, 0, 1), (1 - b) a + b a_bolt v_hat (v_hat the horizontal unit vector
+    of v_d): an over-stressed bird stops evading and makes for its destination."""
     b = jnp.clip((stress - rp.s_th) / rp.s_w, 0.0, 1.0)
     if mask is not None:
         b = jnp.where(mask, b, 0.0)
-    away = jnp.stack([r[0] * inv, r[1] * inv, jnp.zeros_like(inv)])
-    return (b * rp.a_bolt)[None, :] * away
+    v_d = jnp.asarray(p.v_d, a.dtype)
+    h2 = v_d[0] * v_d[0] + v_d[1] * v_d[1]
+    ok = h2 > 0
+    inv = jnp.where(ok, jax.lax.rsqrt(jnp.where(ok, h2, 1.0)), 0.0)  # double where at 0
+    ahead = jnp.stack([v_d[0] * inv, v_d[1] * inv, jnp.zeros_like(inv)])
+    return (1.0 - b)[None, :] * a + (b * rp.a_bolt)[None, :] * ahead[:, None]
 
 
 def stress_step(stress, xT, x_p, p, rp, dt, mask=None):
@@ -298,7 +305,7 @@ def evasive_acceleration_T(kind, xT, vT, x_p, v_p, p, rp, mask=None, k_mult=None
         return _stress_T(xT, vT, x_p, v_p, p, rp, mask, stress)
     if kind == "escape+stress":
         a = _escape_T(xT, vT, x_p, v_p, p, rp, mask)
-        return a if stress is None else a + _bolt_T(xT, x_p, rp, mask, stress)
+        return a if stress is None else _bolt_T(a, p, rp, mask, stress)
     raise ValueError(f"unknown response kind {kind!r}")
 
 

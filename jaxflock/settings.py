@@ -275,8 +275,8 @@ _KEY_LIST: list[Key] = [
        "stress: stress (s of exposure within R_fear) above which a bird bolts", lo=0),
     _k("response.s_w", "response", "float", "s", 2.0, "ResponseParams.s_w",
        "stress: width of the blend into the bolt", lo=0, lo_open=True),
-    _k("response.a_bolt", "response", "float", "m/s^2", 3.0, "ResponseParams.a_bolt",
-       "stress: horizontal acceleration of a bolting bird away from the pursuer", lo=0),
+    _k("response.a_bolt", "response", "float", "m/s^2", 1.0, "ResponseParams.a_bolt",
+       "stress: acceleration of an over-stressed bird along v_d (its break-through)", lo=0),
     # --- wind ---
     _k("wind.speed", "wind", "float", "m/s", 0.0, "WindParams.speed", "wind speed", lo=0),
     _k("wind.heading_deg", "wind", "float", "deg", 0.0, "WindParams.heading_deg",

@@ -184,16 +184,20 @@ def euler_rollout_wind(x, v, p, steps, dt, x_p, v_p, w):
     return x, v, x_p
 
 
-def evasion_stress(x_i, v_i, x_p, v_p, k_p, R_fear, R_safe, stress_i, s_th, s_w, a_bolt):
-    """Eq. (5) plus the bolt: a_bolt * clip((s - s_th) / s_w, 0, 1) along the horizontal unit
-    vector from the pursuer to the bird."""
+def break_through(a, v_d, stress_i, s_th, s_w, a_bolt):
+    """A bird's response ``a`` under stress: (1 - b) a + b a_bolt v_hat, b = clip((s - s_th) /
+    s_w, 0, 1), v_hat the horizontal unit vector of v_d."""
+    b = min(1.0, max(0.0, (stress_i - s_th) / s_w))
+    h = np.hypot(v_d[0], v_d[1])
+    ahead = np.array([v_d[0] / h, v_d[1] / h, 0.0]) if h > 0 else np.zeros(3)
+    return (1.0 - b) * np.asarray(a, float) + b * a_bolt * ahead
+
+
+def evasion_stress(x_i, v_i, x_p, v_p, k_p, R_fear, R_safe, stress_i, s_th, s_w, a_bolt,
+                   v_d=(1.0, 0.0, 0.0)):
+    """``stress``: eq. (5) under the break-through (``break_through``)."""
     a = k_p * evasion(x_i, v_i, x_p, v_p, R_fear, R_safe)
-    r = x_i - x_p
-    h = np.hypot(r[0], r[1])
-    if h > 0:
-        b = min(1.0, max(0.0, (stress_i - s_th) / s_w))
-        a = a + b * a_bolt * np.array([r[0] / h, r[1] / h, 0.0])
-    return a
+    return break_through(a, v_d, stress_i, s_th, s_w, a_bolt)
 
 
 def stress_step(stress, x, x_p, R_fear, tau_s, dt):

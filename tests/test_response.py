@@ -373,7 +373,8 @@ def test_stress_matches_reference_on_random_states(dtype, tol):
             rpd, jnp.ones(n, bool), stress=jnp.asarray(s, dtype))).T
         want = np.array([ref.evasion_stress(np.asarray(x[i], float), np.asarray(v[i], float),
                                             np.asarray(x_p, float), np.asarray(v_p, float),
-                                            10.0, 10.0, 5.0, s[i], 20.0, 2.0, 3.0)
+                                            10.0, 10.0, 5.0, s[i], 20.0, 2.0, 1.0,
+                                            np.asarray(P.v_d, float))
                          for i in range(n)])
         assert got.dtype == dtype
         worst = max(worst, relerr(got, want)) if np.any(want) else worst
@@ -421,8 +422,8 @@ def test_a_pursuer_pressing_without_pause_over_stresses_birds():
 
 @pytest.mark.parametrize("dtype,tol", [(np.float64, 1e-10), (np.float32, 1e-4)])
 def test_escape_plus_stress_is_escape_plus_the_bolt(dtype, tol):
-    """``escape+stress`` against the NumPy references: eq. (5)'s escape blend (evasion_escape)
-    plus the bolt of evasion_stress (its value minus eq. 5's push)."""
+    """``escape+stress`` against the NumPy references: the escape blend (evasion_escape) under
+    the break-through of ``stress`` (break_through)."""
     rng = np.random.default_rng(12)
     rp = rsp.ResponseParams.defaults()
     worst, both = 0.0, 0
@@ -437,11 +438,8 @@ def test_escape_plus_stress_is_escape_plus_the_bolt(dtype, tol):
             jnp.asarray(v_p), pd, rpd, jnp.ones(n, bool), stress=jnp.asarray(s, dtype))).T
         xf, vf, xpf, vpf = (np.asarray(a, float) for a in (x, v, x_p, v_p))
         esc = _escape_reference(xf, vf, xpf, vpf, rp)
-        bolt = np.array([ref.evasion_stress(xf[i], vf[i], xpf, vpf, 10.0, 10.0, 5.0, s[i],
-                                            20.0, 2.0, 3.0)
-                         - 10.0 * ref.evasion(xf[i], vf[i], xpf, vpf, 10.0, 5.0)
-                         for i in range(n)])
-        want = esc + bolt
+        want = np.array([ref.break_through(esc[i], np.asarray(P.v_d, float), s[i], 20.0, 2.0,
+                                           1.0) for i in range(n)])
         assert got.dtype == dtype
         if np.any(want):
             worst = max(worst, relerr(got, want))
