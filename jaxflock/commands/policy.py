@@ -225,6 +225,10 @@ def _human(res: dict) -> list[str]:
         lines.append(f"{p}: success at 1.1x {s['success_at_1p1']}/{s['runs_at_1p1']}, "
                      f"fragmented successes {s['fragmented_successes']}, searches above the "
                      f"bracket {s['above_hi']}")
+        for f, rows in s.get("factors", {}).items():
+            lines.append(f"  {f}: " + "; ".join(
+                f"{r['level']} {fmt(r['dpmin_median_m'])} m ({r['success_at_1p1']}/"
+                f"{r['runs_at_1p1']} at 1.1x)" for r in rows))
         for b, a in s["against"].items():
             ci = a["ratio_iqm_ci"] or [float("nan")] * 2
             lines.append(f"  vs {b}: D_p,min ratio IQM {fmt(a['ratio_iqm'])} "

@@ -377,6 +377,33 @@ def policy_totals(recs: Sequence[dict]) -> dict:
                                                 for d in r["dpmin_per_flock_m"]])))
 
 
+#: the factors of a protocol cell, in the order of the tables
+FACTORS = ("generator", "n", "obs_sigma", "response", "R_min")
+
+
+def factor_effects(recs: Sequence[dict]) -> dict:
+    """Per factor and level (over the cells holding it; balanced in both protocols, so these
+    are the design's main effects): flocks, median D_p,min (+inf ranked above all), the ratio
+    of that median to the factor's first level's, and success at 1.1x own D_p,min."""
+    out = {}
+    for f in FACTORS:
+        levels = list(dict.fromkeys(r[f] for r in recs))
+        rows, ref = [], None
+        for lv in levels:
+            sel = [r for r in recs if r[f] == lv]
+            d = np.array([x for r in sel for x in r["dpmin_per_flock_m"]], float)
+            k = sum(r["success_at_1p1"] for r in sel)
+            n = sum(r["runs_at_1p1"] for r in sel)
+            med = float(np.median(d))
+            ref = med if ref is None else ref
+            rows.append(dict(level=lv, flocks=int(d.size), dpmin_median_m=med,
+                             dpmin_vs_first=med / ref if math.isfinite(ref) and ref > 0
+                             else float("nan"),
+                             above_hi=int(np.isinf(d).sum()), success_at_1p1=k, runs_at_1p1=n))
+        out[f] = rows
+    return out
+
+
 def compare(values: Sequence[str], pr: Protocol, baselines: Sequence[str], out=None,
             progress: bool = True, lanes: int = 4) -> dict:
     """Every policy and baseline on the suite; per-cell table, per-policy totals and the pooled
@@ -394,6 +421,7 @@ def compare(values: Sequence[str], pr: Protocol, baselines: Sequence[str], out=N
     summary = {}
     for v in order:
         s = dict(policy_totals(recs[v]))
+        s["factors"] = factor_effects(recs[v])
         s["against"] = {label[b]: summary_against(recs[v], recs[b])
                         for b in baselines if b != v}
         summary[label[v]] = s
