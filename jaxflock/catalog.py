@@ -17,5 +17,5 @@ POLICY_KEYS = {
     "drive": ("standoff", "correct", "spread_deg", "arrive"),
     "param": ("theta",),
     "mlp": ("theta",),
-    "mwaypoint": (),
+    "mwaypoint": ("theta",),
 }

@@ -7,13 +7,15 @@ docs/parameters.md.
 """
 from __future__ import annotations
 
-import dataclasses
 import math
 from typing import Any
 
 from jaxflock import paper, settings, validate
 from jaxflock.herding import SHAPES, HerdConfig, HerdParams, make_scenario, policies
+from jaxflock.herding.policies import base as policy_base
+from jaxflock.herding.policies import mwaypoint
 from jaxflock.herding.policies.store import describe as describe_policy, resolve_policy
+from jaxflock.herding.pursuer import MotionParams
 from jaxflock.herding.scenario import MAX_PURSUERS, SWITCHES, switch_name
 from jaxflock.herding.tracker import ObsParams
 from jaxflock.params import FlockParams, ParameterError
@@ -29,6 +31,14 @@ PAPER_HERDING_M = paper.HERDING_DISTANCE_M
 
 #: the FlockParams fields the herder holds a belief of (model mismatch; v_d is shared)
 BELIEF_FIELDS = ("k_s", "k_a", "k_g", "k_p", "R_safe", "R_com", "R_fear", "R_agg")
+
+#: the order a run's info (the summary's record) lists the world's, m-waypoint's and the motion
+#: primitives' floats in (HerdParams, MWaypointParams, MotionParams; one list, as written before
+#: they were three structures)
+HERDING_INFO_KEYS = ("R_PZ", "s", "tau_e", "t_samp_max", "delta_w", "R_min", "eps_fly", "v_p_max",
+                     "eps_div", "abort_frac", "fly_margin", "engage_margin", "k_rep", "k_hold",
+                     "k_arrive", "z_half", "selection", "sampling", "node_advance", "fly_path",
+                     "fly_fear_margin")
 
 
 def scenario_defaults() -> dict[str, Any]:
@@ -145,7 +155,9 @@ def resolve(name: str, overrides: dict[str, Any] | None = None) -> dict[str, Any
 
 
 def _parameters(values: dict[str, Any]):
-    """The traced structures of resolved ``values``: (flock, herd, response, wind, belief, obs)."""
+    """The traced structures of resolved ``values``: (flock, herd, motion, m-waypoint's params,
+    response, wind, belief, obs). m-waypoint's are built (checked) whatever the policy: the
+    run's record lists them."""
     fp = settings.fields_of(values, "FlockParams")
     v_d = fp.pop("v_d", (1.0, 0.0, 0.0))
     try:
@@ -153,13 +165,17 @@ def _parameters(values: dict[str, Any]):
     except (TypeError, ValueError) as exc:
         raise ParameterError(f"v_d must be a list of 3 numbers, got {v_d!r}") from exc
     hp = settings.fields_of(values, "HerdParams")
-    for k, v in list(fp.items()) + list(hp.items()):
+    mp = settings.fields_of(values, "MotionParams")
+    wp = settings.fields_of(values, "MWaypointParams")
+    for k, v in list(fp.items()) + list(hp.items()) + list(wp.items()) + list(mp.items()):
         if k in SWITCHES:
-            continue  # a name or 0/1, checked by HerdParams.calibrated
+            continue  # a name or 0/1, checked by the structure's calibrated
         if isinstance(v, (bool, str)) or not isinstance(v, (int, float)):
             raise ParameterError(f"{k} must be a number, got {v!r}")
     flock = FlockParams.paper(v_d=v_d, **fp)
     herd = HerdParams.calibrated(**hp)
+    wparams = mwaypoint.MWaypointParams.calibrated(**wp)
+    motion = MotionParams.calibrated(**mp)
     response = ResponseParams.defaults(**settings.fields_of(values, "ResponseParams"))
     wind = WindParams.calm(**settings.fields_of(values, "WindParams"))
     belief = belief_params(flock, values)
@@ -169,7 +185,7 @@ def _parameters(values: dict[str, Any]):
     # traced zero-noise tracker agrees to rounding only, XLA fusing the extra operations
     # differently)
     obs = obs if any(float(v) != 0.0 for v in obs_over.values()) else None
-    return flock, herd, response, wind, belief, obs
+    return flock, herd, motion, wparams, response, wind, belief, obs
 
 
 def _steps(values: dict[str, Any], sc: dict[str, Any], herd: HerdParams, v_d) -> tuple[int, float]:
@@ -203,10 +219,10 @@ def _config(values: dict[str, Any], n: int, steps: int, dt: float, policy_name: 
     stride = validate.check_int("stride", stride, 0) if stride else 0
     if stride and stride % block:
         stride = block * max(1, round(stride / block))
-    for k in ("m", "n_samples"):
-        kw[k] = _int(values, k)
-    for k in ("n_eval", "n_pool"):
-        kw[k] = _int(values, k) if values.get(k) else None
+    # m-waypoint's sample counts are checked whatever the policy (the run's record lists them);
+    # the policy's own static config (m-waypoint's: MWaypointConfig) travels in policy_config
+    mwaypoint.make_config(values)
+    kw["policy_config"] = policy_base.policy_config(policies.get(policy_name), values)
     if not isinstance(kw.get("response", "paper"), str):
         raise ParameterError(f"response must be a name, got {kw['response']!r}")
     kw.update(n_max=validate.check_int("n_max", values.get("n_max") or n, 1), steps=steps,
@@ -233,13 +249,14 @@ def _policy(values: dict[str, Any], herd: HerdParams):
     pol = policies.get(policy_name)
     if not 1 <= k_p <= MAX_PURSUERS:
         raise ParameterError(f"n_pursuers must be in 1..{MAX_PURSUERS}, got {k_p}")
-    return policy_name, k_p, pol.make_params(k_p, herd, policy_overrides(values)), values
+    return (policy_name, k_p,
+            policy_base.policy_params(pol, k_p, herd, policy_overrides(values), values), values)
 
 
 def build(name: str, overrides: dict[str, Any] | None = None, pursuer_on: bool = True):
     """Preset ``name`` with ``overrides`` -> (Scenario, HerdConfig, info dict of all settings)."""
     values = resolve(name, overrides)
-    flock, herd, response, wind, belief, obs = _parameters(values)
+    flock, herd, motion, wparams, response, wind, belief, obs = _parameters(values)
     if values.get("response") == "delayed":
         tau_max = float(values.get("response.tau_max", HerdConfig.response_tau_max))
         if float(response.tau_r) > tau_max + 1e-12:
@@ -264,9 +281,11 @@ def build(name: str, overrides: dict[str, Any] | None = None, pursuer_on: bool =
         cfg.n_max, records=steps // cfg.stride if cfg.stride else 0))
     validate.check_step(f"preset {name}", dt, **step_model(flock, n, cfg, herd.R_min,
                                                              pursuer_on))
-    scen = make_scenario(flock, herd, **_scenario_kwargs(sc, cfg, pursuer_on, response, wind))
+    scen = make_scenario(flock, herd, **_scenario_kwargs(sc, cfg, pursuer_on, response, wind),
+                         motion=motion)
     scen = scen.replace(policy_params=pol_params, belief=belief, obs=obs)
-    return scen, cfg, _info(name, values, sc, cfg, flock, herd, response, wind, belief, obs)
+    return scen, cfg, _info(name, values, sc, cfg, flock, (herd, wparams, motion), response,
+                            wind, belief, obs)
 
 
 def _scenario_kwargs(sc: dict[str, Any], cfg: HerdConfig, pursuer_on: bool, response, wind):
@@ -287,15 +306,19 @@ def _scenario_kwargs(sc: dict[str, Any], cfg: HerdConfig, pursuer_on: bool, resp
         response=response, wind=wind)
 
 
-def _info(name, values, sc, cfg, flock, herd, response, wind, belief, obs) -> dict[str, Any]:
-    """Every setting of a built run, by key (the summary's and the manifest's record)."""
+def _info(name, values, sc, cfg, flock, herding, response, wind, belief,
+          obs) -> dict[str, Any]:
+    """Every setting of a built run, by key (the summary's and the manifest's record);
+    ``herding``: (HerdParams, MWaypointParams, MotionParams)."""
     info = dict(preset=name, **sc, steps=cfg.steps, policy=cfg.policy,
                 n_pursuers=cfg.n_pursuers,
                 **{k: values[k] for k in ("policy_folder", "policy_theta_sha256") if k in values})
     info.update({settings.POLICY_PREFIX + k: v for k, v in policy_overrides(values).items()})
-    info.update({f.name: float(getattr(herd, f.name)) for f in dataclasses.fields(herd)})
-    info.update({k: switch_name(k, getattr(herd, k)) for k in SWITCHES})
-    info.update(dict(dt=cfg.dt, m=cfg.m, n_samples=cfg.n_samples, block=cfg.block,
+    floats = {k: float(getattr(st, k)) for st in herding for k in st.field_names()}
+    info.update({k: floats[k] for k in HERDING_INFO_KEYS})
+    info.update({k: switch_name(k, floats[k]) for k in SWITCHES})
+    wc = mwaypoint.make_config(values)
+    info.update(dict(dt=cfg.dt, m=wc.m, n_samples=wc.n_samples, block=cfg.block,
                      v_d=[float(a) for a in flock.v_d]))
     info.update({"response": cfg.response, "response.tau_max": float(cfg.response_tau_max)})
     info.update({f"response.{k}": float(getattr(response, k))

@@ -1,4 +1,7 @@
-"""Algorithm 1's two motions of the pursuer, FLY and ENGAGE, and the engagement abort test.
+"""Algorithm 1's two motions of the pursuer, FLY and ENGAGE, and the engagement abort test: the
+policies' shared motion layer (m-waypoint, hold, drive, param and mlp all reach their targets
+with ``command``). Its floats are ``MotionParams`` (traced, ``Scenario.motion``); the world's
+bounds it reads (R_min, v_p_max) are ``HerdParams``'.
 
 Both are planned in the flock's frame (the CG moves at v_cg, the birds roughly with it) and
 return a world-frame velocity command u_p (eq. 14: x_p' = u_p) with ||u_p|| <= v_p_max.
@@ -18,11 +21,75 @@ while the pursuer holds station.
 """
 from __future__ import annotations
 
+from typing import Any
+
 import jax.numpy as jnp
 import numpy as np
 
-__all__ = ["fly", "engage", "engage_abort", "clip_speed", "repulsion", "outside_gate",
-           "GATE_TOL", "CLEAR_TOL"]
+from jaxflock import struct
+from jaxflock.herding.switches import (DEFAULT_SWITCHES, SWITCHES, calibrated_values,
+                                       check_scalars, switch_code)
+
+__all__ = ["MotionParams", "fly", "engage", "engage_abort", "clip_speed", "repulsion",
+           "outside_gate", "command", "GATE_TOL", "CLEAR_TOL"]
+
+
+@struct.dataclass
+class MotionParams:
+    """Floats of the pursuer's motion primitives FLY and ENGAGE (m, m/s, 1/s). All traced.
+
+    Attributes:
+      fly_margin: FLY potential-field buffer beyond R_min, m.
+      engage_margin: ENGAGE repulsion buffer beyond R_min, m.
+      k_rep: potential-field repulsion speed at R_min, m/s.
+      k_hold: ENGAGE station-keeping gain, 1/s.
+      k_arrive: FLY arrival gain (relative speed <= k_arrive * distance), 1/s.
+      fly_path: FLY between waypoints: 0 ``inside`` (slide round the flock at the node's own
+        clearance clipped to [R_min, R_min + fly_margin]: the pursuer stays within R_fear of
+        the flock and keeps pushing), 1 ``outside`` (leave to R_fear + ``fly_fear_margin`` of
+        every bird, slide round the flock at that level, enter only towards the next node: the
+        entry is ENGAGE, the node's tau_e runs from the arrival; docs/interpretations.md).
+      fly_fear_margin: ``fly_path = outside``: the level beyond R_fear the pursuer keeps, m.
+    """
+
+    fly_margin: Any
+    engage_margin: Any
+    k_rep: Any
+    k_hold: Any
+    k_arrive: Any
+    fly_path: Any = DEFAULT_SWITCHES["fly_path"]
+    fly_fear_margin: Any = 1.0
+
+    @classmethod
+    def calibrated(cls, **overrides: float) -> "MotionParams":
+        """The calibrated defaults of docs/parameters.md; keyword overrides win."""
+        values = calibrated_values(
+            dict(fly_margin=2.0, engage_margin=0.5, k_rep=2.0, k_hold=2.0, k_arrive=1.0,
+                 fly_path=DEFAULT_SWITCHES["fly_path"], fly_fear_margin=1.0),
+            overrides, "MotionParams")
+        return cls(**values).validate()
+
+    @classmethod
+    def field_names(cls) -> tuple[str, ...]:
+        import dataclasses
+
+        return tuple(f.name for f in dataclasses.fields(cls))
+
+    def validate(self) -> "MotionParams":
+        """Check concrete values; raise ``ParameterError`` naming the first bad field."""
+        from jaxflock.errors import ParameterError
+
+        vals = check_scalars(self, self.field_names())
+        for name in ("k_hold", "k_arrive"):
+            if vals[name] <= 0:
+                raise ParameterError(f"{name} must be > 0, got {vals[name]}")
+        for name in ("fly_margin", "engage_margin", "k_rep", "fly_fear_margin"):
+            if vals[name] < 0:
+                raise ParameterError(f"{name} must be >= 0, got {vals[name]}")
+        for name in SWITCHES:
+            if name in vals:
+                switch_code(name, vals[name])
+        return self
 
 #: width (m) of the band above the sliding level over which the FLY field builds up
 _BAND = 1.0
@@ -82,8 +149,9 @@ def _slide(e_hat, n_hat, w, dtype):
     return d_hat / jnp.maximum(_safe_norm(d_hat), 1e-9)
 
 
-def fly(x_p, target, x, mask, v_cg, hp):
-    """FLY: velocity command (3,) m/s towards ``target`` (3,) around the flock x (n_max, 3).
+def fly(x_p, target, x, mask, v_cg, hp, mp):
+    """FLY: velocity command (3,) m/s towards ``target`` (3,) around the flock x (n_max, 3);
+    ``hp``: the world's HerdParams (R_min, v_p_max), ``mp``: MotionParams.
 
     The sliding level L is the target's own clearance clipped to [R_min, R_min + fly_margin]:
     the pursuer never goes deeper towards the flock than its node requires, so it can still
@@ -94,7 +162,7 @@ def fly(x_p, target, x, mask, v_cg, hp):
     e_hat = e / jnp.maximum(dist, 1e-9)
     dt_ = x - target[None, :]
     d_t = jnp.sqrt(jnp.min(jnp.where(mask, jnp.sum(dt_ * dt_, axis=-1), jnp.inf)))
-    level = jnp.clip(d_t, hp.R_min, hp.R_min + hp.fly_margin)
+    level = jnp.clip(d_t, hp.R_min, hp.R_min + mp.fly_margin)
     n_hat, w = repulsion(x_p, x, mask, level, level + _BAND)
     d_hat = _slide(e_hat, n_hat, w, x_p.dtype)
     d_hat = d_hat / jnp.maximum(_safe_norm(d_hat), 1e-9)
@@ -102,16 +170,16 @@ def fly(x_p, target, x, mask, v_cg, hp):
     vd = jnp.dot(v_cg, d_hat)
     disc = jnp.maximum(vd * vd - jnp.dot(v_cg, v_cg) + hp.v_p_max ** 2, 0.0)
     s_max = -vd + jnp.sqrt(disc)
-    s = jnp.minimum(s_max, hp.k_arrive * dist)
-    n_rep, w_rep = repulsion(x_p, x, mask, hp.R_min, hp.R_min + hp.engage_margin)
-    u = v_cg + s * d_hat + hp.k_rep * w_rep * n_rep
+    s = jnp.minimum(s_max, mp.k_arrive * dist)
+    n_rep, w_rep = repulsion(x_p, x, mask, hp.R_min, hp.R_min + mp.engage_margin)
+    u = v_cg + s * d_hat + mp.k_rep * w_rep * n_rep
     return clip_speed(u, hp.v_p_max)
 
 
-def engage(x_p, target, x, mask, v_cg, hp):
+def engage(x_p, target, x, mask, v_cg, hp, mp):
     """ENGAGE: hold ``target`` = x_cg + waypoint (3,) relative to the moving CG."""
-    n_hat, w = repulsion(x_p, x, mask, hp.R_min, hp.R_min + hp.engage_margin)
-    u = v_cg + hp.k_hold * (target - x_p) + hp.k_rep * w * n_hat
+    n_hat, w = repulsion(x_p, x, mask, hp.R_min, hp.R_min + mp.engage_margin)
+    u = v_cg + mp.k_hold * (target - x_p) + mp.k_rep * w * n_hat
     return clip_speed(u, hp.v_p_max)
 
 
@@ -145,7 +213,7 @@ def _field(unit, d, mask, lo, hi):
     return jnp.where(w > 0, 1.0, 0.0) * n_hat, w
 
 
-def outside_gate(x_p, target, x, mask, R_fear, hp):
+def outside_gate(x_p, target, x, mask, R_fear, mp):
     """``fly_path = outside``: (least pursuer-bird distance, the node's gate radius), m.
 
     The pursuer keeps the level L = R_fear + fly_fear_margin from every bird while it flies;
@@ -159,17 +227,18 @@ def outside_gate(x_p, target, x, mask, R_fear, hp):
         return jnp.where(ok, jnp.sqrt(jnp.where(ok, m2, 1.0)), 0.0)
 
     d_p, d_t = least(x_p), least(target)
-    L = R_fear + hp.fly_fear_margin
+    L = R_fear + mp.fly_fear_margin
     return d_p, jnp.maximum(L - d_t, 0.0) + GATE_TOL
 
 
-def command(x_p, target, x, mask, v_cg, hp, engaged, R_fear=None):
+def command(x_p, target, x, mask, v_cg, hp, mp, engaged, R_fear=None):
     """FLY or ENGAGE command in one pass over the birds (what the rollout calls).
 
     Same result as ``engage(...)`` where ``engaged`` else ``fly(...)``; the bird-pursuer
     geometry is computed once and shared by the sliding field and the repulsion.
 
-    ``R_fear`` given (the herder's): ``hp.fly_path`` selects FLY's reading, 0 ``inside`` (the
+    ``hp``: the world's HerdParams (R_min, v_p_max); ``mp``: MotionParams. ``R_fear`` given
+    (the herder's): ``mp.fly_path`` selects FLY's reading, 0 ``inside`` (the
     above, bit for bit) or 1 ``outside``: the same sliding field with its level at
     L = R_fear + fly_fear_margin (not at the node's clearance), so the pursuer goes round the
     flock where no bird is within R_fear of it; below L - 1 m it heads straight out (away from
@@ -179,25 +248,25 @@ def command(x_p, target, x, mask, v_cg, hp, engaged, R_fear=None):
     r = x_p[None, :] - x
     d = _safe_norm(r)
     unit = r / jnp.maximum(d, 1e-6)[:, None]
-    n_rep, w_rep = _field(unit, d, mask, hp.R_min, hp.R_min + hp.engage_margin)
-    rep = hp.k_rep * w_rep * n_rep
-    u_eng = v_cg + hp.k_hold * (target - x_p) + rep
+    n_rep, w_rep = _field(unit, d, mask, hp.R_min, hp.R_min + mp.engage_margin)
+    rep = mp.k_rep * w_rep * n_rep
+    u_eng = v_cg + mp.k_hold * (target - x_p) + rep
     # FLY
     e = target - x_p
     dist = _safe_norm(e)
     e_hat = e / jnp.maximum(dist, 1e-9)
     dt_ = x - target[None, :]
     d_t = jnp.sqrt(jnp.min(jnp.where(mask, jnp.sum(dt_ * dt_, axis=-1), jnp.inf)))
-    level = jnp.clip(d_t, hp.R_min, hp.R_min + hp.fly_margin)
+    level = jnp.clip(d_t, hp.R_min, hp.R_min + mp.fly_margin)
     n_hat, w = _field(unit, d, mask, level, level + _BAND)
     d_hat = _slide(e_hat, n_hat, w, x_p.dtype)
     d_hat = d_hat / jnp.maximum(_safe_norm(d_hat), 1e-9)
     vd = jnp.dot(v_cg, d_hat)
     disc = jnp.maximum(vd * vd - jnp.dot(v_cg, v_cg) + hp.v_p_max ** 2, 0.0)
-    s = jnp.minimum(-vd + jnp.sqrt(disc), hp.k_arrive * dist)
+    s = jnp.minimum(-vd + jnp.sqrt(disc), mp.k_arrive * dist)
     u_fly = v_cg + s * d_hat + rep
     if R_fear is not None:
-        L = R_fear + hp.fly_fear_margin
+        L = R_fear + mp.fly_fear_margin
         n_o, w_o = _field(unit, d, mask, L, L + _BAND)
         d_o = _slide(e_hat, n_o, w_o, x_p.dtype)
         deep = jnp.clip(w_o - 1.0, 0.0, 1.0)  # 0 at L, 1 from L - BAND down: straight out
@@ -206,5 +275,5 @@ def command(x_p, target, x, mask, v_cg, hp, engaged, R_fear=None):
         vo = jnp.dot(v_cg, d_o)
         disc_o = jnp.maximum(vo * vo - jnp.dot(v_cg, v_cg) + hp.v_p_max ** 2, 0.0)
         u_out = v_cg + (-vo + jnp.sqrt(disc_o)) * d_o + rep
-        u_fly = jnp.where(hp.fly_path > 0.5, u_out, u_fly)
+        u_fly = jnp.where(mp.fly_path > 0.5, u_out, u_fly)
     return clip_speed(jnp.where(engaged, u_eng, u_fly), hp.v_p_max)

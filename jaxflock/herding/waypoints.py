@@ -9,7 +9,7 @@ Fixed shapes throughout (jit/vmap-able):
    are uniform in X_p (intersected with the box, which contains all of X_p for z_half >= R_fear).
 2. rho (eq. 17, signed towards the chosen locus, evaluated as if the pursuer arrives closing on the
    flock) at every candidate.
-3. Selection (``HerdParams.selection``, docs/interpretations.md):
+3. Selection (``MWaypointParams.selection``, docs/interpretations.md):
    ``greedy`` (0): in descending rho, take the best eligible candidate (valid, rho > 0), drop
    every candidate within delta_w of it, repeat m times.
    ``paper`` (1): Alg. 2 as printed: scan the candidates in sample order, accept one when
@@ -17,7 +17,7 @@ Fixed shapes throughout (jit/vmap-able):
    accepted ones by descending rho and keep the first m. Both satisfy Definition 2; greedy
    keeps the best candidate, the printed scan can lose it to a worse one that came first.
 
-MaxSampleNumber (``HerdParams.sampling``): ``box`` (0) counts draws: the first ``n_samples``
+MaxSampleNumber (``MWaypointParams.sampling``): ``box`` (0) counts draws: the first ``n_samples``
 box draws, rho at (up to) the first ``n_eval`` of them in X_p. ``paper`` (1) counts samples in
 X_p: the first ``n_eval`` (or ``n_samples``) in-X_p samples of a pool of ``n_pool`` draws
 (the static-shape stand-in for "draw until"; the pool can run short, then fewer are used).
@@ -104,7 +104,7 @@ def _rho_weights(d2, p, model: str, rp):
     return w
 
 
-def select_waypoints(key, x, mask, x_cg, side, sigma, p, hp, m: int, n_samples: int,
+def select_waypoints(key, x, mask, x_cg, side, sigma, p, hp, wp, m: int, n_samples: int,
                      sample_3d: bool = False, u=None, n_eval: int | None = None,
                      n_pool: int | None = None, model: str = "paper", rp=None):
     """Algorithm 2 (see module docstring).
@@ -112,14 +112,15 @@ def select_waypoints(key, x, mask, x_cg, side, sigma, p, hp, m: int, n_samples: 
     Args:
       key: PRNG key; x: (n_max, 3); mask: (n_max,); x_cg: (3,) centroid (m).
       side: +-1 locus; sigma: +-1 sign of eq. (17) that deviates towards it.
-      p: FlockParams; hp: HerdParams (R_min, R_PZ, s, delta_w, z_half).
+      p: FlockParams; hp: the world's HerdParams (R_min, R_PZ, s); wp: m-waypoint's
+        MWaypointParams (delta_w, z_half, sampling, selection).
       m, n_samples, sample_3d: static.
       u: optional uniforms replacing the draw from ``key`` (see ``sample_X_p``).
       n_eval: static; evaluate rho only at the first ``n_eval`` samples that lie in X_p
         (None: at all of them).
-      n_pool: static; box draws (None: n_samples). ``hp.sampling`` = box uses the first
+      n_pool: static; box draws (None: n_samples). ``wp.sampling`` = box uses the first
         n_samples of them, = paper all of them (see the module docstring).
-      hp.selection: 0 greedy, 1 paper (module docstring).
+      wp.selection: 0 greedy, 1 paper (module docstring).
       model: static; the response model F_p (eq. 14) is evaluated with, the herder's belief
         (``HerdConfig.planning_response``): ``paper``, ``delayed`` and ``heterogeneous`` use
         eq. (5) (a delay does not change a static evaluation; the herder cannot know which bird
@@ -132,10 +133,10 @@ def select_waypoints(key, x, mask, x_cg, side, sigma, p, hp, m: int, n_samples: 
       (W_rel (m, 3) waypoints minus x_cg, valid (m,) bool, rho (m,) signed rho in m^2/s^2).
     """
     P = int(n_samples if n_pool is None else n_pool)
-    s, ok, d2 = sample_X_p(key, x, mask, hp.R_min, p.R_fear, P, hp.z_half, sample_3d, u)
+    s, ok, d2 = sample_X_p(key, x, mask, hp.R_min, p.R_fear, P, wp.z_half, sample_3d, u)
     R_div = hp.R_PZ + hp.s
     if P > n_samples:  # sampling = box counts the first n_samples draws only
-        ok = ok & ((hp.sampling > 0.5) | (jnp.arange(P) < n_samples))
+        ok = ok & ((wp.sampling > 0.5) | (jnp.arange(P) < n_samples))
     if not n_eval:
         n_eval = n_samples
     if n_eval < P:
@@ -161,7 +162,7 @@ def select_waypoints(key, x, mask, x_cg, side, sigma, p, hp, m: int, n_samples: 
     # eq. (17), f = 0: k . (r_dc x (k_g v_d + F_p)), signed towards the chosen locus
     r = sigma * (rd[0] * (p.k_g * v_d[1] + F_y) - rd[1] * (p.k_g * v_d[0] + F_x))
     score = jnp.where(ok & (r > 0.0), r, -jnp.inf)
-    dw2 = hp.delta_w * hp.delta_w
+    dw2 = wp.delta_w * wp.delta_w
 
     planes = [s[:, c] for c in range(3)]  # (S,) each: no trailing axis of 3 under vmap
     idx = jnp.arange(score.shape[0])
@@ -202,6 +203,6 @@ def select_waypoints(key, x, mask, x_cg, side, sigma, p, hp, m: int, n_samples: 
         acc, _ = jax.lax.scan(scan_one, jnp.zeros_like(elig), (near, elig, idx))
         return picks(jnp.where(acc, score, -jnp.inf), False)
 
-    W, valid, rv = jax.lax.cond(hp.selection > 0.5, printed, greedy, score)
+    W, valid, rv = jax.lax.cond(wp.selection > 0.5, printed, greedy, score)
     W_rel = jnp.where(valid[:, None], W - x_cg[None, :], 0.0)
     return W_rel, valid, rv

@@ -57,7 +57,7 @@ import numpy as np
 from jaxflock import metrics, struct
 from jaxflock import response as resp_mod
 from jaxflock import wind as wind_mod
-from jaxflock.herding import geometry, safety, tracker
+from jaxflock.herding import geometry, pursuer, safety, tracker
 from jaxflock.herding.policies import base as pbase
 from jaxflock.herding.policies.base import Context, Observation
 from jaxflock.herding.scenario import HerdConfig, Scenario
@@ -318,8 +318,10 @@ def _setup(key, scenario: Scenario, cfg: HerdConfig, params) -> _Run:
     # model mismatch: the policy plans with the belief (gains, radii, response model), the
     # flock flies the truth (p, cfg.response); no belief: the truth
     p_belief = p if scenario.belief is None else _cast(scenario.belief, dt_)
-    ctx = Context(cfg=cfg, k=k, dtype=dt_, p=p_belief, hp=hp, v_d=v_d, v_hat=v_hat,
-                  v_perp=v_perp, R_div=R_div, n=n, maskf=maskf, pursuer_on=on,
+    motion = _cast(pursuer.MotionParams.calibrated() if scenario.motion is None
+                   else scenario.motion, dt_)
+    ctx = Context(cfg=cfg, k=k, dtype=dt_, p=p_belief, hp=hp, motion=motion, v_d=v_d,
+                  v_hat=v_hat, v_perp=v_perp, R_div=R_div, n=n, maskf=maskf, pursuer_on=on,
                   response=cfg.planning_response, rp=rp)
     delayed = cfg.response == "delayed"
     n_buf = resp_mod.buffer_length(cfg.response_tau_max, dt) if delayed else 0
@@ -644,7 +646,7 @@ def herd(key, scenario: Scenario, cfg: HerdConfig, params=None):
     Args:
       key: PRNG key (the policy's keys derive from it: module docstring).
       scenario: Scenario (initial flock, FlockParams, HerdParams, pursuer starts, pursuer_on,
-        policy_params).
+        policy_params, motion).
       cfg: HerdConfig (static).
       params: the policy's parameters (a pytree); None: ``scenario.policy_params``.
     Returns:

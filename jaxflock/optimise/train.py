@@ -1,5 +1,6 @@
-"""``jaxflock policy train SPEC.toml --out DIR``: evolution-strategy training of a ``param`` or
-``mlp`` policy on the batch simulator, checkpointed every generation, resumable after a kill.
+"""``jaxflock policy train SPEC.toml --out DIR``: evolution-strategy training of a ``param``,
+``mlp`` or ``mwaypoint`` policy (``learned.TRAINABLE``: m-waypoint's theta is 6 log-multipliers
+on its calibrated floats, policies/mwaypoint.py) on the batch simulator, checkpointed every generation, resumable after a kill.
 
 One generation: the ES draws a population of P thetas (``es.ask``); the scenarios of the
 generation (``per_generation`` of them, drawn from the training distribution with
@@ -23,7 +24,7 @@ holder; the OS lets go of it when the holder ends, killed or not.
 
 Spec (TOML)::
 
-    [policy]   name = "param" | "mlp"; init_seed = 0
+    [policy]   name = "param" | "mlp" | "mwaypoint"; init_seed = 0
     [es]       population = 16; generations = 20; sigma = 0.3; lr = 0.1; seed = 0;
                ties = "index" | "average" (es.centered_ranks: "average" gives a generation
                whose members tie, e.g. all succeed, no step; "index", the default, is the rule
@@ -127,11 +128,11 @@ def check_spec(data: dict) -> dict:
                 raise ParameterError(f"unknown key {table}.{k} (known: "
                                      f"{', '.join(DEFAULTS[table])})")
             spec[table][k] = v
-    from jaxflock.herding.policies.learned import param_dim
+    from jaxflock.herding.policies.learned import TRAINABLE, param_dim
     from jaxflock import presets
 
     if not isinstance(spec["policy"]["name"], str):
-        raise ParameterError(f"policy.name must be 'param' or 'mlp', got "
+        raise ParameterError(f"policy.name must be one of {', '.join(TRAINABLE)}, got "
                              f"{spec['policy']['name']!r}")
     param_dim(spec["policy"]["name"])
     check_int("policy.init_seed", spec["policy"]["init_seed"], 0)
@@ -203,7 +204,7 @@ def _compiled(cfg):
         from jaxflock.herding import world
 
         def one(key, scenario, theta):
-            summ, _ = world.herd(key, scenario, cfg, {"theta": theta})
+            summ, _ = world.herd(key, scenario, cfg, _with_theta(scenario.policy_params, theta))
             return summ
 
         inner = jax.vmap(one, in_axes=(0, 0, None))
@@ -215,6 +216,14 @@ def _compiled(cfg):
 
         _COMPILED[cfg] = jax.jit(program)
     return _COMPILED[cfg]
+
+
+def _with_theta(params, theta):
+    """The scenario's policy parameters with ``theta`` in place of its own (param / mlp: the
+    dict {"theta": ...}; m-waypoint: MWaypointParams.theta)."""
+    if isinstance(params, dict) or params == ():
+        return dict(params or {}, theta=theta)
+    return params.replace(theta=theta)
 
 
 class _Problem:

@@ -6,8 +6,9 @@ overrides any of its keys. Parameters a spec may fix or vary:
 
 - ``preset`` itself (e.g. a grid over paper-fig16 / paper-fig17);
 - the flock: every FlockParams field (``k_s k_a k_g k_p R_safe R_com R_fear R_agg``, ``v_d``);
-- the herder: every HerdParams field (``R_PZ s tau_e t_samp_max delta_w R_min eps_fly v_p_max``
-  ...); ``R_min = "R_agg"`` ties the approach bound to the row's R_agg (Fig. 17-18),
+- the world (HerdParams: ``R_PZ s R_min v_p_max eps_div``), m-waypoint's floats
+  (MWaypointParams: ``tau_e t_samp_max delta_w eps_fly ...``) and the motion primitives'
+  (MotionParams: ``fly_margin k_hold fly_path ...``), by their plain names; ``R_min = "R_agg"`` ties the approach bound to the row's R_agg (Fig. 17-18),
   ``"eq11"`` / ``"eq12"`` to max(R_agg, eq. 11 / 12); each from the row's ``belief.KEY``
   where it gives one (the bound is the herder's: presets.approach_bound);
 - the flock's evasion response and the wind: ``response.KEY`` (jaxflock.response.ResponseParams:
@@ -28,8 +29,9 @@ tau_f, the flight time between waypoints, is an outcome of the geometry and of t
 speed, not an input: sweep it through ``v_p_max`` and ``tau_e`` and read the measured ratio
 ``tau_f_s / tau_e_s`` from the results.
 
-Config (static): the HerdConfig fields (``dt m n_samples block integrator graph frag_every``)
-and ``t_max`` (s; steps = t_max / dt; default: as the presets, from the largest start distance).
+Config (static): the HerdConfig fields (``dt block integrator graph frag_every``), the
+policy's own static keys (m-waypoint's MWaypointConfig: ``m n_samples n_eval n_pool``, carried as
+``HerdConfig.policy_config``) and ``t_max`` (s; steps = t_max / dt; default: as the presets, from the largest start distance).
 The trajectory is never recorded in a sweep.
 
 Building: the flock of a row is made once (perturbed with the row's ``seed``, relaxed) and cached
@@ -49,8 +51,10 @@ import numpy as np
 
 from jaxflock import herding as h
 from jaxflock import presets, settings
+from jaxflock.herding.policies import base as policy_base
+from jaxflock.herding.policies import mwaypoint
 from jaxflock.herding.policies.store import resolve_policy
-from jaxflock.herding.scenario import SWITCHES
+from jaxflock.herding.pursuer import MotionParams
 from jaxflock.errors import ParameterError
 from jaxflock.params import DEFAULT_V_D
 from jaxflock.sweep.kinds import FLOCK_FIELDS, flock_params_from_row
@@ -73,7 +77,7 @@ def _row_keys() -> tuple[str, ...]:
     initial condition (not seed/t_max/steps) and the policies' ``policy.KEY``."""
     scenario = [k for k in presets.scenario_defaults() if k not in ("seed", "t_max")]
     traced = [k for k in settings.names(static=False) if settings.KEYS[k].group != "scenario"]
-    keys = ["preset"] + list(FLOCK_FIELDS) + ["v_d"] + list(h.HerdParams.field_names())
+    keys = ["preset"] + list(FLOCK_FIELDS) + ["v_d"] + list(presets.HERDING_INFO_KEYS)
     keys += scenario + traced + list(settings.policy_keys())
     return tuple(dict.fromkeys(keys))
 
@@ -196,8 +200,7 @@ class HerdingKind:
     def check_row(self, r: dict):
         p = flock_params_from_row(r)
         check_heading(p.v_d)
-        h.HerdParams.calibrated(**{k: (r[k] if k in SWITCHES else float(r[k]))
-                                   for k in h.HerdParams.field_names() if k in r})
+        _herding_params(r)
         presets.ResponseParams.defaults(**_floats(settings.fields_of(r, "ResponseParams")))
         presets.WindParams.calm(**_floats(settings.fields_of(r, "WindParams")))
         presets.belief_params(p, {k: float(v) for k, v in r.items()
@@ -217,23 +220,25 @@ class HerdingKind:
         that a key the policy does not take is refused before any folder is written."""
         from jaxflock.herding import policies
 
-        hp = h.HerdParams.calibrated(**{k: (row[k] if k in SWITCHES else float(row[k]))
-                                        for k in h.HerdParams.field_names()
-                                        if row.get(k) is not None})
-        policies.get(str(cfg.policy)).make_params(int(cfg.n_pursuers), hp,
-                                                    presets.policy_overrides(row))
+        hp, _, _ = _herding_params(row)
+        policy_base.policy_params(policies.get(str(cfg.policy)), int(cfg.n_pursuers), hp,
+                                  presets.policy_overrides(row), row)
 
     def make_config(self, config: dict, n_max: int):
         common = {k: v for k, v in presets.PRESETS[DEFAULT_PRESET].items()
                   if k in _static_keys() and k not in _CONFIG_SKIP}
-        kw = settings.fields_of(dict(common, **{k: v for k, v in config.items()
-                                                if k != "t_max"}), "HerdConfig")
+        static = dict(common, **{k: v for k, v in config.items() if k != "t_max"})
+        kw = settings.fields_of(static, "HerdConfig")
         dt = check_number("dt", kw.get("dt", h.HerdConfig().dt), lo=0, lo_open=True)
         check_number("t_max", config["t_max"], lo=0, lo_open=True)
-        if kw.get("n_eval") == 0:
-            kw["n_eval"] = None  # as the presets: 0 evaluates rho at every sample
+        # m-waypoint's counts checked whatever the policy (as the presets); the policy's own
+        # static config (n_eval = 0: rho at every sample) travels in policy_config
+        mwaypoint.make_config(static)
+        from jaxflock.herding import policies
+
+        pol = policies.get(str(kw.get("policy", h.HerdConfig.policy)))
         return h.HerdConfig(n_max=int(n_max), steps=max(1, int(math.ceil(config["t_max"] / dt))),
-                            stride=0, **kw)
+                            stride=0, policy_config=policy_base.policy_config(pol, static), **kw)
 
     def R_div(self, r: dict) -> float:
         """R_div = R_PZ + s (Section II-C) of a resolved row, m."""
@@ -331,6 +336,13 @@ def _static_keys() -> tuple[str, ...]:
 
 #: the groups whose traced keys do not change the initial flock (applied after its cache)
 _LATE_GROUPS = ("response", "wind", "belief", "obs")
+
+
+def _herding_params(r: dict):
+    """(HerdParams, MWaypointParams, MotionParams) of a resolved row's plain keys (checked)."""
+    return (h.HerdParams.calibrated(**_floats(settings.fields_of(r, "HerdParams"))),
+            mwaypoint.MWaypointParams.calibrated(**settings.fields_of(r, "MWaypointParams")),
+            MotionParams.calibrated(**settings.fields_of(r, "MotionParams")))
 
 
 def _floats(d: dict) -> dict:

@@ -10,7 +10,8 @@ summary; the policy owns one decision, the commanded velocity of each of the k p
     act(key, state, obs, params, ctx)            -> (u (k, 3), state)   once per control period
     after(key, state, obs, params, ctx)          -> state          after the period's dynamics (optional)
     info(state)                                  -> PolicyInfo     what the world records (optional)
-    make_params(k, hp, overrides)                -> params pytree  (host side, from --set policy.KEY)
+    make_params(k, hp, overrides[, values])      -> params pytree  (host side, from --set policy.KEY)
+    make_config(values)                          -> static config  (host side; optional)
 
 ``key`` is a PRNG key (the world derives it: see world.py), ``state`` any pytree (it lives in the
 scan carry and is frozen with the rest once a scenario is done), ``obs`` an ``Observation``,
@@ -18,6 +19,15 @@ scan carry and is frozen with the rest once a scenario is done), ``obs`` an ``Ob
 ``ctx`` a ``Context`` of run constants (not a pytree: passed by closure). The policy kind is
 static (``HerdConfig.policy``). ``u`` is the *proposed* velocity: the world clips it to
 v_p_max, then passes it through the safety filter at every integration step.
+
+Parameters live with the policy: ``policy.KEY`` overrides (``Policy.keys``) and, for a policy
+with a ``group`` of the key table (m-waypoint: ``mwaypoint``), that group's plain keys
+(``tau_e``, ``m``): ``make_params`` then gets them as a fourth argument ``values`` ({key:
+value}, the resolved run's), and ``make_config(values)`` builds its static config, carried by
+``HerdConfig.policy_config`` (a policy reads it as ``ctx.cfg.policy_config``; None: its
+defaults). The motion primitives every shipped policy reaches its targets with
+(``pursuer.command``) read ``ctx.motion`` (``pursuer.MotionParams``, ``Scenario.motion``), the
+world's bounds ``ctx.hp`` (``HerdParams``).
 """
 from __future__ import annotations
 
@@ -30,7 +40,7 @@ from jaxflock import struct
 from jaxflock.errors import ParameterError
 
 __all__ = ["Observation", "Context", "Policy", "PolicyInfo", "register", "get", "names",
-           "default_info", "parse_overrides"]
+           "default_info", "parse_overrides", "policy_params", "policy_config"]
 
 
 @struct.dataclass
@@ -76,7 +86,9 @@ class Context:
       cfg: HerdConfig (static). k: number of pursuers (static). dtype: float dtype of the run.
       p: FlockParams the herder *believes* (``Scenario.belief``, else the truth; k_p not
         switched off by --no-pursuer). A policy plans with it; the flock flies the truth.
-      hp: HerdParams (the world's bounds and Algs. 1-2's floats).
+      hp: HerdParams (the world's: R_PZ, s, R_min, v_p_max, eps_div).
+      motion: ``pursuer.MotionParams`` of the motion primitives (``Scenario.motion``), in the
+        run's dtype.
       v_d, v_hat, v_perp: (3,) desired velocity and its horizontal unit axes.
       R_div: R_PZ + s. n: number of real birds (float). maskf: (n_max,) mask as floats.
       pursuer_on: 1.0 / 0.0 (--no-pursuer).
@@ -89,6 +101,7 @@ class Context:
     dtype: Any
     p: Any
     hp: Any
+    motion: Any
     v_d: Any
     v_hat: Any
     v_perp: Any
@@ -138,6 +151,11 @@ class Policy(NamedTuple):
     #: the policy.KEY names ``make_params`` accepts (for error messages and docs)
     keys: tuple[str, ...] = ()
     doc: str = ""
+    #: the key-table group of the policy's own plain keys (None: none); with one,
+    #: ``make_params(k, hp, overrides, values)`` gets the resolved {key: value}
+    group: str | None = None
+    #: ``make_config(values) -> hashable`` static config (``HerdConfig.policy_config``; None: none)
+    make_config: Callable | None = None
 
 
 _REGISTRY: dict[str, Policy] = {}
@@ -173,3 +191,16 @@ def parse_overrides(policy: Policy, overrides: dict[str, Any]) -> dict[str, Any]
         raise ParameterError(f"policy {policy.name!r} has no parameter(s) "
                              f"{', '.join('policy.' + b for b in bad)} (known: {known})")
     return dict(overrides)
+
+
+def policy_params(policy: Policy, k: int, hp, overrides: dict[str, Any],
+                  values: dict[str, Any] | None = None):
+    """``policy.make_params`` with the key table's ``values`` where the policy has a group."""
+    if policy.group is not None:
+        return policy.make_params(k, hp, overrides, values or {})
+    return policy.make_params(k, hp, overrides)
+
+
+def policy_config(policy: Policy, values: dict[str, Any] | None = None):
+    """The policy's static config from the key table's ``values`` (None: it has none)."""
+    return None if policy.make_config is None else policy.make_config(values or {})

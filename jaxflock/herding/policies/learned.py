@@ -42,7 +42,8 @@ from jaxflock.herding.policies.base import Policy, parse_overrides, register
 from jaxflock.herding.policies.simple import _hunit, _rot
 from jaxflock.errors import ParameterError
 
-__all__ = ["PARAM", "MLP", "pz_guard", "param_dim", "N_FEATURES", "HIDDEN", "init_theta"]
+__all__ = ["PARAM", "MLP", "pz_guard", "param_dim", "N_FEATURES", "HIDDEN", "init_theta",
+           "TRAINABLE"]
 
 #: metres kept between a pursuer and the PZ cylinder by the policies' own commands
 PZ_MARGIN = 2.0
@@ -51,19 +52,30 @@ HIDDEN = 16
 PARAM_DIM = 4
 
 
+#: the policies with a flat ``theta`` the trainer can optimise
+TRAINABLE = ("param", "mlp", "mwaypoint")
+
+
 def param_dim(name: str) -> int:
-    """Length of ``theta`` for policy ``name``."""
+    """Length of ``theta`` for policy ``name`` (``mwaypoint``: its 6 log-multipliers,
+    ``mwaypoint.THETA_FIELDS``)."""
     if name == "param":
         return PARAM_DIM
     if name == "mlp":
         return N_FEATURES * HIDDEN + HIDDEN + HIDDEN * 2 + 2
-    raise ParameterError(f"policy {name!r} has no flat theta")
+    if name == "mwaypoint":
+        from jaxflock.herding.policies.mwaypoint import THETA_DIM
+
+        return THETA_DIM
+    raise ParameterError(f"policy {name!r} has no flat theta (trainable: "
+                         f"{', '.join(TRAINABLE)})")
 
 
 def init_theta(name: str, seed: int = 0, scale: float = 0.1) -> np.ndarray:
-    """Initial theta: zeros for ``param``; small Gaussian weights for ``mlp`` (float64)."""
+    """Initial theta: zeros for ``param`` and ``mwaypoint`` (m-waypoint: the printed
+    algorithm); small Gaussian weights for ``mlp`` (float64)."""
     dim = param_dim(name)
-    if name == "param":
+    if name in ("param", "mwaypoint"):
         return np.zeros(dim)
     return np.random.default_rng(seed).normal(0.0, scale, dim)
 
@@ -129,7 +141,7 @@ def _go(obs, ctx, targets):
     us = []
     for i in range(ctx.k):
         t = pz_target(targets[i], ctx.hp.R_PZ)
-        u = pursuer.command(obs.x_p[i], t, obs.xT.T, obs.mask, obs.v_cg, ctx.hp,
+        u = pursuer.command(obs.x_p[i], t, obs.xT.T, obs.mask, obs.v_cg, ctx.hp, ctx.motion,
                             jnp.sum((obs.x_p[i] - t) ** 2) < 4.0)
         us.append(pz_velocity(obs.x_p[i], u, ctx.hp.R_PZ, ctx.hp.v_p_max, period))
     return jnp.stack(us)

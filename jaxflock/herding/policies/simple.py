@@ -64,7 +64,8 @@ def _reach(x_p, target, obs, ctx, arrive):
     """Alg. 1's primitives towards a station: FLY while farther than ``arrive``, then ENGAGE."""
     e = x_p - target
     engaged = jnp.sum(e * e) < arrive * arrive
-    return pursuer.command(x_p, target, obs.xT.T, obs.mask, obs.v_cg, ctx.hp, engaged)
+    return pursuer.command(x_p, target, obs.xT.T, obs.mask, obs.v_cg, ctx.hp, ctx.motion,
+                           engaged)
 
 
 def _init(key, obs, params, ctx):
