@@ -14,7 +14,7 @@ import pytest
 import policy_fixture as fx
 from test_herding_response import RECORDED, _assert_bitwise, _summary
 from jaxflock import presets
-from jaxflock.herding import HerdParams, herd_jit
+from jaxflock.herding import HerdParams, MWaypointParams, herd_jit
 from jaxflock.herding.waypoints import select_waypoints
 from jaxflock.params import PAPER_TABLE_I, FlockParams, ParameterError
 from jaxflock.response import ResponseParams
@@ -99,8 +99,10 @@ def _samples(x, u, R_fear):
                                     dict(k_g=0.4), dict(k_p=40.0, model="saturated")])
 def test_planner_uses_the_belief_as_the_numpy_reference(dtype, tol, belief):
     x, u, v_d = _planner_case(dtype)
-    hp = HerdParams.calibrated(selection="greedy", R_min=5.0)
-    hpd = {k: float(getattr(hp, k)) for k in ("R_min", "R_PZ", "s", "delta_w")}
+    hp = HerdParams.calibrated(R_min=5.0)
+    wp = MWaypointParams.calibrated(selection="greedy")
+    hpd = {k: float(getattr(hp, k)) for k in ("R_min", "R_PZ", "s")}
+    hpd["delta_w"] = float(wp.delta_w)
     belief = dict(belief)
     model = belief.pop("model", "paper")
     truth = FlockParams.paper(v_d=v_d)
@@ -114,9 +116,10 @@ def test_planner_uses_the_belief_as_the_numpy_reference(dtype, tol, belief):
     def plan(p, mdl):
         pj = jax.tree_util.tree_map(lambda a: jnp.asarray(a, dtype), p)
         hj = jax.tree_util.tree_map(lambda a: jnp.asarray(a, dtype), hp)
+        wj = jax.tree_util.tree_map(lambda a: jnp.asarray(a, dtype), wp)
         W, valid, _ = select_waypoints(None, jnp.asarray(x), jnp.asarray(mask), jnp.asarray(x_cg),
                                        jnp.asarray(side, dtype), jnp.asarray(sigma, dtype), pj,
-                                       hj, m, len(u), u=jnp.asarray(u), n_eval=None,
+                                       hj, wj, m, len(u), u=jnp.asarray(u), n_eval=None,
                                        model=mdl, rp=jax.tree_util.tree_map(
                                            lambda a: jnp.asarray(a, dtype), rp))
         return np.asarray(W)[np.asarray(valid)]

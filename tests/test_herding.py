@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from jaxflock import FlockParams
-from jaxflock.herding import (HerdConfig, HerdParams, herd_batch, herd_jit, make_scenario,
-                              stack_scenarios)
+from jaxflock.herding import (HerdConfig, HerdParams, MWaypointParams, herd_batch, herd_jit,
+                              make_scenario, stack_scenarios)
 from jaxflock.herding import rollout as hr
 
 P = FlockParams.paper()
@@ -19,7 +19,7 @@ HP = HerdParams.calibrated(R_min=5.0)
 def _scenario(**kw):
     args = dict(n=5, shape="dense", start_distance=300.0, seed=0, cfg=CFG)
     args.update(kw)
-    return make_scenario(P, HP, **args)
+    return make_scenario(P, HP, **args).replace(policy_params=MWaypointParams.calibrated())
 
 
 def _mirror(sc):
@@ -82,7 +82,8 @@ def test_no_pursuer_flies_into_the_pz():
 def test_batch_invariance_and_retrace_guard(base_and_mirror):
     sc, alone, mirrored = base_and_mirror
     others = [_scenario(seed=3, start_distance=250.0, lateral_offset=-4.0),
-              _scenario(n=8, seed=1).replace(herd=HerdParams.calibrated(R_min=6.0, tau_e=3.0))]
+              _scenario(n=8, seed=1).replace(herd=HerdParams.calibrated(R_min=6.0),
+                                             policy_params=MWaypointParams.calibrated(tau_e=3.0))]
     before = hr.TRACE_COUNT["herd"]
     batch = stack_scenarios([others[0], sc, others[1], _mirror(sc)])
     keys = jnp.stack([jax.random.PRNGKey(1), jax.random.PRNGKey(7), jax.random.PRNGKey(2),

@@ -13,7 +13,8 @@ import numpy as np
 import pytest
 
 from jaxflock import FlockParams, flocks, presets
-from jaxflock.herding import HerdParams, geometry, herd_batch, safety, stack_scenarios, waypoints
+from jaxflock.herding import (HerdParams, MWaypointParams, calibrated_parts, geometry, herd_batch,
+                              safety, stack_scenarios, waypoints)
 from jaxflock.herding.scenario import switch_code, switch_name
 from jaxflock.params import ParameterError
 
@@ -22,7 +23,7 @@ P = FlockParams.paper()
 
 # ----------------------------------------------------------------------------------------------
 # Algorithm 2: NumPy reference
-def _ref_alg2(u, x, mask, x_cg, side, sigma, p, hp, m, n_samples, n_eval, pool, selection,
+def _ref_alg2(u, x, mask, x_cg, side, sigma, p, hp, wp, m, n_samples, n_eval, pool, selection,
               sampling):
     """Alg. 2 written out plainly (float64, loops): box draws, X_p test, the first n_eval in
     X_p, rho of eq. (17) with eq. (14) (every bird within R_fear closing), then the selection."""
@@ -54,7 +55,7 @@ def _ref_alg2(u, x, mask, x_cg, side, sigma, p, hp, m, n_samples, n_eval, pool, 
         g = float(p.k_g) * v_d + F
         rho.append(sigma * (rd[0] * g[1] - rd[1] * g[0]))
     rho = np.array(rho)
-    dw = float(hp.delta_w)
+    dw = float(wp.delta_w)
 
     def far(i, chosen):
         return all(np.linalg.norm(S[i] - S[j]) > dw for j in chosen)
@@ -94,17 +95,18 @@ def test_select_waypoints_matches_numpy_reference(selection, sampling, dtype):
     compared = 0
     for case in range(6):
         x, mask, cg = _random_case(rng, dtype)
-        hp = HerdParams.calibrated(R_min=float(rng.choice([5.0, 8.0])), selection=selection,
-                                   sampling=sampling, delta_w=float(rng.choice([2.0, 4.0])))
+        parts = calibrated_parts(R_min=float(rng.choice([5.0, 8.0])), selection=selection,
+                                 sampling=sampling, delta_w=float(rng.choice([2.0, 4.0])))
+        hp, wp = parts["herd"], parts["policy_params"]
         side = float(geometry.choose_side(jnp.asarray(cg), jnp.asarray(P.v_d)))
         sig = float(geometry.sigma0(jnp.asarray(cg), side, float(hp.R_div), jnp.asarray(P.v_d)))
         u = rng.uniform(size=(pool, 2)).astype(dtype)
         W, valid, rho = waypoints.select_waypoints(
             None, jnp.asarray(x), jnp.asarray(mask), jnp.asarray(cg, dtype), side, sig, P, hp,
-            m, n_samples, False, u=jnp.asarray(u), n_eval=n_eval, n_pool=pool)
+            wp, m, n_samples, False, u=jnp.asarray(u), n_eval=n_eval, n_pool=pool)
         W = np.asarray(W, float) + cg
         valid, rho = np.asarray(valid), np.asarray(rho, float)
-        Wr, rr = _ref_alg2(u, x, mask, cg, side, sig, P, hp, m, n_samples, n_eval, pool,
+        Wr, rr = _ref_alg2(u, x, mask, cg, side, sig, P, hp, wp, m, n_samples, n_eval, pool,
                            selection, sampling)
         k = len(rr)
         assert valid.sum() == k and valid[:k].all()
@@ -123,8 +125,9 @@ def test_the_two_selections_differ_and_greedy_starts_at_the_best_sample():
     for _ in range(8):
         x, mask, cg = _random_case(rng, np.float64)
         side = float(geometry.choose_side(jnp.asarray(cg), jnp.asarray(P.v_d)))
-        hp_g = HerdParams.calibrated(R_min=5.0, selection="greedy")
-        hp_p = HerdParams.calibrated(R_min=5.0, selection="paper")
+        hp_g = HerdParams.calibrated(R_min=5.0)
+        wp_g = MWaypointParams.calibrated(selection="greedy")
+        wp_p = MWaypointParams.calibrated(selection="paper")
         sig = float(geometry.sigma0(jnp.asarray(cg), side, float(hp_g.R_div), jnp.asarray(P.v_d)))
         u = rng.uniform(size=(200, 2))
         s, ok, _ = waypoints.sample_X_p(None, jnp.asarray(x), jnp.asarray(mask), 5.0, P.R_fear,
@@ -137,8 +140,10 @@ def test_the_two_selections_differ_and_greedy_starts_at_the_best_sample():
         if not (r > 0).any():
             continue
         args = (None, jnp.asarray(x), jnp.asarray(mask), jnp.asarray(cg), side, sig, P)
-        Wg, vg, rg = waypoints.select_waypoints(*args, hp_g, 5, 200, u=jnp.asarray(u), n_eval=64)
-        Wp, vp, rp = waypoints.select_waypoints(*args, hp_p, 5, 200, u=jnp.asarray(u), n_eval=64)
+        Wg, vg, rg = waypoints.select_waypoints(*args, hp_g, wp_g, 5, 200, u=jnp.asarray(u),
+                                                n_eval=64)
+        Wp, vp, rp = waypoints.select_waypoints(*args, hp_g, wp_p, 5, 200, u=jnp.asarray(u),
+                                                n_eval=64)
         best = int(np.argmax(np.where(r > 0, r, -np.inf)))
         np.testing.assert_allclose(np.asarray(Wg)[0] + cg, s[first][best], atol=1e-9)
         assert float(rg[0]) == pytest.approx(float(r[best]), rel=1e-9)
@@ -148,19 +153,19 @@ def test_the_two_selections_differ_and_greedy_starts_at_the_best_sample():
 
 
 def test_switch_names_and_codes():
-    hp = HerdParams.calibrated(selection="paper", sampling="box", node_advance=1)
+    hp = MWaypointParams.calibrated(selection="paper", sampling="box", node_advance=1)
     assert (float(hp.selection), float(hp.sampling), float(hp.node_advance)) == (1.0, 0.0, 1.0)
     assert switch_name("selection", hp.selection) == "paper"
     assert switch_code("node_advance", "latched") == 0.0
     with pytest.raises(ParameterError, match="selection must be one of greedy | paper"):
-        HerdParams.calibrated(selection="best")
+        MWaypointParams.calibrated(selection="best")
     with pytest.raises(ParameterError, match="sampling"):
         presets.build("paper-fig18", {"sampling": 0.5})
     _, cfg, info = presets.build("paper-fig18", {"node_advance": "paper", "n_pool": 400,
                                                  "t_max": 1.0})
-    assert info["node_advance"] == "paper" and cfg.pool == 400
+    assert info["node_advance"] == "paper" and cfg.policy_config.pool == 400
     _, cfg, _ = presets.build("paper-fig18", {"n_pool": 100, "t_max": 1.0})
-    assert cfg.pool == cfg.n_samples == 200  # the pool holds at least the box draws
+    assert cfg.policy_config.pool == cfg.policy_config.n_samples == 200  # at least the box draws
 
 
 # ----------------------------------------------------------------------------------------------

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from jaxflock import FlockParams, presets
-from jaxflock.herding import HerdParams, herd_jit, pursuer
+from jaxflock.herding import MotionParams, herd_jit, pursuer
 from jaxflock.herding import world as hw
 from jaxflock.herding.scenario import switch_code
 from jaxflock.params import ParameterError
@@ -62,26 +62,26 @@ def test_pushing_against_numpy():
 
 
 def test_switch_names_and_default():
-    assert HerdParams.calibrated().fly_path == 0.0
+    assert MotionParams.calibrated().fly_path == 0.0
     assert switch_code("fly_path", "outside") == 1.0
     assert switch_code("fly_path", "inside") == 0.0
     sc, _, info = presets.build("paper-fig17", dict(fly_path="outside", fly_fear_margin=2.0,
                                                     stride=0))
-    assert float(sc.herd.fly_path) == 1.0 and float(sc.herd.fly_fear_margin) == 2.0
+    assert float(sc.motion.fly_path) == 1.0 and float(sc.motion.fly_fear_margin) == 2.0
     assert info["fly_path"] == "outside"
     with pytest.raises(ParameterError, match="fly_path"):
-        HerdParams.calibrated(fly_path="around")
+        MotionParams.calibrated(fly_path="around")
     with pytest.raises(ParameterError, match="fly_fear_margin"):
-        HerdParams.calibrated(fly_fear_margin=-1.0)
+        MotionParams.calibrated(fly_fear_margin=-1.0)
 
 
 def test_gradients_finite_at_zero_distance():
-    hp = HerdParams.calibrated(fly_path="outside")
+    mp = MotionParams.calibrated(fly_path="outside")
     x = jnp.asarray([[0.0, 0.0, 0.0], [3.0, 0.0, 0.0]])
     mask = jnp.ones(2, bool)
 
     def f(q):
-        d_p, gate = pursuer.outside_gate(q, q, x, mask, 10.0, hp)
+        d_p, gate = pursuer.outside_gate(q, q, x, mask, 10.0, mp)
         return d_p + gate
 
     g = jax.grad(f)(jnp.zeros(3))

@@ -6,7 +6,9 @@ import numpy as np
 import pytest
 
 from jaxflock import FlockParams, flocks
-from jaxflock.herding import HerdParams, pursuer
+from jaxflock.herding import HerdParams, MotionParams, MWaypointParams, pursuer
+
+MP = MotionParams.calibrated()
 
 P = FlockParams.paper()
 
@@ -27,14 +29,14 @@ def test_fly_goes_round_the_flock(R_min):
     start = np.array([-(R_F + R_min + 3.0), 0.3, 0.0])
     goal = np.array([R_F + R_min + 1.0, -0.2, 0.0])
     assert _segment_clearance(start, goal, xb) < R_min  # the straight line cuts the flock
-    fly = jax.jit(lambda xp, tgt: pursuer.fly(xp, tgt, x, mask, jnp.zeros(3), hp))
+    fly = jax.jit(lambda xp, tgt: pursuer.fly(xp, tgt, x, mask, jnp.zeros(3), hp, MP))
     xp, dt, dmin = jnp.asarray(start), 0.05, np.inf
     for _ in range(1200):
         u = fly(xp, jnp.asarray(goal))
         assert float(jnp.linalg.norm(u)) <= hp.v_p_max * (1 + 1e-9)
         xp = xp + dt * u
         dmin = min(dmin, float(np.linalg.norm(xb - np.asarray(xp), axis=1).min()))
-    assert np.linalg.norm(np.asarray(xp) - goal) < hp.eps_fly  # arrived
+    assert np.linalg.norm(np.asarray(xp) - goal) < MWaypointParams.calibrated().eps_fly  # arrived
     assert dmin >= R_min - 0.25  # never inside the approach bound (tolerance 0.25 m)
 
 
@@ -46,10 +48,11 @@ def test_command_matches_fly_and_engage():
     for xp, tgt in [((-12.0, 1.0, 0.0), (9.0, 0.0, 0.0)), ((0.0, -9.0, 0.0), (0.5, -8.0, 0.0)),
                     ((-5.4, 3.0, 0.0), (-6.0, 3.5, 0.0))]:
         xp, tgt = jnp.asarray(xp), jnp.asarray(tgt)
-        np.testing.assert_allclose(pursuer.command(xp, tgt, x, mask, v_cg, hp, False),
-                                   pursuer.fly(xp, tgt, x, mask, v_cg, hp), rtol=1e-12, atol=1e-12)
-        np.testing.assert_allclose(pursuer.command(xp, tgt, x, mask, v_cg, hp, True),
-                                   pursuer.engage(xp, tgt, x, mask, v_cg, hp), rtol=1e-12,
+        np.testing.assert_allclose(pursuer.command(xp, tgt, x, mask, v_cg, hp, MP, False),
+                                   pursuer.fly(xp, tgt, x, mask, v_cg, hp, MP), rtol=1e-12,
+                                   atol=1e-12)
+        np.testing.assert_allclose(pursuer.command(xp, tgt, x, mask, v_cg, hp, MP, True),
+                                   pursuer.engage(xp, tgt, x, mask, v_cg, hp, MP), rtol=1e-12,
                                    atol=1e-12)
 
 
@@ -59,7 +62,7 @@ def test_engage_holds_station_relative_to_cg():
     hp = HerdParams.calibrated(R_min=5.0)
     v_cg = jnp.array([1.0, 0.0, 0.0])
     tgt = jnp.array([0.0, -12.0, 0.0])
-    u = pursuer.engage(tgt, tgt, x, mask, v_cg, hp)
+    u = pursuer.engage(tgt, tgt, x, mask, v_cg, hp, MP)
     np.testing.assert_allclose(u, v_cg, atol=1e-12)  # on station: move with the CG
 
 

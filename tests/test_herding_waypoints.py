@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from jaxflock import FlockParams, flocks
-from jaxflock.herding import HerdParams, geometry, waypoints
+from jaxflock.herding import HerdParams, MWaypointParams, geometry, waypoints
 
 P = FlockParams.paper()
 
@@ -38,11 +38,12 @@ def test_samples_in_X_p(sample_3d):
 def test_waypoints_separation_and_order(side, delta_w):
     cg = np.array([-300.0, side * 3.0, 0.0])
     x, mask = _flock(cg=cg)
-    hp = HerdParams.calibrated(R_min=5.0, delta_w=delta_w)
+    hp = HerdParams.calibrated(R_min=5.0)
+    wp = MWaypointParams.calibrated(delta_w=delta_w)
     x_cg = jnp.asarray(cg)
     sigma = geometry.sigma0(x_cg, side, hp.R_PZ + hp.s, P.v_d)
     W, valid, rho = waypoints.select_waypoints(jax.random.PRNGKey(3), x, mask, x_cg, side, sigma,
-                                               P, hp, 5, 400)
+                                               P, hp, wp, 5, 400)
     W, valid, rho = np.asarray(W) + cg, np.asarray(valid), np.asarray(rho)
     k = int(valid.sum())
     assert k >= 2
@@ -70,7 +71,7 @@ def test_no_valid_waypoint_when_the_push_cannot_win():
     hp = HerdParams.calibrated(R_min=8.0)
     x_cg = jnp.asarray(cg)
     _, valid, _ = waypoints.select_waypoints(jax.random.PRNGKey(0), x, mask, x_cg, 1.0, 1.0, P,
-                                             hp, 5, 400)
+                                             hp, MWaypointParams.calibrated(), 5, 400)
     assert not np.asarray(valid).any()
 
 
@@ -79,10 +80,10 @@ def test_n_eval_keeps_the_first_accepted_samples_in_order():
     import numpy as np
     import jax.numpy as jnp
     from jaxflock import FlockParams, flocks
-    from jaxflock.herding import HerdParams, geometry
+    from jaxflock.herding import HerdParams, MWaypointParams, geometry
     from jaxflock.herding.waypoints import sample_X_p, select_waypoints
 
-    p, hp = FlockParams.paper(), HerdParams.calibrated()
+    p, hp, wp = FlockParams.paper(), HerdParams.calibrated(), MWaypointParams.calibrated()
     R_div = hp.R_PZ + hp.s
     rng = np.random.default_rng(11)
     checked = 0
@@ -93,12 +94,13 @@ def test_n_eval_keeps_the_first_accepted_samples_in_order():
         side = float(geometry.choose_side(jnp.asarray(cg), jnp.asarray(p.v_d)))
         sig = float(geometry.sigma0(jnp.asarray(cg), side, R_div, jnp.asarray(p.v_d)))
         u = rng.uniform(size=(200, 2))
-        _, ok, _ = sample_X_p(None, x, m, hp.R_min, p.R_fear, 200, hp.z_half, False, u=u)
+        _, ok, _ = sample_X_p(None, x, m, hp.R_min, p.R_fear, 200, wp.z_half, False, u=u)
         first = np.flatnonzero(np.asarray(ok))[:20]
         if len(first) < 20:
             continue
-        a = select_waypoints(None, x, m, cg, side, sig, p, hp, 5, 200, False, u=u, n_eval=20)
-        b = select_waypoints(None, x, m, cg, side, sig, p, hp, 5, 20, False, u=u[first], n_eval=None)
+        a = select_waypoints(None, x, m, cg, side, sig, p, hp, wp, 5, 200, False, u=u, n_eval=20)
+        b = select_waypoints(None, x, m, cg, side, sig, p, hp, wp, 5, 20, False, u=u[first],
+                             n_eval=None)
         for aa, bb in zip(a, b):
             np.testing.assert_array_equal(np.asarray(aa), np.asarray(bb))
         checked += int(np.sum(np.asarray(a[1])))

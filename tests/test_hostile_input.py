@@ -256,7 +256,7 @@ def test_sweep_n_eval_zero_means_all_samples(files):
     from jaxflock.sweep.engine import KINDS
 
     cfg = KINDS["herding"].make_config(dict(spec.config), 8)
-    assert cfg.n_eval is None  # rho at every sample, as simulate --set n_eval=0
+    assert cfg.policy_config.n_eval is None  # rho at every sample, as simulate --set n_eval=0
 
 
 @pytest.mark.parametrize("argv", [

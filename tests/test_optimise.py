@@ -379,7 +379,9 @@ def test_policy_eval_sets_reach_the_config(tmp_path, monkeypatch, capsys):
             ["response=delayed", "dt=0.1", "m=3", "graph=knn:4", "v_d=[0.0, 4.0]"]))
     assert [c.policy for c, _ in seen] == ["param", "mwaypoint"]
     for cfg, rows in seen:
-        assert (cfg.response, cfg.dt, cfg.m, cfg.graph) == ("delayed", 0.1, 3, "knn:4")
+        assert (cfg.response, cfg.dt, cfg.graph) == ("delayed", 0.1, "knn:4")
+        # m is m-waypoint's own (its MWaypointConfig): it reaches m-waypoint's config
+        assert cfg.policy_config.m == 3 if cfg.policy == "mwaypoint" else cfg.policy_config is None
         assert all(list(r["v_d"]) == [0.0, 4.0] for r in rows)  # a scenario key: the rows
     seen.clear()
     with pytest.raises(_Stop):

@@ -16,21 +16,25 @@ ROOT = os.path.join(os.path.dirname(__file__), os.pardir)
 
 
 def _structure_defaults():
-    from jaxflock.herding import HerdConfig, HerdParams
+    from jaxflock.herding import (HerdConfig, HerdParams, MotionParams, MWaypointConfig,
+                                  MWaypointParams)
     from jaxflock.herding.scenario import SWITCHES, switch_name
     from jaxflock.herding.tracker import ObsParams
     from jaxflock.response import ResponseParams
     from jaxflock.wind import WindParams
 
-    hp = HerdParams.calibrated()
-    herd = {f: (switch_name(f, getattr(hp, f)) if f in SWITCHES else float(getattr(hp, f)))
-            for f in HerdParams.field_names()}
+    def floats(st):
+        return {f: (switch_name(f, getattr(st, f)) if f in SWITCHES else float(getattr(st, f)))
+                for f in st.field_names()}
     fp = FlockParams.paper()
     return {
         "FlockParams": {f: (list(np.asarray(fp.v_d, float)) if f == "v_d" else
                             float(getattr(fp, f))) for f in FlockParams.field_names()},
-        "HerdParams": herd,
+        "HerdParams": floats(HerdParams.calibrated()),
+        "MWaypointParams": floats(MWaypointParams.calibrated()),
+        "MotionParams": floats(MotionParams.calibrated()),
         "HerdConfig": {f.name: f.default for f in dataclasses.fields(HerdConfig)},
+        "MWaypointConfig": {f.name: f.default for f in dataclasses.fields(MWaypointConfig)},
         "ResponseParams": {f: float(getattr(ResponseParams.defaults(), f))
                            for f in ResponseParams.field_names()},
         "WindParams": {f: float(getattr(WindParams.calm(), f)) for f in WindParams.field_names()},
@@ -54,8 +58,9 @@ def test_the_table_defaults_are_the_structures_defaults():
 
 def test_every_settable_field_has_a_key():
     structs = _structure_defaults()
-    # fields the engine sets itself (loop length from t_max / steps, the progress hook)
-    engine = {"HerdConfig": {"steps", "progress"}}
+    # fields the engine sets itself (loop length from t_max / steps, the progress hook, the
+    # policy's own config: built from its keys, MWaypointConfig's for m-waypoint)
+    engine = {"HerdConfig": {"steps", "progress", "policy_config"}}
     for head, fields in structs.items():
         keyed = {k.target.rpartition(".")[2] for k in settings.KEYS.values()
                  if k.target.rpartition(".")[0] == head}
