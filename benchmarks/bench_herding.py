@@ -15,7 +15,7 @@ throughput over eq. (5)'s (target: >= 0.80).
     python benchmarks/bench_herding.py [--n 16] [--batch 1024] [--steps 1000] [--repeats 3]
         [--legacy] [--response all]
 
-The herding run uses the defaults (HerdParams.calibrated, HerdConfig: Alg. 1-2 as printed,
+The herding run uses the defaults (MWaypointParams.calibrated, MWaypointConfig: Alg. 1-2 as printed,
 docs/interpretations.md); ``--legacy`` also times the earlier greedy / box / latched readings
 (n_pool = n_samples) in the same interleaved loop.
 """
@@ -52,7 +52,7 @@ def main():
         kinds = ["paper"] + [k for k in kinds if k != "paper"]
 
     from herding_batch import herding_batch
-    from jaxflock.herding import HerdConfig, herd_batch
+    from jaxflock.herding import HerdConfig, MWaypointConfig, herd_batch
     from jaxflock.integrate import flock_rollout
 
     n, B, S = args.n, args.batch, args.steps
@@ -85,9 +85,9 @@ def main():
     fl = None
     if args.legacy:
         zero = jnp.zeros(B, jnp.float32)
-        lbatch = batch.replace(herd=batch.herd.replace(selection=zero, sampling=zero,
-                                                       node_advance=zero))
-        lcfg = cfg.replace(n_pool=None)
+        lbatch = batch.replace(policy_params=batch.policy_params.replace(
+            selection=zero, sampling=zero, node_advance=zero))
+        lcfg = cfg.replace(policy_config=MWaypointConfig(n_pool=None))
         fl = lambda: herd_batch(keys, lbatch, lcfg)[0]
         first(fl)
     # interleaved repeats: a shared machine's load affects both alike
@@ -125,11 +125,12 @@ def main():
     # Alg. 2 alone, as the rollout calls it once per block (a uniform table per scenario)
     from jaxflock.herding.waypoints import select_waypoints
 
-    U = jax.random.uniform(jax.random.PRNGKey(1), (B, cfg.pool, 2), dtype=jnp.float32)
-    alg2 = jax.jit(jax.vmap(lambda x, mk, p, h, u: select_waypoints(
+    wc = MWaypointConfig()
+    U = jax.random.uniform(jax.random.PRNGKey(1), (B, wc.pool, 2), dtype=jnp.float32)
+    alg2 = jax.jit(jax.vmap(lambda x, mk, p, h, w, u: select_waypoints(
         None, x, mk, jnp.sum(jnp.where(mk[:, None], x, 0.0), 0) / jnp.sum(mk), 1.0, 1.0, p, h,
-        cfg.m, cfg.n_samples, False, u=u, n_eval=cfg.n_eval, n_pool=cfg.pool)))
-    fa = lambda: alg2(batch.x0, batch.mask, batch.flock, batch.herd, U)
+        w, wc.m, wc.n_samples, False, u=u, n_eval=wc.n_eval, n_pool=wc.pool)))
+    fa = lambda: alg2(batch.x0, batch.mask, batch.flock, batch.herd, batch.policy_params, U)
     first(fa)
     ra = statistics.median(once(fa) for _ in range(20))
     print(f"Alg. 2 alone       : {1e3 * ra:.2f} ms per call for B={B} "

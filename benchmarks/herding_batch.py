@@ -11,7 +11,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxflock import FlockParams
-from jaxflock.herding import HerdParams, make_scenario
+from jaxflock.herding import HerdParams, MWaypointParams, make_scenario
 
 
 def _f32(a):
@@ -25,6 +25,7 @@ def herding_batch(cfg, B: int, n: int | None = None):
     hp = HerdParams.calibrated(R_min=5.0)
     n = cfg.n_max if n is None else n
     sc = make_scenario(fp, hp, n=n, shape="dense", start_distance=500.0, seed=0, cfg=cfg)
+    sc = sc.replace(policy_params=MWaypointParams.calibrated())
     sc = jax.tree_util.tree_map(_f32, sc)
     rng = np.random.default_rng(0)
     shift = np.zeros((B, 3), np.float32)

@@ -33,8 +33,8 @@ PAPER_HERDING_M = paper.HERDING_DISTANCE_M
 BELIEF_FIELDS = ("k_s", "k_a", "k_g", "k_p", "R_safe", "R_com", "R_fear", "R_agg")
 
 #: the order a run's info (the summary's record) lists the world's, m-waypoint's and the motion
-#: primitives' floats in (HerdParams, MWaypointParams, MotionParams; one list, as written before
-#: they were three structures)
+#: primitives' floats in (HerdParams, MWaypointParams, MotionParams, interleaved: the record's
+#: key order is fixed, whatever structure a key lands in)
 HERDING_INFO_KEYS = ("R_PZ", "s", "tau_e", "t_samp_max", "delta_w", "R_min", "eps_fly", "v_p_max",
                      "eps_div", "abort_frac", "fly_margin", "engage_margin", "k_rep", "k_hold",
                      "k_arrive", "z_half", "selection", "sampling", "node_advance", "fly_path",

@@ -26,8 +26,10 @@ def register(sub, parents):
     p = sub.add_parser(
         "simulate", parents=parents, help="herd a flock with the m-waypoint algorithm",
         description="Run one herding simulation of a preset (Figs. 16-18 of the paper) and print "
-                    "its summary. Keys for --set and --config: FlockParams, HerdParams, scenario "
-                    "fields (n, shape, start_distance, lateral_offset, ...) and dt, m, n_samples.")
+                    "its summary. Keys for --set and --config: the flock's, the world's, m-waypoint's "
+                    "and the motion primitives' (tau_e, fly_margin, ...), scenario fields (n, "
+                    "shape, start_distance, lateral_offset, ...) and dt, m, n_samples "
+                    "(`jaxflock keys` lists them).")
     p.add_argument("--preset", required=True, help=f"one of {', '.join(PRESET_NAMES)}")
     p.add_argument("--config", default=None, help="TOML file of parameter overrides")
     p.add_argument("--seed", type=seed_int, default=None, help="seed of the flock and of Alg. 2")

@@ -8,7 +8,8 @@ overrides any of its keys. Parameters a spec may fix or vary:
 - the flock: every FlockParams field (``k_s k_a k_g k_p R_safe R_com R_fear R_agg``, ``v_d``);
 - the world (HerdParams: ``R_PZ s R_min v_p_max eps_div``), m-waypoint's floats
   (MWaypointParams: ``tau_e t_samp_max delta_w eps_fly ...``) and the motion primitives'
-  (MotionParams: ``fly_margin k_hold fly_path ...``), by their plain names; ``R_min = "R_agg"`` ties the approach bound to the row's R_agg (Fig. 17-18),
+  (MotionParams: ``fly_margin k_hold fly_path ...``), by their plain names;
+  ``R_min = "R_agg"`` ties the approach bound to the row's R_agg (Fig. 17-18),
   ``"eq11"`` / ``"eq12"`` to max(R_agg, eq. 11 / 12); each from the row's ``belief.KEY``
   where it gives one (the bound is the herder's: presets.approach_bound);
 - the flock's evasion response and the wind: ``response.KEY`` (jaxflock.response.ResponseParams:
