@@ -58,10 +58,11 @@ def test_theta_zeros_is_the_printed_run_bit_for_bit():
 
 def test_a_nonzero_theta_scales_tau_e_as_documented():
     base, _, _ = _run(node_advance="latched")
-    up, sc, _ = _run(node_advance="latched", **{"policy.theta": [math.log(2.0)] + [0.0] * 5})
+    half, sc, _ = _run(node_advance="latched", **{"policy.theta": [math.log(0.5)] + [0.0] * 5})
     assert float(sc.policy_params.tau_e) == 4.0  # the base stays the table's; theta scales it
     # latched: an engagement lasts tau_e unless aborted: the measured mean follows the scale
-    assert float(up["tau_e_s"]) > 1.5 * float(base["tau_e_s"])
+    assert float(base["tau_e_s"]) == pytest.approx(4.0, abs=0.1)
+    assert float(half["tau_e_s"]) == pytest.approx(2.0, abs=0.1)
     with pytest.raises(ParameterError, match="6 finite numbers"):
         presets.build("paper-fig18", dict(SHORT, **{"policy.theta": [0.0] * 4}))
 
@@ -86,7 +87,7 @@ def test_simulate_cli_theta_zeros_equals_the_printed_run(tmp_path):
                                     "policy.theta=[0,0,0,0,0,0]"])):
         out = tmp_path / f"run{i}"
         argv = ["simulate", "--preset", "paper-fig18", "--out", str(out), "--set",
-                "start_distance=60", "--set", "t_max=20", "--set", "stride=0"] + extra
+                "start_distance=60", "--set", "t_max=20"] + extra
         assert main(argv) == 0
         outs.append(json.loads((out / "summary.json").read_text()))
     a, b = outs
