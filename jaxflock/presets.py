@@ -34,7 +34,7 @@ BELIEF_FIELDS = ("k_s", "k_a", "k_g", "k_p", "R_safe", "R_com", "R_fear", "R_agg
 
 #: the order a run's info (the summary's record) lists the world's, m-waypoint's and the motion
 #: primitives' floats in (HerdParams, MWaypointParams, MotionParams, interleaved: the record's
-#: key order is fixed, whatever structure a key lands in)
+#: key order is fixed, whatever structure a key lands in; a field not listed follows them)
 HERDING_INFO_KEYS = ("R_PZ", "s", "tau_e", "t_samp_max", "delta_w", "R_min", "eps_fly", "v_p_max",
                      "eps_div", "abort_frac", "fly_margin", "engage_margin", "k_rep", "k_hold",
                      "k_arrive", "z_half", "selection", "sampling", "node_advance", "fly_path",
@@ -315,7 +315,8 @@ def _info(name, values, sc, cfg, flock, herding, response, wind, belief,
                 **{k: values[k] for k in ("policy_folder", "policy_theta_sha256") if k in values})
     info.update({settings.POLICY_PREFIX + k: v for k, v in policy_overrides(values).items()})
     floats = {k: float(getattr(st, k)) for st in herding for k in st.field_names()}
-    info.update({k: floats[k] for k in HERDING_INFO_KEYS})
+    info.update({k: floats[k] for k in HERDING_INFO_KEYS + tuple(sorted(set(floats)
+                                                                        - set(HERDING_INFO_KEYS)))})
     info.update({k: switch_name(k, floats[k]) for k in SWITCHES})
     wc = mwaypoint.make_config(values)
     info.update(dict(dt=cfg.dt, m=wc.m, n_samples=wc.n_samples, block=cfg.block,

@@ -47,9 +47,10 @@ def test_each_structure_is_its_table_group():
     owners = [n for n in SWITCHES if n in MWaypointParams.field_names()] + \
         [n for n in SWITCHES if n in MotionParams.field_names()]
     assert sorted(owners) == sorted(SWITCHES)
-    # the record lists every float of the three structures once
-    assert sorted(presets.HERDING_INFO_KEYS) == sorted(
-        HerdParams.field_names() + MWaypointParams.field_names() + MotionParams.field_names())
+    # the run's record lists every float of the three structures
+    _, _, info = presets.build("paper-fig18", dict(t_max=1.0, stride=0))
+    for f in HerdParams.field_names() + MWaypointParams.field_names() + MotionParams.field_names():
+        assert f in info, f
     assert get("mwaypoint").group == "mwaypoint"
 
 
