@@ -21,12 +21,14 @@ while the pursuer holds station.
 """
 from __future__ import annotations
 
+import dataclasses
 from typing import Any
 
 import jax.numpy as jnp
 import numpy as np
 
 from jaxflock import struct
+from jaxflock.errors import ParameterError
 from jaxflock.herding.switches import (DEFAULT_SWITCHES, SWITCHES, calibrated_values,
                                        check_scalars, switch_code)
 
@@ -71,14 +73,10 @@ class MotionParams:
 
     @classmethod
     def field_names(cls) -> tuple[str, ...]:
-        import dataclasses
-
         return tuple(f.name for f in dataclasses.fields(cls))
 
     def validate(self) -> "MotionParams":
         """Check concrete values; raise ``ParameterError`` naming the first bad field."""
-        from jaxflock.errors import ParameterError
-
         vals = check_scalars(self, self.field_names())
         for name in ("k_hold", "k_arrive"):
             if vals[name] <= 0:

@@ -7,6 +7,8 @@ of the policies' shared ``pursuer.MotionParams``. The names are accepted whereve
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from jaxflock.errors import ParameterError
@@ -60,8 +62,6 @@ def calibrated_values(defaults: dict, overrides: dict, what: str) -> dict:
 
 def check_scalars(obj, names) -> dict:
     """{field: float} of ``names`` of ``obj``; ParameterError on a non-finite or non-scalar."""
-    import math
-
     vals = {}
     for name in names:
         v = np.asarray(getattr(obj, name), dtype=float)
