@@ -17,7 +17,7 @@ POLICY_KEYS = {
     "drive": ("standoff", "correct", "spread_deg", "arrive"),
     "param": ("theta",),
     "mlp": ("theta",),
-    "mwaypoint": (),
+    "mwaypoint": ("theta",),
 }
 
 #: the evaluation protocols of ``jaxflock.optimise.protocol`` (its ``names()``, in that order)
