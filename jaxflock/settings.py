@@ -132,6 +132,9 @@ _KEY_LIST: list[Key] = [
        lo=0, lo_open=True),
     _k("eps_div", "world", "float", "m", 1.0, _H + ".eps_div",
        "herding ends within eps_div of x_div (Alg. 1 line 3)", lo=0, lo_open=True),
+    _k("margin_per_sigma", "world", "float", "", 0.0, _H + ".margin_per_sigma",
+       "the herder's bound is R_min + margin_per_sigma * obs.sigma (scored against R_min)",
+       lo=0),
     # --- m-waypoint (Algorithms 1-2) ---
     _k("tau_e", "mwaypoint", "float", "s", 4.0, _W + ".tau_e", "engagement duration of ENGAGE",
        lo=0, lo_open=True),

@@ -15,7 +15,7 @@ from jaxflock.herding import (HerdConfig, HerdParams, MotionParams, MWaypointCon
 from jaxflock.herding.policies import get
 from jaxflock.herding.switches import SWITCHES
 
-WORLD = {"R_PZ", "s", "R_min", "v_p_max", "eps_div"}
+WORLD = {"R_PZ", "s", "R_min", "v_p_max", "eps_div", "margin_per_sigma"}
 
 
 def _targets(structure):

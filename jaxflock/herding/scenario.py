@@ -48,6 +48,9 @@ class HerdParams:
         m; the safety filter keeps it at every integration step.
       v_p_max: pursuer speed limit, m/s.
       eps_div: Alg. 1 line 3 epsilon_1: herding ends within eps_div of x_div (horizontal), m.
+      margin_per_sigma: the herder's own bound grows with the tracker's noise: the safety filter
+        and the policy use R_min + margin_per_sigma * obs.sigma, while the run is still scored
+        against R_min (a herder that knows its tracker widens its margin; 0: the bound itself).
     """
 
     R_PZ: Any
@@ -55,6 +58,7 @@ class HerdParams:
     R_min: Any
     v_p_max: Any
     eps_div: Any
+    margin_per_sigma: Any = 0.0
 
     @property
     def R_div(self):
@@ -65,7 +69,8 @@ class HerdParams:
         """The calibrated defaults of docs/parameters.md; keyword overrides win. A policy's or
         the motion primitives' key (``tau_e``, ``fly_margin``) is refused, naming where it lives
         (``calibrated_parts`` takes the flat names)."""
-        values = dict(R_PZ=20.0, s=10.0, R_min=8.0, v_p_max=3.0, eps_div=1.0)
+        values = dict(R_PZ=20.0, s=10.0, R_min=8.0, v_p_max=3.0, eps_div=1.0,
+                      margin_per_sigma=0.0)
         unknown = set(overrides) - set(values)
         if unknown:
             where = _owners(unknown)
@@ -85,8 +90,10 @@ class HerdParams:
         """Check concrete values; raise ``ParameterError`` naming the first bad field."""
         vals = check_scalars(self, self.field_names())
         for name in self.field_names():
-            if vals[name] <= 0:
-                raise ParameterError(f"{name} must be > 0, got {vals[name]}")
+            if vals[name] < 0 or (vals[name] == 0 and name != "margin_per_sigma"):
+                raise ParameterError(f"{name} must be > 0"
+                                     f"{' (>= 0)' if name == 'margin_per_sigma' else ''}, "
+                                     f"got {vals[name]}")
         return self
 
 

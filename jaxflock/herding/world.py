@@ -268,7 +268,8 @@ class _Run:
     dt_: Any
     p: Any
     p_dyn: Any
-    hp: Any
+    hp: Any  # the world's (scored) bounds
+    hp_h: Any  # the herder's: R_min widened by margin_per_sigma * obs.sigma
     mask: Any
     maskf: Any
     n: Any
@@ -304,6 +305,10 @@ def _setup(key, scenario: Scenario, cfg: HerdConfig, params) -> _Run:
     dt_ = x0.dtype
     p = _cast(scenario.flock, dt_)
     hp = _cast(scenario.herd, dt_)
+    op = _cast(tracker.ObsParams.defaults() if scenario.obs is None else scenario.obs, dt_)
+    # the herder's bound (the safety filter's and the policy's): R_min widened by its margin
+    # for the tracker's noise; the run is scored against R_min (hp)
+    hp_h = hp.replace(R_min=hp.R_min + hp.margin_per_sigma * op.sigma)
     mask = jnp.asarray(scenario.mask, bool)
     maskf = mask.astype(dt_)
     n = jnp.maximum(jnp.sum(maskf), 1.0)
@@ -320,7 +325,7 @@ def _setup(key, scenario: Scenario, cfg: HerdConfig, params) -> _Run:
     p_belief = p if scenario.belief is None else _cast(scenario.belief, dt_)
     motion = _cast(pursuer.MotionParams.calibrated() if scenario.motion is None
                    else scenario.motion, dt_)
-    ctx = Context(cfg=cfg, k=k, dtype=dt_, p=p_belief, hp=hp, motion=motion, v_d=v_d,
+    ctx = Context(cfg=cfg, k=k, dtype=dt_, p=p_belief, hp=hp_h, motion=motion, v_d=v_d,
                   v_hat=v_hat, v_perp=v_perp, R_div=R_div, n=n, maskf=maskf, pursuer_on=on,
                   response=cfg.planning_response, rp=rp)
     delayed = cfg.response == "delayed"
@@ -335,7 +340,8 @@ def _setup(key, scenario: Scenario, cfg: HerdConfig, params) -> _Run:
     return _Run(
         key=key, cfg=cfg, policy=policy, params=params, ctx=ctx, k=k, dt_=dt_, p=p,
         p_dyn=p.replace(k_p=p.k_p * on),  # --no-pursuer: eq. (5) switched off
-        hp=hp, mask=mask, maskf=maskf, n=n, on=on, mask_on=mask & (on > 0), R_div=R_div,
+        hp=hp, hp_h=hp_h, mask=mask, maskf=maskf, n=n, on=on, mask_on=mask & (on > 0),
+        R_div=R_div,
         v_hat=v_hat, v_perp=v_perp, v_d=v_d,
         resp=None if cfg.response == "paper" else resp_mod.make(cfg.response, rp, key, mask),
         rp=rp,
@@ -345,8 +351,7 @@ def _setup(key, scenario: Scenario, cfg: HerdConfig, params) -> _Run:
         else None,
         # the tracker (None: the policy and the safety filter see the true birds, as before)
         lag=lag, track=scenario.obs is not None or lag > 0,
-        op=_cast(tracker.ObsParams.defaults() if scenario.obs is None else scenario.obs, dt_),
-        per_block=cfg.block // cfg.control_every, ce=ce, t_period=t_period)
+        op=op, per_block=cfg.block // cfg.control_every, ce=ce, t_period=t_period)
 
 
 def _delayed_birds(run: _Run, xT, vT, obuf, optr):
@@ -381,9 +386,9 @@ def _integration_step(run: _Run, u, err, d: _StepCarry) -> _StepCarry:
     if run.track:
         e, ev, seen = err
         xs, vs = _delayed_birds(run, xT, vT, obuf, optr)
-        u_s = _filter(x_p, u, xs + e, vs + ev, seen & run.mask_on, hp, dt)
+        u_s = _filter(x_p, u, xs + e, vs + ev, seen & run.mask_on, run.hp_h, dt)
     else:
-        u_s = _filter(x_p, u, xT, vT, run.mask_on, hp, dt)
+        u_s = _filter(x_p, u, xT, vT, run.mask_on, run.hp_h, dt)
     if k == 1:
         seen = None
         if run.delayed:  # the birds see the pursuer of d_buf steps ago (response "delayed")
