@@ -7,7 +7,8 @@ A protocol is a fixed suite of cells, each a combination of
   relaxed 200 s, the training flock's generator), ``sparse`` (the same patch relaxed under the
   sknn:3 neighbour graph: a flock spaced at R_safe, docs/model.md), ``line`` (Fig. 18's line of
   birds 8 m apart, not relaxed, at a random angle to v_d);
-- a flock size n, a tracker noise sigma (``obs.sigma``, m), a response model (``paper`` = eq. 5,
+- a flock size n, a tracker noise sigma (``obs.sigma``, m; every herder widens its bound by
+  ``margin_per_sigma`` sigma, the protocol's 4), a response model (``paper`` = eq. 5,
   ``escape+stress`` = the close-range bird of docs/model.md) and an approach bound R_min (m),
 
 and, per cell, ``flocks`` flocks, each with its own seed (the lattice jitter and the run's
@@ -84,6 +85,9 @@ class Protocol:
         often; the design of a 2-level-per-factor half fraction extended to 3-level factors).
       search: bound -> (lo, hi, candidates, tol) of the D_p,min search, m.
       preset: the scenario every cell starts from (its flock and herding keys).
+      margin_per_sigma: every policy's herder knows its tracker: its bound is R_min +
+        margin_per_sigma * sigma (scored against R_min). Without it the noisy cells score only
+        the hard-bound rule: a filter acting on reports 0.5 m off breaks the true bound.
     """
 
     name: str
@@ -99,6 +103,7 @@ class Protocol:
     search: tuple[tuple[float, tuple[float, float, int, float]], ...] = (
         (5.0, (20.0, 640.0, 6, 10.0)), (8.0, (40.0, 1840.0, 6, 25.0)))
     preset: str = "paper-fig17"
+    margin_per_sigma: float = 4.0
 
 
 PROTOCOLS: dict[str, Protocol] = {p.name: p for p in (
@@ -170,6 +175,7 @@ def flock_rows(pr: Protocol, cell: dict) -> list[dict]:
         row = dict(rows_, preset=pr.preset, n=cell["n"], seed=seed, R_min=cell["R_min"],
                    lateral_offset=lateral, v_d=[math.cos(h), math.sin(h), 0.0])
         row["obs.sigma"] = cell["obs_sigma"]
+        row["margin_per_sigma"] = float(pr.margin_per_sigma)
         if cell["generator"] == "line":
             row["linear_angle_deg"] = angle
         out.append(dict(row, _heading_deg=heading))
