@@ -369,10 +369,36 @@ def summary_against(recs: Sequence[dict], base: Sequence[dict], reps: int = 2000
                      share=[float(x) for x in performance_profile(r, PROFILE_TAUS)]))
 
 
+#: what the run at each flock's D_p,min measured, summarised per policy (``behaviour``)
+BEHAVIOUR = ("theta_rad", "min_pursuer_distance_m", "fly_push_fraction", "tau_e_s", "tau_f_s",
+             "max_stress_s")
+
+
+def behaviour(recs: Sequence[dict]) -> dict:
+    """Per approach bound, medians over the flocks with a D_p,min, of the run there: theta (the mean engaged
+    heading: push strength), the least pursuer-bird distance (standoff), the share of FLY time
+    with a bird under eq. 5 (fly_push_fraction), tau_e and tau_f, the largest bird stress."""
+    import warnings
+
+    out = {}
+    for bound in sorted({r["R_min"] for r in recs}):
+        sel = [r for r in recs if r["R_min"] == bound]
+        row = {}
+        for col in BEHAVIOUR:
+            v = np.array([x for r in sel for x, d in zip(r.get(col, []), r["dpmin_per_flock_m"])
+                          if math.isfinite(d)], float)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                row[col] = float(np.nanmedian(v)) if v.size and np.isfinite(v).any() \
+                    else float("nan")
+        out[f"R_min {bound:g} m"] = row
+    return out
+
+
 def policy_totals(recs: Sequence[dict]) -> dict:
     k = sum(r["success_at_1p1"] for r in recs)
     n = sum(r["runs_at_1p1"] for r in recs)
-    return dict(cells=len(recs), flocks=sum(len(r["seeds"]) for r in recs),
+    return dict(behaviour=behaviour(recs),cells=len(recs), flocks=sum(len(r["seeds"]) for r in recs),
                 above_hi=sum(s == "above_hi" for r in recs for s in r["dpmin_status"]),
                 success_at_1p1=k, runs_at_1p1=n,
                 success_rate_at_1p1=k / n if n else float("nan"),
