@@ -115,3 +115,112 @@ def test_theorem2_eq20_and_degenerate_measurements():
     for bad in [(30.0, float("nan"), 4.0, 4.0), (30.0, 0.0, 4.0, 1.0), (30.0, 0.2, 0.0, 1.0),
                 (30.0, -0.1, 4.0, 1.0)]:
         assert math.isnan(theorem2(*bad))
+
+
+def _full_rounds(kind, cfg, rows, ids, settings, chunk_size, lanes):
+    """The search run the long way: every candidate of every round, all scenarios' rounds in
+    lock step (the reference the top-down search must match bit for bit)."""
+    from jaxflock.sweep.batch import evaluate
+
+    K, S = settings.candidates, len(rows)
+    f, s = np.full(S, np.nan), np.full(S, np.nan)
+    status, best = ["ok"] * S, [None] * S
+
+    def run(cands, which):
+        inputs = [kind.build(dict(rows[i], start_distance=float(d)), cfg)
+                  for i, c in zip(which, cands) for d in c]
+        rid = [ids[i] for i, c in zip(which, cands) for _ in c]
+        r = evaluate(kind, cfg, inputs, rid, 0, chunk_size, lanes=lanes)
+        return {k: v.reshape(len(which), K) for k, v in r.items()}
+
+    bracket = np.linspace(settings.lo, settings.hi, K)
+    res = run([bracket] * S, list(range(S)))
+    for i in range(S):
+        fail = np.flatnonzero(~res["success"][i].astype(bool))
+        if len(fail) == 0:
+            status[i], s[i], best[i] = "below_lo", settings.lo, {k: v[i, 0] for k, v in res.items()}
+        elif fail[-1] == K - 1:
+            status[i], f[i] = "above_hi", settings.hi
+        else:
+            j = fail[-1]
+            f[i], s[i], best[i] = bracket[j], bracket[j + 1], {k: v[i, j + 1] for k, v in res.items()}
+    for _ in range(n_rounds(settings)):
+        active = [i for i in range(S) if status[i] == "ok" and s[i] - f[i] > settings.tol]
+        if not active:
+            break
+        cands = [f[i] + (s[i] - f[i]) * np.arange(1, K + 1) / (K + 1) for i in active]
+        res = run(cands, active)
+        for a, i in enumerate(active):
+            f[i], s[i], j = _update(cands[a], res["success"][a].astype(bool), f[i], s[i])
+            if j >= 0:
+                best[i] = {k: v[a, j] for k, v in res.items()}
+    return f, s, status, best
+
+
+def _assert_same_search(out, ref):
+    f, s, status, best = ref
+    np.testing.assert_array_equal(out["dpmin_lo_m"], f)
+    np.testing.assert_array_equal(out["dpmin_m"], s)
+    assert list(out["dpmin_status"]) == status
+    for i, b in enumerate(best):
+        for k in ("theta_rad", "tau_e_s", "tau_f_s", "lateral_m"):
+            got = out[k][i]
+            assert (np.isnan(got) if b is None else got == float(b[k])), (i, k)
+
+
+class PulsedArithmeticKind(PulsedKind):
+    """PulsedKind with tan(theta) taken on the host: only +, *, floor and min on the device,
+    which round alike in every vmap width (XLA:CPU's vector tan and its scalar tan differ in
+    the last bit, so the vmap width of a program computing tan can show in its results)."""
+
+    name = "pulsed-eq19-arithmetic"
+
+    def build(self, row, cfg):
+        return dict(super().build(row, cfg), tan=np.float64(math.tan(row["theta"])))
+
+    def run(self, key, x, cfg):
+        T = x["start_distance"] / x["v"]
+        P = x["tau_e"] + x["tau_f"]
+        k = jnp.floor(T / P)
+        engaged = k * x["tau_e"] + jnp.minimum(T - k * P, x["tau_e"])
+        lateral = x["v"] * x["tan"] * engaged
+        return dict(success=lateral >= x["R_div"], theta_rad=x["theta"], tau_e_s=x["tau_e"],
+                    tau_f_s=x["tau_f"], lateral_m=lateral)
+
+
+ROWS_MIXED = ROWS + [dict(ROWS[0], R_div=1e4), dict(ROWS[1], R_div=1e-3)]  # above_hi, below_lo
+
+
+@pytest.mark.parametrize("chunk_size, lanes, depth", [(8, 4, 2), (3, 1, 1), (2, 2, 3), (12, 4, 1),
+                                                      (1, 1, 2), (4, 4, 1)])
+def test_top_down_search_matches_every_candidate_run(chunk_size, lanes, depth):
+    """Candidates run from the top down and those below a known failure are skipped; rounds of
+    different scenarios overlap. The answer is that of running every candidate of every round,
+    bit for bit, whatever the chunk size, lanes or chunks in flight, with fewer rollouts."""
+    settings = DpminSettings(lo=20.0, hi=1500.0, candidates=5, tol=1.0)
+    kind, ids = PulsedArithmeticKind(), list(range(len(ROWS_MIXED)))
+    ref = _full_rounds(kind, _Cfg(), ROWS_MIXED, ids, settings, 8, 4)
+    out = dpmin_search(kind, _Cfg(), ROWS_MIXED, ids, 0, settings, chunk_size=chunk_size,
+                       lanes=lanes, depth=depth)
+    _assert_same_search(out, ref)
+    assert list(out["dpmin_status"][-2:]) == ["above_hi", "below_lo"]
+    full = 5 * (1 + n_rounds(settings))
+    assert np.all(out["dpmin_evaluations"] <= full)
+    if chunk_size == 1 and depth == 1:  # strictly one at a time: nothing below a failure runs
+        assert out["dpmin_evaluations"][:5].sum() < 5 * full
+        assert out["dpmin_evaluations"][5] == 1  # above_hi: the top candidate failed
+
+
+def test_lanes_and_chunk_do_not_change_a_rollout():
+    """One rollout's numbers whatever the lanes (one included) and the chunk around it."""
+    from jaxflock.sweep.batch import evaluate
+
+    kind = PulsedArithmeticKind()
+    inputs = [kind.build(dict(ROWS[1], start_distance=float(d)), _Cfg())
+              for d in np.linspace(20, 1500, 13)]
+    ref = evaluate(kind, _Cfg(), inputs, [1] * 13, 0, 8, lanes=4)
+    for lanes, chunk in [(1, 3), (1, 8), (2, 4), (3, 6), (4, 12)]:
+        got = evaluate(kind, _Cfg(), inputs, [1] * 13, 0, chunk, lanes=lanes)
+        for k in ref:
+            np.testing.assert_array_equal(got[k], ref[k], err_msg=f"{k} lanes={lanes} "
+                                          f"chunk={chunk}")

@@ -87,6 +87,31 @@ def test_dpmin_search_on_herding_is_consistent_with_single_runs(cfg):
     assert theorem2(30.0, out["theta_rad"][0], out["tau_e_s"][0], out["tau_f_s"][0]) > 0
 
 
+def test_dpmin_search_on_herding_same_numbers_for_any_lanes_and_chunk(cfg):
+    """The top-down search (candidates below a known failure never run) gives the numbers of
+    running every candidate, and the same numbers with one lane, four, or chunks of 8."""
+    spec = parse_spec(dict(SPEC, grid={"n": [3, 5]}, base={"preset": "paper-fig17"}))
+    rows = scenario_table(spec).to_dict("records")[:3]
+    ids = [r["scenario_id"] for r in rows]
+    settings = DpminSettings(lo=40.0, hi=250.0, candidates=4, tol=20.0)
+    ref = [evaluate(KIND, cfg, [KIND.build(dict(r, start_distance=float(d)), cfg)
+                                for d in np.linspace(40.0, 250.0, 4)], [i] * 4, 0, 4, lanes=4)
+           for r, i in zip(rows, ids)]
+    outs = [dpmin_search(KIND, cfg, rows, ids, 0, settings, chunk, lanes=lanes)
+            for chunk, lanes in [(4, 4), (4, 1), (8, 4)]]
+    for out in outs[1:]:
+        for k in outs[0]:
+            np.testing.assert_array_equal(out[k] if k != "dpmin_evaluations" else 0,
+                                          outs[0][k] if k != "dpmin_evaluations" else 0,
+                                          err_msg=k)
+    for a, (r, out) in enumerate(zip(ref, [outs[0]] * 3)):
+        fail = np.flatnonzero(~r["success"].astype(bool))
+        if out["dpmin_status"][a] == "ok":  # the bracket's round: the last failure, the next
+            assert out["dpmin_lo_m"][a] >= np.linspace(40.0, 250.0, 4)[fail[-1]]
+            assert out["dpmin_m"][a] <= np.linspace(40.0, 250.0, 4)[fail[-1] + 1]
+    assert np.all(outs[0]["dpmin_evaluations"] <= 4 * 3)
+
+
 def test_dpmin_command_prints_contract_fields(capsys):
     rc = main(["dpmin", "--preset", "paper-fig18", "--json", "--candidates", "4", "--lanes", "4",
                "--lo", "40", "--hi", "250", "--tol", "20", "--set", "t_max=525"])

@@ -86,16 +86,32 @@ def compiled(kind, cfg, lanes: int) -> Callable:
     derived inside, ``fold_in(root_key, id)`` per scenario. Every scenario is thus computed by
     the same vmap of the same width whatever B (the chunk size), its neighbours or the device:
     results are bit-identical across chunk sizes and device counts (tested). A plain vmap over
-    B would let XLA pick a different program (and last-ulp roundings) for each B.
+    B would let XLA pick a different program (and last-ulp roundings) for each B. One lane
+    (``lanes = 1``) is computed as a vmap of two, the lane and its copy: XLA drops a batch
+    dimension of one and compiles (and rounds) the herding program differently, so without the
+    copy ``lanes = 1`` would not give the numbers of ``lanes = 4``.
+
+    Not covered: a chunk of a single group (chunk size = lanes), whose loop XLA removes, and
+    elementwise transcendental functions (``tan``, ``exp`` ...) applied across the lanes, which
+    XLA:CPU computes with vector code in one width and scalar code in another; both can move a
+    result by its last bit (measured on a test kind; the herding program gives the same bits
+    at lanes 2, 3, 4, 6 and 12).
     """
     key = (kind.name, cfg, int(lanes))
     fn = _COMPILED.get(key)
     if fn is None:
         W = int(lanes)
 
-        def group(root, ids, inputs):
+        def lanes_of(root, ids, inputs):
             keys = jax.vmap(lambda i: jax.random.fold_in(root, i))(ids)
             return jax.vmap(lambda k, x: kind.run(k, x, cfg))(keys, inputs)
+
+        def group(root, ids, inputs):
+            if W == 1:  # one lane as a vmap of two, its copy dropped (see the docstring)
+                twice = lambda a: jax.numpy.concatenate([a, a])  # noqa: E731
+                out = lanes_of(root, twice(ids), jax.tree_util.tree_map(twice, inputs))
+                return jax.tree_util.tree_map(lambda a: a[:1], out)
+            return lanes_of(root, ids, inputs)
 
         def batched(root, ids, inputs):
             TRACE_COUNT[key] += 1

@@ -26,12 +26,13 @@ R_div = R_PZ + s of the row), and ``dpmin_eq18_m``: eq. (18) with rho_F the larg
 """
 from __future__ import annotations
 
+import collections
 import math
 from typing import Any, Sequence
 
 import numpy as np
 
-from jaxflock.sweep.batch import evaluate
+from jaxflock.sweep.batch import dispatch, gather
 from jaxflock.theory import dpmin_theorem2
 
 __all__ = ["dpmin_search", "theorem2", "eq18", "n_rounds"]
@@ -90,61 +91,135 @@ def _update(cands: np.ndarray, succ: np.ndarray, f: float, s: float):
     return float(cands[j]), float(cands[j + 1]), j + 1
 
 
+class _Search:
+    """One scenario's search: the round's candidates, what is known of them, the bracket."""
+
+    def __init__(self, cands: np.ndarray):
+        self.round = 0
+        self.f, self.s = math.nan, math.nan
+        self.status = "ok"
+        self.best: dict[str, Any] | None = None
+        self.evals = 0
+        self.finished = False
+        self.start(cands)
+
+    def start(self, cands: np.ndarray) -> None:
+        self.cands = cands
+        self.res: dict[int, dict[str, Any]] = {}
+        self.floor = -1  # the largest candidate index known to fail (-1: none yet)
+        self.next = len(cands) - 1  # the next candidate to run, from the top down
+
+    def pending(self) -> bool:
+        return not self.finished and self.next > self.floor
+
+    def decided(self) -> bool:
+        """The round's answer is known: every candidate above the largest failure has run (and
+        succeeded), and that failure is the largest there is (or every candidate succeeded)."""
+        return all(i in self.res for i in range(self.floor + 1, len(self.cands)))
+
+
 def dpmin_search(kind, cfg, rows: Sequence[dict], ids: Sequence[int], root_seed: int, settings,
-                 chunk_size: int, mesh=None, lanes: int = 4) -> dict[str, np.ndarray]:
+                 chunk_size: int, mesh=None, lanes: int = 4,
+                 depth: int = 2) -> dict[str, np.ndarray]:
     """D_p,min for each row (see the module docstring). Returns {column: (len(rows),)}.
+
+    A round's answer is the largest failing candidate and the one above it, so candidates run
+    from the top down and those below a known failure are never run: each chunk of
+    ``chunk_size`` rollouts takes, scenario by scenario, the highest candidates not yet run,
+    and a scenario whose round is decided starts its next round at once (no wait for the
+    other scenarios). Every rollout is one of the candidates the full rounds would run, with
+    the same inputs and key, in the same compiled program: the results are those of running
+    every candidate, bit for bit, whatever the chunk size, the order or the neighbours.
+    ``dpmin_evaluations`` counts the rollouts a scenario ran.
 
     Args:
       kind: a scenario kind with ``supports_dpmin`` (it reads ``start_distance`` of a row and
         reports ``success``, ``theta_rad``, ``tau_e_s``, ``tau_f_s``) and ``R_div(row)``.
       cfg: the bucket's static config. rows, ids: the scenarios and their ids.
       root_seed: spec seed; chunk_size: rollouts per compiled call; mesh: optional device mesh;
-      lanes: vmap width (see ``batch.compiled``).
+      lanes: vmap width (see ``batch.compiled``); depth: chunks in flight at once.
     """
     K = int(settings.candidates)
     S = len(rows)
     lo, hi = float(settings.lo), float(settings.hi)
-
-    def run(dist_lists: list[np.ndarray], which: list[int]):
-        inputs, rid = [], []
-        for i, ds in zip(which, dist_lists):
-            for d in ds:
-                inputs.append(kind.build(dict(rows[i], start_distance=float(d)), cfg))
-                rid.append(int(ids[i]))
-        res = evaluate(kind, cfg, inputs, rid, root_seed, chunk_size, mesh, lanes)
-        return {k: v.reshape(len(which), K) for k, v in res.items()}
-
+    rounds = n_rounds(settings)
     bracket = np.linspace(lo, hi, K)
-    res = run([bracket] * S, list(range(S)))
-    f = np.full(S, np.nan)
-    s = np.full(S, np.nan)
-    status = np.array(["ok"] * S, dtype=object)
-    best: list[dict[str, Any] | None] = [None] * S
-    evals = np.full(S, K, dtype=np.int64)
-    for i in range(S):
-        succ = np.asarray(res["success"][i], bool)
-        fail = np.flatnonzero(~succ)
-        if len(fail) == 0:
-            status[i], f[i], s[i] = "below_lo", np.nan, lo
-            best[i] = {k: v[i, 0] for k, v in res.items()}
-        elif fail[-1] == K - 1:
-            status[i], f[i], s[i] = "above_hi", hi, np.nan
+    searches = [_Search(bracket) for _ in range(S)]
+
+    def resolve(i: int) -> None:
+        """Close scenario i's decided round; start its next one (or finish it)."""
+        sr = searches[i]
+        j, c = sr.floor, sr.cands
+        if sr.round == 0:
+            if j < 0:
+                sr.status, sr.f, sr.s, sr.best = "below_lo", math.nan, lo, sr.res[0]
+            elif j == K - 1:
+                sr.status, sr.f, sr.s = "above_hi", hi, math.nan
+            else:
+                sr.f, sr.s, sr.best = float(c[j]), float(c[j + 1]), sr.res[j + 1]
+        elif j < 0:
+            sr.s, sr.best = float(c[0]), sr.res[0]
+        elif j == K - 1:
+            sr.f = float(c[j])
         else:
-            j = int(fail[-1])
-            f[i], s[i] = bracket[j], bracket[j + 1]
-            best[i] = {k: v[i, j + 1] for k, v in res.items()}
-    for _ in range(n_rounds(settings)):
-        active = [i for i in range(S) if status[i] == "ok" and s[i] - f[i] > settings.tol]
-        if not active:
+            sr.f, sr.s, sr.best = float(c[j]), float(c[j + 1]), sr.res[j + 1]
+        if sr.round < rounds and sr.status == "ok" and sr.s - sr.f > settings.tol:
+            sr.round += 1
+            sr.start(sr.f + (sr.s - sr.f) * np.arange(1, K + 1) / (K + 1))
+        else:
+            sr.finished = True
+
+    def next_chunk() -> list[tuple[int, int, int]]:
+        """Up to chunk_size (scenario, round, candidate index): each scenario's highest
+        candidates not yet run, one per scenario per pass."""
+        out: list[tuple[int, int, int]] = []
+        while len(out) < chunk_size:
+            took = False
+            for i, sr in enumerate(searches):
+                if len(out) < chunk_size and sr.pending():
+                    out.append((i, sr.round, sr.next))
+                    sr.next -= 1
+                    took = True
+            if not took:
+                break
+        return out
+
+    def launch(work: list[tuple[int, int, int]]):
+        inputs = [kind.build(dict(rows[i], start_distance=float(searches[i].cands[c])), cfg)
+                  for i, _, c in work]
+        rid = [int(ids[i]) for i, _, _ in work]
+        return work, dispatch(kind, cfg, inputs, rid, root_seed, chunk_size, mesh, lanes)
+
+    queue: collections.deque = collections.deque()
+    while True:
+        while len(queue) < max(int(depth), 1):
+            work = next_chunk()
+            if not work:
+                break
+            queue.append(launch(work))
+        if not queue:
             break
-        cands = [f[i] + (s[i] - f[i]) * np.arange(1, K + 1) / (K + 1) for i in active]
-        res = run(cands, active)
-        for a, i in enumerate(active):
-            succ = np.asarray(res["success"][a], bool)
-            f[i], s[i], j = _update(cands[a], succ, f[i], s[i])
-            if j >= 0:
-                best[i] = {k: v[a, j] for k, v in res.items()}
-            evals[i] += K
+        work, pending = queue.popleft()
+        res = gather(pending)
+        touched = []
+        for a, (i, r, c) in enumerate(work):
+            sr = searches[i]
+            sr.evals += 1
+            if r != sr.round or sr.finished:
+                continue  # a round already decided without it
+            sr.res[c] = {k: v[a] for k, v in res.items()}
+            if not bool(res["success"][a]):
+                sr.floor = max(sr.floor, c)
+            touched.append(i)
+        for i in dict.fromkeys(touched):
+            sr = searches[i]
+            while not sr.finished and sr.decided():
+                resolve(i)
+    f = np.asarray([sr.f for sr in searches], np.float64)
+    s = np.asarray([sr.s for sr in searches], np.float64)
+    status = np.array([sr.status for sr in searches], dtype=object)
+    best = [sr.best for sr in searches]
+    evals = np.asarray([sr.evals for sr in searches], dtype=np.int64)
     # columns: the search's own, then the metrics of the run at dpmin_m (NaN where none)
     names: list[str] = []
     for b in best:
