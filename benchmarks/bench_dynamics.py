@@ -6,7 +6,9 @@ Usage: python benchmarks/bench_dynamics.py [--quick] [--md benchmarks/RESULTS-dy
 Prints, for n in {5, 16, 64, 256} and B in {1, 256, 4096}: flock-evaluations/s and
 pair-evaluations/s (n^2 per flock) of JAX and NumPy, their ratio, the compile time; then the
 target case (vmap(flock_rollout), n = 16, B = 4096, 20 steps) with the layouts we tried, and
-`acceleration` called step by step in a user's own lax.scan. Peak RSS and device kind at the end.
+`acceleration` called step by step in a user's own lax.scan, and each rollout's pair rate against
+the CPU's fused multiply-add throughput measured in the same run (``fma_peak``). Peak RSS and
+device kind at the end.
 Times: median of repeats after a warm-up, block_until_ready. NumPy runs on float32 arrays; for
 large B*n^2 it runs on a slice of the batch (at most NP_PAIRS pairs at once, no Python loop over
 scenarios or birds inside a slice) and its rate is per flock.
@@ -137,6 +139,35 @@ def _scan_rollout(step, steps):
     return run
 
 
+def fma_peak(size=1 << 14, chain=16, iters=400):
+    """Fused multiply-add throughput of this CPU in this run (FMA/s, float32): JAX, one jit
+    of ``iters`` loop iterations each applying ``a = a * b + c`` ``chain`` times to ``size``
+    elements (64 kB, in cache; one fused kernel per iteration), and NumPy, the same update as
+    two in-place ufunc calls. The reference the pair rate is read against."""
+    a0 = np.linspace(0.5, 1.5, size, dtype=np.float32)
+    b = np.full(size, 0.999, np.float32)
+    c = np.full(size, 1e-3, np.float32)
+
+    @jax.jit
+    def kernel(a, b, c):
+        def body(_, a):
+            for _ in range(chain):
+                a = a * b + c
+            return a
+        return jax.lax.fori_loop(0, iters, body, a)
+
+    tj, _ = timed(kernel, a0, b, c, repeats=7)
+    a = a0.copy()
+
+    def np_kernel():
+        for _ in range(iters // 4):
+            np.multiply(a, b, out=a)
+            np.add(a, c, out=a)
+
+    tn = np_timed(np_kernel, repeats=5)
+    return size * chain * iters / tj, size * (iters // 4) / tn
+
+
 def bench_target(rows, B=4096, n=16, steps=20):
     x, v, xp, vp = states(B, n, seed=1)
     tn = np_timed(lambda: nb.rollout(x, v, xp, vp, steps, DT, **KW), repeats=3)
@@ -186,7 +217,15 @@ def main(argv=None):
     rows: list = []
     ns, Bs = ((5, 16), (1, 256)) if args.quick else ((5, 16, 64, 256), (1, 256, 4096))
     bench_grid(ns, Bs, rows)
+    fma_jax, fma_np = fma_peak()
+    print(f"\nFMA throughput (float32, in cache): JAX {fma_jax:.3g}/s, NumPy {fma_np:.3g}/s "
+          f"(ratio {fma_jax / fma_np:.1f}x)", flush=True)
     bench_target(rows)
+    for r in rows:
+        if r[0].startswith("rollout: "):
+            print(f"  {r[0][9:]:<45} {r[4]:.3g} pair-evals/s = {r[4] / fma_jax:.3f} of the JAX "
+                  f"FMA rate ({fma_jax / r[4]:.1f} FMA-times per pair); NumPy "
+                  f"{r[4] / r[6]:.3g} = {r[4] / r[6] / fma_np:.3f} of its FMA rate", flush=True)
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"\npeak RSS {rss:.0f} MiB", flush=True)
     if args.md:
@@ -199,6 +238,8 @@ def main(argv=None):
             for r in rows:
                 fh.write(f"| {r[0]} | {r[1]} | {r[2]} | {r[3]:.4g} | {r[4]:.3g} | {r[5]:.4g} | "
                          f"{r[6]:.1f}x | {r[7]:.2f} |\n")
+            fh.write(f"\nFMA throughput in the same run (float32, in cache): JAX "
+                     f"{fma_jax:.3g}/s, NumPy {fma_np:.3g}/s.\n")
 
 
 if __name__ == "__main__":

@@ -62,7 +62,11 @@ SIMULATE = ["simulate", "--preset", "paper-fig17", "--json"]
 def _env(tree: str, cache: str | None) -> dict:
     env = {k: v for k, v in os.environ.items()
            if not k.startswith(("JAX_COMPILATION_CACHE", "JAX_PERSISTENT_CACHE", "JAXFLOCK_"))}
-    env["PYTHONPATH"] = tree
+    # the tree, then any other entries of this PYTHONPATH that hold no jaxflock of their own
+    # (a folder of extra packages, e.g. flatbuffers for the exported program cache)
+    extra = [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep)
+             if p and not os.path.isdir(os.path.join(p, "jaxflock"))]
+    env["PYTHONPATH"] = os.pathsep.join([tree] + extra)
     if cache is not None:
         env["JAXFLOCK_CACHE_DIR"] = cache
         env["JAX_COMPILATION_CACHE_DIR"] = os.path.join(cache, "jit")  # a tree with no switch
@@ -72,7 +76,8 @@ def _env(tree: str, cache: str | None) -> dict:
 def _wall(cmd: list[str], env: dict) -> float:
     t = time.perf_counter()
     # run in the tree itself: `python -m` and `-c` put the working folder first on sys.path
-    subprocess.run(cmd, env=env, cwd=env["PYTHONPATH"], capture_output=True, check=False)
+    subprocess.run(cmd, env=env, cwd=env["PYTHONPATH"].split(os.pathsep)[0], capture_output=True,
+                   check=False)
     return time.perf_counter() - t
 
 

@@ -11,7 +11,10 @@ Where it lives (first that applies):
 - otherwise the user cache folder, ``platformdirs.user_cache_dir("jaxflock")``
   (``~/.cache/jaxflock`` on Linux, ``~/Library/Caches/jaxflock`` on macOS).
 
-Inside: ``jit/`` (XLA executables: one file per compiled program and static configuration,
+Inside: ``export/`` (the herding program of ``jaxflock simulate``, traced and lowered, as a
+serialised ``jax.export``: a warm run reads it instead of tracing and lowering the program again;
+keyed on the package's source, the static configuration, the argument shapes and dtypes, JAX and
+the device), ``jit/`` (XLA executables: one file per compiled program and static configuration,
 about 1 MB for a herding program and a few kB for each small one) and ``flocks/`` (a few kB per
 relaxed flock). Nothing is evicted: the folder grows by one set of files per new configuration
 (tens of MB after many different sweeps) and deleting it is always safe. A
@@ -29,7 +32,8 @@ import zipfile
 from typing import Any, Iterator
 
 __all__ = ["ENV_DIR", "ENV_OFF", "cache_dir", "configure", "configured", "active_dir",
-           "source_digest", "array_key", "load_arrays", "save_arrays"]
+           "source_digest", "array_key", "load_arrays", "save_arrays", "package_digest",
+           "program_key", "exported_call", "EXPORT_STATS"]
 
 ENV_DIR = "JAXFLOCK_CACHE_DIR"
 ENV_OFF = "JAXFLOCK_NO_CACHE"
@@ -181,3 +185,98 @@ def save_arrays(kind: str, key: str, **arrays: Any) -> None:
         if tmp is not None:
             with contextlib.suppress(OSError):
                 os.remove(tmp)
+
+
+#: what ``exported_call`` did in this process: {"hit": n, "miss": n}
+EXPORT_STATS: dict[str, int] = {"hit": 0, "miss": 0}
+
+
+@functools.lru_cache(maxsize=4)
+def package_digest(root: str | None = None) -> str:
+    """SHA-256 of every source file (path and bytes) of the ``jaxflock`` package (or of the
+    folder ``root``): a program traced from other code than this is never read back."""
+    h = hashlib.sha256()
+    root = root or os.path.dirname(os.path.abspath(__file__))
+    for dirpath, dirnames, filenames in os.walk(root):
+        dirnames[:] = sorted(d for d in dirnames if d != "__pycache__")
+        for name in sorted(filenames):
+            if name.endswith(".py"):
+                path = os.path.join(dirpath, name)
+                with open(path, "rb") as fh:
+                    h.update(os.path.relpath(path, root).encode() + b"\0" + fh.read())
+    return h.hexdigest()
+
+
+def program_key(name: str, static: str, args: Any) -> str:
+    """The key of a traced program: its name, its static configuration (a string), the
+    structure, shapes and dtypes (weak types too) of its arguments, x64, JAX and jaxlib, the
+    device and the package's source (``package_digest``)."""
+    import platform
+
+    import jax
+    import jaxlib
+
+    leaves, treedef = jax.tree_util.tree_flatten(args)
+    avals = [str(jax.api_util.shaped_abstractify(a)) for a in leaves]
+    dev = jax.devices()[0]
+    h = hashlib.sha256(repr((name, static, str(treedef), avals,
+                             bool(jax.config.jax_enable_x64), jax.__version__,
+                             jaxlib.__version__, dev.platform, dev.device_kind,
+                             platform.machine(), package_digest())).encode())
+    return h.hexdigest()[:32]
+
+
+def exported_call(name: str, fn, args: tuple, static: str):
+    """``jax.jit(fn)(*args)``, with the traced and lowered program kept in the cache folder as a
+    serialised ``jax.export`` (``export/NAME-KEY.bin``, ``program_key``): a second run
+    deserialises it instead of tracing and lowering ``fn`` again, and XLA's own cache (``jit/``)
+    then supplies the executable. ``static``: everything ``fn`` closes over that shapes the
+    program (its static configuration). With the cache off, ``jax.jit(fn)(*args)``. ``fn`` must
+    not call back into Python (a host callback is not exported). Without the ``flatbuffers``
+    package (jax.export's serialiser) nothing is exported: ``jax.jit(fn)(*args)``."""
+    import jax
+
+    folder = active_dir()
+    try:
+        import flatbuffers  # noqa: F401  (what jax.export serialises with)
+    except ImportError:
+        folder = None
+    if folder is None:
+        return jax.jit(fn)(*args)
+    from jax import export
+
+    path = os.path.join(folder, "export", f"{name}-{program_key(name, static, args)}.bin")
+    # exported as a function of the flat argument list (the arguments' own classes need no
+    # serialisation; their structure is in the key)
+    leaves, treedef = jax.tree_util.tree_flatten(args)
+    exp = None
+    try:
+        with open(path, "rb") as fh:
+            exp = export.deserialize(bytearray(fh.read()))
+        EXPORT_STATS["hit"] += 1
+    except (OSError, ValueError, TypeError, RuntimeError):
+        exp = None
+    if exp is None:
+        EXPORT_STATS["miss"] += 1
+        try:
+            exp = export.export(jax.jit(
+                lambda *xs: fn(*jax.tree_util.tree_unflatten(treedef, xs))))(*leaves)
+            data = exp.serialize()
+        except (ValueError, TypeError, NotImplementedError):  # not exportable: run it as is
+            return jax.jit(fn)(*args)
+        d = os.path.dirname(path)
+        tmp = None
+        try:
+            os.makedirs(d, exist_ok=True)
+            fd, tmp = tempfile.mkstemp(dir=d, suffix=".tmp")
+            with os.fdopen(fd, "wb") as fh:
+                fh.write(data)
+            os.replace(tmp, path)
+            tmp = None
+        except OSError:
+            pass
+        finally:
+            if tmp is not None:
+                with contextlib.suppress(OSError):
+                    os.remove(tmp)
+    return exp.call(*leaves)

@@ -62,7 +62,12 @@ def test_simulate_without_a_terminal_compiles_no_progress_callback(monkeypatch, 
         seen["progress"] = cfg.progress
         raise Stop
 
+    def fake_exported(name, fn, args, static):
+        seen["progress"] = "progress=False" not in static
+        raise Stop
+
     monkeypatch.setattr(H, "herd_jit", fake)
+    monkeypatch.setattr(cache, "exported_call", fake_exported)
     monkeypatch.setattr(sys.stderr, "isatty", lambda: False, raising=False)
     with pytest.raises(Stop):
         main(["--debug", "simulate", "--preset", "paper-fig18", "--json"])
@@ -151,3 +156,81 @@ def test_unusable_cache_folder_is_one_line_and_no_cache(monkeypatch, tmp_path, c
         assert folder is None and cache.active_dir() is None
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "cannot use the cache folder" in err[0]
+
+
+def _traced_program(counter):
+    import jax.numpy as jnp
+
+    def fn(x, p):
+        counter["traces"] += 1
+        return {"y": jnp.sin(x) * p["k"], "none": None}
+    return fn
+
+
+def test_exported_program_is_read_back_without_tracing(monkeypatch, tmp_path):
+    """The second call with the same key deserialises the traced program (no trace of fn) and
+    gives the same numbers; a new static configuration or new shapes are a new program."""
+    pytest.importorskip("flatbuffers")
+    import numpy as np
+
+    monkeypatch.setenv(cache.ENV_DIR, str(tmp_path))
+    counter = {"traces": 0}
+    fn = _traced_program(counter)
+    x, p = np.linspace(0.0, 1.0, 5), {"k": np.float64(3.0)}
+    with cache.configured():
+        before = dict(cache.EXPORT_STATS)
+        a = cache.exported_call("t", fn, (x, p), static="k")
+        assert counter["traces"] == 1 and cache.EXPORT_STATS["miss"] == before["miss"] + 1
+        assert len(list((tmp_path / "export").iterdir())) == 1
+        b = cache.exported_call("t", fn, (x, p), static="k")
+        assert counter["traces"] == 1 and cache.EXPORT_STATS["hit"] == before["hit"] + 1
+        np.testing.assert_array_equal(np.asarray(a["y"]), np.asarray(b["y"]))
+        assert b["none"] is None
+        cache.exported_call("t", fn, (x, p), static="k2")
+        cache.exported_call("t", fn, (x[:3], p), static="k")
+        assert counter["traces"] == 3 and len(list((tmp_path / "export").iterdir())) == 3
+
+
+def test_exported_program_is_keyed_on_the_package_source(monkeypatch, tmp_path):
+    """A changed source file of the package is a new key: a stale program is never read."""
+    import numpy as np
+
+    pkg = tmp_path / "pkg"
+    (pkg / "sub").mkdir(parents=True)
+    (pkg / "a.py").write_text("x = 1\n")
+    (pkg / "sub" / "b.py").write_text("y = 2\n")
+    d0 = cache.package_digest(str(pkg))
+    (pkg / "sub" / "b.py").write_text("y = 3\n")
+    cache.package_digest.cache_clear()
+    d1 = cache.package_digest(str(pkg))
+    assert d0 != d1
+    args = (np.zeros(3), {"k": np.float64(1.0)})
+    k0 = cache.program_key("t", "k", args)
+    monkeypatch.setattr(cache, "package_digest", lambda root=None: "other source")
+    assert cache.program_key("t", "k", args) != k0
+
+
+def test_simulate_reads_its_program_back_with_the_same_numbers(tmp_path):
+    """jaxflock simulate: the first run exports the herding program, the second reads it back
+    (no trace of the herding program), and both print the numbers of an uncached run."""
+    pytest.importorskip("flatbuffers")
+    import json
+    import subprocess
+
+    env = dict(os.environ, JAXFLOCK_CACHE_DIR=str(tmp_path / "c"))
+    probe = ("import sys, json; from jaxflock import cache; cache.configure(); "
+             "from jaxflock.herding import world; from jaxflock.cli import main; "
+             "rc = main(sys.argv[1:]); "
+             "sys.stderr.write('PROBE ' + json.dumps(dict(cache.EXPORT_STATS, "
+             "traces=world.TRACE_COUNT['herd'])) + '\\n'); sys.exit(rc)")
+    argv = ["simulate", "--preset", "paper-fig18", "--json", "--set", "t_max=60"]
+    outs, stats = [], []
+    for extra in ([], [], ["--no-cache"]):
+        r = subprocess.run([sys.executable, "-c", probe, *extra, *argv], env=env,
+                           capture_output=True, text=True, check=True)
+        outs.append(json.loads(r.stdout))
+        stats.append(json.loads(r.stderr.split("PROBE ")[-1]))
+    assert outs[0] == outs[1] == outs[2]
+    assert stats[0] == {"hit": 0, "miss": 1, "traces": 1}
+    assert stats[1] == {"hit": 1, "miss": 0, "traces": 0}
+    assert len(list((tmp_path / "c" / "export").iterdir())) == 1

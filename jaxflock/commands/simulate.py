@@ -111,7 +111,15 @@ def run(args):
 
     hr.PROGRESS_HOOK["fn"] = hook
     try:
-        summary, traj = herd_jit(jax.random.PRNGKey(seed), scen, cfg)
+        if cfg.progress:  # (a host callback: neither exported nor kept by XLA's cache)
+            summary, traj = herd_jit(jax.random.PRNGKey(seed), scen, cfg)
+        else:  # a warm run reads the traced program back instead of tracing it again
+            from jaxflock import cache
+            from jaxflock.herding.world import herd
+
+            summary, traj = cache.exported_call(
+                "herd", lambda k, s: herd(k, s, cfg), (jax.random.PRNGKey(seed), scen),
+                static=repr(cfg))
         summary = jax.tree_util.tree_map(np.asarray, summary)
     finally:
         hr.PROGRESS_HOOK["fn"] = None
