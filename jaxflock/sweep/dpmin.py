@@ -120,7 +120,7 @@ class _Search:
 
 def dpmin_search(kind, cfg, rows: Sequence[dict], ids: Sequence[int], root_seed: int, settings,
                  chunk_size: int, mesh=None, lanes: int = 4,
-                 depth: int = 2) -> dict[str, np.ndarray]:
+                 depth: int = 3) -> dict[str, np.ndarray]:
     """D_p,min for each row (see the module docstring). Returns {column: (len(rows),)}.
 
     A round's answer is the largest failing candidate and the one above it, so candidates run
@@ -137,7 +137,8 @@ def dpmin_search(kind, cfg, rows: Sequence[dict], ids: Sequence[int], root_seed:
         reports ``success``, ``theta_rad``, ``tau_e_s``, ``tau_f_s``) and ``R_div(row)``.
       cfg: the bucket's static config. rows, ids: the scenarios and their ids.
       root_seed: spec seed; chunk_size: rollouts per compiled call; mesh: optional device mesh;
-      lanes: vmap width (see ``batch.compiled``); depth: chunks in flight at once.
+      lanes: vmap width (see ``batch.compiled``); depth: chunks in flight at once (3: two
+        running, one queued, as ``batch.evaluate`` keeps them).
     """
     K = int(settings.candidates)
     S = len(rows)
