@@ -11,10 +11,10 @@ Where it lives (first that applies):
 - otherwise the user cache folder, ``platformdirs.user_cache_dir("jaxflock")``
   (``~/.cache/jaxflock`` on Linux, ``~/Library/Caches/jaxflock`` on macOS).
 
-Inside: ``export/`` (the herding program of ``jaxflock simulate``, traced and lowered, as a
-serialised ``jax.export``: a warm run reads it instead of tracing and lowering the program again;
-keyed on the package's source, the static configuration, the argument shapes and dtypes, JAX and
-the device), ``jit/`` (XLA executables: one file per compiled program and static configuration,
+Inside: ``programs/`` (the compiled herding program of ``jaxflock simulate``, serialised: a warm
+run loads it instead of tracing, lowering and looking the program up again; keyed on the
+package's source, the static configuration, the argument shapes and dtypes, JAX and the device),
+``jit/`` (XLA executables: one file per compiled program and static configuration,
 about 1 MB for a herding program and a few kB for each small one) and ``flocks/`` (a few kB per
 relaxed flock). Nothing is evicted: the folder grows by one set of files per new configuration
 (tens of MB after many different sweeps) and deleting it is always safe. A
@@ -33,7 +33,7 @@ from typing import Any, Iterator
 
 __all__ = ["ENV_DIR", "ENV_OFF", "cache_dir", "configure", "configured", "active_dir",
            "source_digest", "array_key", "load_arrays", "save_arrays", "package_digest",
-           "program_key", "exported_call", "EXPORT_STATS"]
+           "program_key", "compiled_call", "EXPORT_STATS"]
 
 ENV_DIR = "JAXFLOCK_CACHE_DIR"
 ENV_OFF = "JAXFLOCK_NO_CACHE"
@@ -187,7 +187,7 @@ def save_arrays(kind: str, key: str, **arrays: Any) -> None:
                 os.remove(tmp)
 
 
-#: what ``exported_call`` did in this process: {"hit": n, "miss": n}
+#: what ``compiled_call`` did in this process: {"hit": n, "miss": n}
 EXPORT_STATS: dict[str, int] = {"hit": 0, "miss": 0}
 
 
@@ -226,57 +226,52 @@ def program_key(name: str, static: str, args: Any) -> str:
     return h.hexdigest()[:32]
 
 
-def exported_call(name: str, fn, args: tuple, static: str):
-    """``jax.jit(fn)(*args)``, with the traced and lowered program kept in the cache folder as a
-    serialised ``jax.export`` (``export/NAME-KEY.bin``, ``program_key``): a second run
-    deserialises it instead of tracing and lowering ``fn`` again, and XLA's own cache (``jit/``)
-    then supplies the executable. ``static``: everything ``fn`` closes over that shapes the
-    program (its static configuration). With the cache off, ``jax.jit(fn)(*args)``. ``fn`` must
-    not call back into Python (a host callback is not exported). Without the ``flatbuffers``
-    package (jax.export's serialiser) nothing is exported: ``jax.jit(fn)(*args)``."""
+def compiled_call(name: str, fn, args: tuple, static: str):
+    """``jax.jit(fn)(*args)``, with the compiled program kept in the cache folder
+    (``programs/NAME-KEY.bin``, keyed by ``program_key``): a second run loads the executable
+    and calls it, with no tracing, lowering or compile-cache lookup of ``fn``. ``static``:
+    everything ``fn`` closes over that shapes the program (its static configuration). With the
+    cache off, or for a program that cannot be serialised, ``jax.jit(fn)(*args)``. ``fn`` must
+    not call back into Python (a host callback is not kept). The file is a pickle of JAX's
+    serialised executable and the argument structures, read only from the user's own cache
+    folder."""
+    import pickle
+
     import jax
 
     folder = active_dir()
-    try:
-        import flatbuffers  # noqa: F401  (what jax.export serialises with)
-    except ImportError:
-        folder = None
     if folder is None:
         return jax.jit(fn)(*args)
-    from jax import export
+    from jax.experimental import serialize_executable as se
 
-    path = os.path.join(folder, "export", f"{name}-{program_key(name, static, args)}.bin")
-    # exported as a function of the flat argument list (the arguments' own classes need no
-    # serialisation; their structure is in the key)
-    leaves, treedef = jax.tree_util.tree_flatten(args)
-    exp = None
+    path = os.path.join(folder, "programs", f"{name}-{program_key(name, static, args)}.bin")
     try:
         with open(path, "rb") as fh:
-            exp = export.deserialize(bytearray(fh.read()))
+            exe = se.deserialize_and_load(*pickle.load(fh),
+                                          execution_devices=jax.devices()[:1])
         EXPORT_STATS["hit"] += 1
-    except (OSError, ValueError, TypeError, RuntimeError):
-        exp = None
-    if exp is None:
-        EXPORT_STATS["miss"] += 1
-        try:
-            exp = export.export(jax.jit(
-                lambda *xs: fn(*jax.tree_util.tree_unflatten(treedef, xs))))(*leaves)
-            data = exp.serialize()
-        except (ValueError, TypeError, NotImplementedError):  # not exportable: run it as is
-            return jax.jit(fn)(*args)
-        d = os.path.dirname(path)
+        return exe(*args)
+    except Exception:  # noqa: BLE001  (no file, a truncated or foreign one: compile again)
+        pass
+    EXPORT_STATS["miss"] += 1
+    exe = jax.jit(fn).lower(*args).compile()
+    try:
+        data = pickle.dumps(se.serialize(exe))
+    except Exception:  # noqa: BLE001  (a program XLA cannot serialise: run it as is)
+        return exe(*args)
+    d = os.path.dirname(path)
+    tmp = None
+    try:
+        os.makedirs(d, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=d, suffix=".tmp")
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+        os.replace(tmp, path)
         tmp = None
-        try:
-            os.makedirs(d, exist_ok=True)
-            fd, tmp = tempfile.mkstemp(dir=d, suffix=".tmp")
-            with os.fdopen(fd, "wb") as fh:
-                fh.write(data)
-            os.replace(tmp, path)
-            tmp = None
-        except OSError:
-            pass
-        finally:
-            if tmp is not None:
-                with contextlib.suppress(OSError):
-                    os.remove(tmp)
-    return exp.call(*leaves)
+    except OSError:
+        pass
+    finally:
+        if tmp is not None:
+            with contextlib.suppress(OSError):
+                os.remove(tmp)
+    return exe(*args)

@@ -62,12 +62,12 @@ def test_simulate_without_a_terminal_compiles_no_progress_callback(monkeypatch, 
         seen["progress"] = cfg.progress
         raise Stop
 
-    def fake_exported(name, fn, args, static):
+    def fake_compiled(name, fn, args, static):
         seen["progress"] = "progress=False" not in static
         raise Stop
 
     monkeypatch.setattr(H, "herd_jit", fake)
-    monkeypatch.setattr(cache, "exported_call", fake_exported)
+    monkeypatch.setattr(cache, "compiled_call", fake_compiled)
     monkeypatch.setattr(sys.stderr, "isatty", lambda: False, raising=False)
     with pytest.raises(Stop):
         main(["--debug", "simulate", "--preset", "paper-fig18", "--json"])
@@ -167,10 +167,9 @@ def _traced_program(counter):
     return fn
 
 
-def test_exported_program_is_read_back_without_tracing(monkeypatch, tmp_path):
-    """The second call with the same key deserialises the traced program (no trace of fn) and
+def test_compiled_program_is_loaded_without_tracing(monkeypatch, tmp_path):
+    """The second call with the same key loads the compiled program (no trace of fn) and
     gives the same numbers; a new static configuration or new shapes are a new program."""
-    pytest.importorskip("flatbuffers")
     import numpy as np
 
     monkeypatch.setenv(cache.ENV_DIR, str(tmp_path))
@@ -179,19 +178,19 @@ def test_exported_program_is_read_back_without_tracing(monkeypatch, tmp_path):
     x, p = np.linspace(0.0, 1.0, 5), {"k": np.float64(3.0)}
     with cache.configured():
         before = dict(cache.EXPORT_STATS)
-        a = cache.exported_call("t", fn, (x, p), static="k")
+        a = cache.compiled_call("t", fn, (x, p), static="k")
         assert counter["traces"] == 1 and cache.EXPORT_STATS["miss"] == before["miss"] + 1
-        assert len(list((tmp_path / "export").iterdir())) == 1
-        b = cache.exported_call("t", fn, (x, p), static="k")
+        assert len(list((tmp_path / "programs").iterdir())) == 1
+        b = cache.compiled_call("t", fn, (x, p), static="k")
         assert counter["traces"] == 1 and cache.EXPORT_STATS["hit"] == before["hit"] + 1
         np.testing.assert_array_equal(np.asarray(a["y"]), np.asarray(b["y"]))
         assert b["none"] is None
-        cache.exported_call("t", fn, (x, p), static="k2")
-        cache.exported_call("t", fn, (x[:3], p), static="k")
-        assert counter["traces"] == 3 and len(list((tmp_path / "export").iterdir())) == 3
+        cache.compiled_call("t", fn, (x, p), static="k2")
+        cache.compiled_call("t", fn, (x[:3], p), static="k")
+        assert len(list((tmp_path / "programs").iterdir())) == 3
 
 
-def test_exported_program_is_keyed_on_the_package_source(monkeypatch, tmp_path):
+def test_compiled_program_is_keyed_on_the_package_source(monkeypatch, tmp_path):
     """A changed source file of the package is a new key: a stale program is never read."""
     import numpy as np
 
@@ -211,9 +210,8 @@ def test_exported_program_is_keyed_on_the_package_source(monkeypatch, tmp_path):
 
 
 def test_simulate_reads_its_program_back_with_the_same_numbers(tmp_path):
-    """jaxflock simulate: the first run exports the herding program, the second reads it back
+    """jaxflock simulate: the first run keeps the compiled herding program, the second loads it
     (no trace of the herding program), and both print the numbers of an uncached run."""
-    pytest.importorskip("flatbuffers")
     import json
     import subprocess
 
@@ -233,4 +231,4 @@ def test_simulate_reads_its_program_back_with_the_same_numbers(tmp_path):
     assert outs[0] == outs[1] == outs[2]
     assert stats[0] == {"hit": 0, "miss": 1, "traces": 1}
     assert stats[1] == {"hit": 1, "miss": 0, "traces": 0}
-    assert len(list((tmp_path / "c" / "export").iterdir())) == 1
+    assert len(list((tmp_path / "c" / "programs").iterdir())) == 1

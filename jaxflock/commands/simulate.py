@@ -113,11 +113,11 @@ def run(args):
     try:
         if cfg.progress:  # (a host callback: neither exported nor kept by XLA's cache)
             summary, traj = herd_jit(jax.random.PRNGKey(seed), scen, cfg)
-        else:  # a warm run reads the traced program back instead of tracing it again
+        else:  # a warm run loads the compiled program instead of tracing it again
             from jaxflock import cache
             from jaxflock.herding.world import herd
 
-            summary, traj = cache.exported_call(
+            summary, traj = cache.compiled_call(
                 "herd", lambda k, s: herd(k, s, cfg), (jax.random.PRNGKey(seed), scen),
                 static=repr(cfg))
         summary = jax.tree_util.tree_map(np.asarray, summary)
