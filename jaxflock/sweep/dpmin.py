@@ -4,19 +4,24 @@ tau_f.
 
 Search (for many scenarios at once; each scenario's result depends only on its own row and key):
 
-1. Bracket: ``candidates`` start distances evenly spaced in ``[lo, hi]``, all evaluated in one
-   vmapped batch with the scenario's key (the same key at every distance, so success(D) is as
+1. Bracket: ``candidates`` start distances evenly spaced in ``[lo, hi]``, each run with the
+   scenario's key (the same key at every distance, so success(D) is as
    close to monotone as the dynamics allow).
 2. Let ``f`` be the largest failing candidate and ``s`` the next one above it: D_p,min lies in
    ``(f, s]`` -- "herding beyond this distance succeeds" (the paper's meaning), so a success
    below a failure does not count.
-3. Refine: ``candidates`` points evenly inside ``(f, s)``, again one batch, new ``(f, s)`` as in 2;
+3. Refine: ``candidates`` points evenly inside ``(f, s)``, new ``(f, s)`` as in 2;
    repeat while ``s - f > tol``. Each round divides the bracket by ``candidates + 1``: a
    (candidates+1)-section search, bisection generalised to a vmapped batch of points per round
    (the initial bracket needs ``candidates >= 2``).
 
+How it runs: a round's answer needs only its largest failing candidate and those above it, so
+the candidates run from the top down in chunks of the compiled batch program and those below a
+known failure never run; each scenario moves to its next round as soon as its own round is
+decided (``dpmin_search``). The answer is that of running every candidate, bit for bit.
+
 Reported: ``dpmin_m = s`` (the least start distance verified to succeed), ``dpmin_lo_m = f``,
-``dpmin_status`` (``ok``; ``below_lo``: every candidate succeeded, D_p,min <= lo, reported as lo;
+``dpmin_evaluations`` (the rollouts the scenario ran), ``dpmin_status`` (``ok``; ``below_lo``: every candidate succeeded, D_p,min <= lo, reported as lo;
 ``above_hi``: the largest candidate failed, NaN), and the summary metrics of the run at ``s``
 (as float64, NaN where there is none),
 including ``theta_rad``, ``tau_e_s``, ``tau_f_s`` and ``dpmin_theorem2_m`` (eq. 20 with
