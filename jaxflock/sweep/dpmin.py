@@ -221,6 +221,12 @@ def dpmin_search(kind, cfg, rows: Sequence[dict], ids: Sequence[int], root_seed:
             sr = searches[i]
             while not sr.finished and sr.decided():
                 resolve(i)
+    return _columns(kind, cfg, rows, searches)
+
+
+def _columns(kind, cfg, rows: Sequence[dict], searches) -> dict[str, np.ndarray]:
+    """The search's columns per scenario, then the metrics of the run at dpmin_m."""
+    S = len(rows)
     f = np.asarray([sr.f for sr in searches], np.float64)
     s = np.asarray([sr.s for sr in searches], np.float64)
     status = np.array([sr.status for sr in searches], dtype=object)
