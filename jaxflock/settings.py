@@ -281,9 +281,9 @@ _KEY_LIST: list[Key] = [
     _k("response.tau_s", "response", "float", "s", 30.0, "ResponseParams.tau_s",
        "stress: relaxation time of a bird's stress", lo=0, lo_open=True),
     _k("response.s_th", "response", "float", "s", 20.0, "ResponseParams.s_th",
-       "stress: stress (s of exposure within R_fear) above which a bird bolts", lo=0),
+       "stress: stress (s of exposure within R_fear) above which a bird breaks through", lo=0),
     _k("response.s_w", "response", "float", "s", 2.0, "ResponseParams.s_w",
-       "stress: width of the blend into the bolt", lo=0, lo_open=True),
+       "stress: width of the blend into the break-through", lo=0, lo_open=True),
     _k("response.a_bolt", "response", "float", "m/s^2", 1.0, "ResponseParams.a_bolt",
        "stress: acceleration of an over-stressed bird along v_d (its break-through)", lo=0),
     # --- wind ---
