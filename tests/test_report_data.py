@@ -77,3 +77,21 @@ def test_the_recorded_kg_study_separates_the_lag_from_the_pulse_term():
         ratio, one_plus = float(ins[col["eq.20 / sim"]]), float(ins[col["1 + τ_f/τ_e"]])
         assert abs(ratio / one_plus - 1) < 0.1
     assert float(by[("inside", 1.0)][col["eq.20 / L / sim"]]) > 1.3
+
+
+def test_report_carries_the_recorded_protocol_comparison(tmp_path):
+    """The report's policies section shows the held-out protocol's pooled ratios, the same
+    numbers as the study's record (studies/evaluation/compare.json)."""
+    import json as _json
+
+    from jaxflock.report.page import Section
+    from jaxflock.report.policies import _evaluation
+
+    s = Section("policies", "x")
+    res = _evaluation(s, str(tmp_path))
+    rec = _json.load(open(os.path.join(ROOT, "studies", "evaluation", "compare.json")))
+    for pol, sm in rec["summary"].items():
+        for base, a in sm["against"].items():
+            assert res["summary"][pol]["against"][base]["ratio_iqm"] == a["ratio_iqm"]
+    assert "param-fig17 | mwaypoint | 0.782" in s.body[-1]
+    assert "--protocol heldout-v1-half" in s.body[-2]

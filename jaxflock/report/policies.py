@@ -85,7 +85,47 @@ def section_policies(ctx) -> Section:
     s.data = {k: v for k, v in res.items() if k != "figure"}
     s.data["results"] = path
     s.data["behaviour"] = _behaviour(s, out)
+    s.data["evaluation"] = _evaluation(s, out)
     return s
+
+
+#: the recorded ``jaxflock policy compare ... --protocol heldout-v1-half --json`` (package data)
+EVALUATION = "evaluation.json"
+
+
+def _cli_names(pols, baselines) -> str:
+    """The command line's policies and --baseline options for the recorded labels (a label
+    other than a registered name is a shipped folder, policies/LABEL)."""
+    def arg(p):
+        return p if p in ("mwaypoint", "hold", "drive") else f"policies/{p}"
+
+    return " ".join([arg(p) for p in pols if p not in baselines]
+                    + [f"--baseline {arg(b)}" for b in baselines])
+
+
+def _evaluation(s: Section, out: str) -> dict:
+    """The recorded held-out protocol comparison: each policy's pooled D_p,min ratio against
+    each baseline, its success at 1.1x its own D_p,min (docs/evaluation.md)."""
+    f = data_path(EVALUATION)
+    if not f.is_file():
+        return {}
+    res = json.loads(f.read_text())
+    rows = []
+    for pol, sm in res["summary"].items():
+        for base, a in sm["against"].items():
+            rows.append([pol, base, fmt_ci(a["ratio_iqm"], a["ratio_iqm_ci"], 3),
+                         f"{a['flocks']}", f"{sm['success_at_1p1']}/{sm['runs_at_1p1']}",
+                         f"{sm['fragmented_successes']}"])
+    header = ["policy", "baseline", "D_p,min ratio, IQM [95 % CI]", "flocks paired",
+              "success at 1.1x own D_p,min", "fragmented successes"]
+    s.tables += write_table(out, "policies_protocol", header, rows)
+    s.body.append(
+        f"On held-out flocks (protocol {res['protocol']} v{res['version']}: {res['doc']}; made "
+        f"by `jaxflock policy compare {_cli_names(res['policies'], res['baselines'])} --protocol "
+        f"{res['protocol']}`, docs/evaluation.md): per-flock ratios paired by flock, "
+        "pooled as an interquartile mean with stratified bootstrap intervals.")
+    s.body.append(md_table(header, rows))
+    return res
 
 
 def _behaviour(s: Section, out: str) -> dict:
