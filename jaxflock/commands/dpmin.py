@@ -96,6 +96,7 @@ def run(args):
         theta_rad=row.get("theta_rad"), tau_e_s=row.get("tau_e_s"), tau_f_s=row.get("tau_f_s"),
         fly_push_fraction=row.get("fly_push_fraction"),
         nodes_per_refresh_mean=row.get("nodes_per_refresh_mean"),
+        node_share=row.get("node_share"),
         dpmin_lo_m=row["dpmin_lo_m"], dpmin_status=row["dpmin_status"],
         evaluations=int(row["dpmin_evaluations"]), tol_m=args.tol, preset=args.preset,
         seed=args.seed, n=int(scenario["n"]), R_div_m=float(KINDS["herding"].R_div(scenario)),

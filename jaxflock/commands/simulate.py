@@ -150,6 +150,7 @@ def run(args):
                  approach_break_fraction=float(summary["approach_break_fraction"]),
                  fly_push_fraction=float(summary["fly_push_fraction"]),
                  nodes_per_refresh_mean=float(summary["nodes_per_refresh_mean"]),
+                 node_share=float(summary["node_share"]),
                  min_bird_spacing_m=float(summary["min_bird_spacing_m"]),
                  max_link_m=float(summary["max_link_m"]),
                  max_stress_s=float(summary["max_stress_s"]))

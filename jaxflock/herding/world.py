@@ -76,7 +76,8 @@ SUMMARY_FIELDS = (
     "tau_f_s", "n_engagements", "n_refreshes", "final_lateral_m", "pursuer_entered_pz",
     "min_pursuer_pz_clearance_m", "approach_violation_m", "min_pursuer_separation_m",
     "approach_break_steps", "approach_break_fraction",
-    "fly_push_fraction", "nodes_per_refresh_mean", "min_bird_spacing_m", "max_link_m",
+    "fly_push_fraction", "nodes_per_refresh_mean", "node_share", "min_bird_spacing_m",
+    "max_link_m",
     "max_stress_s",
 )
 
@@ -630,6 +631,9 @@ def _summary(run: _Run, c: HerdState, ps, x_cg0, R0) -> dict:
         # Alg. 2: waypoints handed out per refresh taken (NaN: a policy without waypoint sets)
         nodes_per_refresh_mean=nan if inf.n_nodes is None else jnp.where(
             inf.n_refreshes > 0, inf.n_nodes / jnp.maximum(inf.n_refreshes, 1), nan),
+        # the share of control periods in which a pursuer had a node (mean over pursuers)
+        node_share=nan if inf.n_with_node is None else jnp.where(
+            inf.n_periods > 0, inf.n_with_node / jnp.maximum(inf.n_periods, 1), nan),
         # eqs. (11)-(12): least inter-bird distance and longest nearest-neighbour link over the
         # run (sampled at every control period's end and at the start; NaN for one bird)
         min_bird_spacing_m=jnp.where(jnp.isfinite(c.min_sp2), _sqrt0(c.min_sp2), nan),

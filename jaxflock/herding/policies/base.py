@@ -128,6 +128,10 @@ class PolicyInfo(NamedTuple):
     n_engagements: Any
     n_refreshes: Any
     n_nodes: Any = None
+    #: control periods with a node, summed over the pursuers, and periods run x k (None: the
+    #: policy has no waypoint sets)
+    n_with_node: Any = None
+    n_periods: Any = None
 
 
 def default_info(state) -> PolicyInfo:

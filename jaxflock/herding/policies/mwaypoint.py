@@ -243,6 +243,8 @@ class MWState:
     # since its last node ended (only then may it enter the next node)
     clear: Any = None  # (k,) bool
     n_nodes: Any = None  # (k,) int32: waypoints handed out, summed over the refreshes taken
+    n_with: Any = None  # (k,) int32: control periods in which the pursuer had a node
+    n_act: Any = None  # (k,) int32: control periods run
 
 
 def _theta(value):
@@ -299,7 +301,7 @@ def init(key, obs, params, ctx):
                    Wv=jnp.zeros((k, m), bool), node=zi, mode=jnp.full((k,), FLY, jnp.int32),
                    started=zb, t_eng0=zf, t_last=zf, need_refresh=jnp.ones((k,), bool),
                    engaged=zb, has=zb, n_eng=zi, n_ref=zi, clear=jnp.ones((k,), bool),
-                   n_nodes=zi)
+                   n_nodes=zi, n_with=zi, n_act=zi)
 
 
 def plan(key, s: MWState, obs, params, ctx):
@@ -365,7 +367,7 @@ def _act1(s, i, x_p, obs, ctx, wp, mp):
     n_nodes = s.n_nodes[i] + jnp.where(r, cnt, 0).astype(i32)
     new = dict(W=W, Wv=Wv, node=node, mode=mode, started=started, t_eng0=t_eng0, t_last=t_last,
                engaged=engaged, has=has, n_eng=n_eng, n_ref=n_ref, clear=clear,
-               n_nodes=n_nodes)
+               n_nodes=n_nodes, n_with=s.n_with[i] + has.astype(i32), n_act=s.n_act[i] + 1)
     return u_p, new
 
 
@@ -424,7 +426,8 @@ def info(s: MWState) -> PolicyInfo:
     return PolicyInfo(mode=s.mode[0], engaged=jnp.any(s.engaged),
                       flying=jnp.any(s.has & ~s.engaged) & ~jnp.any(s.engaged),
                       n_engagements=jnp.sum(s.n_eng), n_refreshes=jnp.sum(s.n_ref),
-                      n_nodes=jnp.sum(s.n_nodes))
+                      n_nodes=jnp.sum(s.n_nodes), n_with_node=jnp.sum(s.n_with),
+                      n_periods=jnp.sum(s.n_act))
 
 
 MWAYPOINT = register(Policy(
