@@ -170,14 +170,21 @@ def save_arrays(kind: str, key: str, **arrays: Any) -> None:
         return
     import numpy as np
 
-    d = os.path.join(folder, kind)
+    _store(os.path.join(folder, kind, key + ".npz"),
+           lambda fh: np.savez(fh, **{k: np.asarray(v) for k, v in arrays.items()}))
+
+
+def _store(path: str, write) -> None:
+    """``write(file)`` into ``path`` through a temporary file in its folder (atomic); a cache
+    that cannot be written is skipped, never an error."""
+    d = os.path.dirname(path)
     tmp = None
     try:
         os.makedirs(d, exist_ok=True)
         fd, tmp = tempfile.mkstemp(dir=d, suffix=".tmp")
         with os.fdopen(fd, "wb") as fh:
-            np.savez(fh, **{k: np.asarray(v) for k, v in arrays.items()})
-        os.replace(tmp, os.path.join(d, key + ".npz"))
+            write(fh)
+        os.replace(tmp, path)
         tmp = None
     except OSError:
         pass
@@ -259,19 +266,5 @@ def compiled_call(name: str, fn, args: tuple, static: str):
         data = pickle.dumps(se.serialize(exe))
     except Exception:  # noqa: BLE001  (a program XLA cannot serialise: run it as is)
         return exe(*args)
-    d = os.path.dirname(path)
-    tmp = None
-    try:
-        os.makedirs(d, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=d, suffix=".tmp")
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-        os.replace(tmp, path)
-        tmp = None
-    except OSError:
-        pass
-    finally:
-        if tmp is not None:
-            with contextlib.suppress(OSError):
-                os.remove(tmp)
+    _store(path, lambda fh: fh.write(data))
     return exe(*args)

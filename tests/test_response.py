@@ -357,17 +357,24 @@ def test_close_pass_escape_dives_and_pushes_less_than_eq5():
 
 # --- stress: exposure within R_fear accumulates; an over-stressed bird bolts -----------------
 
-@pytest.mark.parametrize("dtype,tol", [(np.float64, 1e-10), (np.float32, 1e-4)])
-def test_stress_matches_reference_on_random_states(dtype, tol):
-    rng = np.random.default_rng(11)
+def _stress_cases(dtype, seed):
+    """The random cases at ``dtype`` with a stress level per bird (uniform in [0, 30] s), and
+    the flock and response parameters cast to it."""
+    rng = np.random.default_rng(seed)
     rp = rsp.ResponseParams.defaults()
-    worst, bolted = 0.0, 0
+    pd = jax.tree_util.tree_map(lambda a: jnp.asarray(a, dtype), P)
+    rpd = jax.tree_util.tree_map(lambda a: jnp.asarray(a, dtype), rp)
     for x, v, x_p, v_p in CASES:
         n = len(x)
         s = rng.uniform(0.0, 30.0, n)
         x, v, x_p, v_p = (np.asarray(a, dtype) for a in (x, v, x_p, v_p))
-        pd = jax.tree_util.tree_map(lambda a: jnp.asarray(a, dtype), P)
-        rpd = jax.tree_util.tree_map(lambda a: jnp.asarray(a, dtype), rp)
+        yield x, v, x_p, v_p, n, s, pd, rpd, rp
+
+
+@pytest.mark.parametrize("dtype,tol", [(np.float64, 1e-10), (np.float32, 1e-4)])
+def test_stress_matches_reference_on_random_states(dtype, tol):
+    worst, bolted = 0.0, 0
+    for x, v, x_p, v_p, n, s, pd, rpd, rp in _stress_cases(dtype, 11):
         got = np.asarray(rsp.evasive_acceleration_T(
             "stress", jnp.asarray(x).T, jnp.asarray(v).T, jnp.asarray(x_p), jnp.asarray(v_p), pd,
             rpd, jnp.ones(n, bool), stress=jnp.asarray(s, dtype))).T
@@ -424,15 +431,8 @@ def test_a_pursuer_pressing_without_pause_over_stresses_birds():
 def test_escape_plus_stress_is_escape_plus_the_bolt(dtype, tol):
     """``escape+stress`` against the NumPy references: the escape blend (evasion_escape) under
     the break-through of ``stress`` (break_through)."""
-    rng = np.random.default_rng(12)
-    rp = rsp.ResponseParams.defaults()
     worst, both = 0.0, 0
-    for x, v, x_p, v_p in CASES:
-        n = len(x)
-        s = rng.uniform(0.0, 30.0, n)
-        x, v, x_p, v_p = (np.asarray(a, dtype) for a in (x, v, x_p, v_p))
-        pd = jax.tree_util.tree_map(lambda a: jnp.asarray(a, dtype), P)
-        rpd = jax.tree_util.tree_map(lambda a: jnp.asarray(a, dtype), rp)
+    for x, v, x_p, v_p, n, s, pd, rpd, rp in _stress_cases(dtype, 12):
         got = np.asarray(rsp.evasive_acceleration_T(
             "escape+stress", jnp.asarray(x).T, jnp.asarray(v).T, jnp.asarray(x_p),
             jnp.asarray(v_p), pd, rpd, jnp.ones(n, bool), stress=jnp.asarray(s, dtype))).T
