@@ -616,3 +616,10 @@ def test_report_page_never_carries_a_traceback(tmp_path, monkeypatch):
     page = (tmp_path / "r" / "index.md").read_text()
     assert "Traceback" not in page and 'File "' not in page
     assert "KeyError" in page and "no column 'dpmin_m'" in page
+
+
+def test_simulate_out_with_stride_zero_is_refused_before_it_runs(tmp_path):
+    out = tmp_path / "run"
+    refused(["simulate", "--preset", "paper-fig18", "--set", "stride=0", "--out", out],
+            "stride", "--out")
+    assert not out.exists()

@@ -90,6 +90,9 @@ def run(args):
         overrides["stride"] = 0
     scen, cfg, info = presets.build(args.preset, overrides, pursuer_on=not args.no_pursuer)
     seed = int(info["seed"])
+    if record and not cfg.stride:
+        raise UsageError("--out writes the trajectory, and stride = 0 records none: set "
+                         "stride > 0 (every how many steps to record) or drop --out")
 
     t_max = cfg.steps * cfg.dt
     bar = None
