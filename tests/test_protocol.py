@@ -173,3 +173,23 @@ def test_cli_refuses_bad_protocol_input(tmp_path):
     refused(["policy", "eval", "no/such/folder", "--protocol", "smoke-v1"], "no/such/folder")
     refused(["policy", "compare", "hold", "nosuchpolicy", "--protocol", "smoke-v1"],
             "nosuchpolicy")
+
+
+def test_compare_lists_a_policy_named_two_ways_once(monkeypatch):
+    """A folder given as a baseline and as a policy under two spellings is one entry."""
+    calls = []
+
+    def fake(value, pr, out=None, progress=True, lanes=4):
+        calls.append(value)
+        pol = P.policy_record(value)
+        return [dict(cell=0, generator="hex", n=5, response="paper", R_min=5.0, obs_sigma=0.0,
+                     policy=pol["label"], seeds=[1], dpmin_per_flock_m=[100.0],
+                     dpmin_status=["ok"], dpmin_median_m=100.0, success_at_1p1=1,
+                     runs_at_1p1=1, fragmented_at_1p1=0, fragmented_successes=0)]
+
+    monkeypatch.setattr(P, "evaluate", fake)
+    here = os.path.join(ROOT, "policies", "param-fig17")
+    res = P.compare([here, os.path.join(ROOT, "policies", ".", "param-fig17")],
+                    P.get("smoke-v1"), ["mwaypoint", here], progress=False)
+    assert res["policies"] == ["mwaypoint", "param-fig17"] and len(calls) == 2
+    assert res["baselines"] == ["mwaypoint", "param-fig17"]

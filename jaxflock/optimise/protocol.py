@@ -440,7 +440,16 @@ def compare(values: Sequence[str], pr: Protocol, baselines: Sequence[str], out=N
             progress: bool = True, lanes: int = 4) -> dict:
     """Every policy and baseline on the suite; per-cell table, per-policy totals and the pooled
     ratios of every policy against each baseline."""
-    order = list(dict.fromkeys(list(baselines) + list(values)))
+    # one entry per policy (a folder named two ways, e.g. ./policies/X and policies/X, once)
+    seen, order, canon = {}, [], {}
+    for v in list(baselines) + list(values):
+        r = policy_record(v)
+        key = (r["policy"], r["digest"], r["label"])
+        if key not in seen:
+            seen[key] = v
+            order.append(v)
+        canon[v] = seen[key]
+    baselines = list(dict.fromkeys(canon[b] for b in baselines))
     recs = {v: evaluate(v, pr, out, progress, lanes) for v in order}
     label = {v: recs[v][0]["policy"] for v in order}
     table = [dict({k: r[k] for k in ("cell", "generator", "n", "response", "R_min",
