@@ -36,10 +36,13 @@ def section_robustness(ctx) -> Section:
                      f"{g['robust']:.2f} | "
                      f"{'; '.join(g['breaks']) or 'none'} |")
     s.body.append("\n".join(lines))
-    s.body.append(f"Most graceful (largest grace: the mean over the axes of the mean rate "
-                  f"over each axis' points, divided by the nominal rate): "
-                  f"**{res['most_graceful']}** (among policies with a nominal rate >= 0.5); "
-                  f"largest mean rate over the axes: **{res['most_robust']}**.")
+    s.body.append(f"Largest grace (the mean over the axes of the mean rate over each axis' "
+                  f"points, divided by the nominal rate): {res['most_graceful']} (among "
+                  f"policies with a nominal rate >= 0.5); largest mean rate over the axes: "
+                  f"{res['most_robust']}. Not a ranking of the policies: every policy starts "
+                  f"from the same distance, a different multiple of its own D_p,min, and none "
+                  f"widens its margin for the noise; the margin-fair comparison is the held-out "
+                  f"protocol's (docs/evaluation.md, docs/results.md result 18).")
     for a, path in res["files"]["figures"].items():
         s.figures.append(dict(path=path, caption=f"success rate against the {a} axis",
                               command=f"jaxflock analyse robustness {folder} --out {out}"))
