@@ -322,7 +322,6 @@ def _run_group(pr: Protocol, pol: dict, group: list[dict], lanes: int) -> list[d
                         tol=search.tol),
             **{col: [float(res[col][i]) if col in res else float("nan") for i in ix]
                for col in cols}))
-        del k
     return out
 
 
