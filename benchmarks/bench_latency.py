@@ -8,12 +8,19 @@ Measures, each in fresh interpreters (the way a user meets them):
   (the second run into the same folder), with the number of XLA compilations, the seconds inside
   XLA's backend compiler, in tracing and in lowering, and the persistent-cache hits;
 
+- with ``--kernel``: the dynamics kernel's target figure (``bench_dynamics.py --quick``:
+  ``vmap(flock_rollout)`` at n = 16, B = 4096, 20 steps, against batched NumPy, with the pair
+  evaluations per second against the FMA rate measured in the same run), ``--repeats`` times;
+- with ``--study``: the quick D_p,min study of ``make run`` (``jaxflock sweep
+  sweeps/dpmin_quick.toml``, 21 searches) cold and warm, in searches per hour;
+
 and prints them with their conditions (load average before and after, cores, JAX version).
 ``--against PATH`` repeats every figure for another source tree (e.g. a checkout of main) in the
 same run, interleaved, so the ratios hold however loaded the machine is; that tree's cold/warm
 runs get ``JAX_COMPILATION_CACHE_DIR`` (its own cache switch, if it has none).
 
-    python benchmarks/bench_latency.py [--repeats 3] [--against /path/to/other/checkout] [--json]
+    python benchmarks/bench_latency.py [--repeats 3] [--kernel] [--study]
+                                       [--against /path/to/other/checkout] [--json]
 """
 from __future__ import annotations
 
@@ -94,6 +101,67 @@ def _simulate(tree: str, cache: str) -> dict:
     return out
 
 
+def _kernel(tree: str) -> dict | None:
+    """One ``bench_dynamics.py --quick`` run in ``tree``: the target's ratio to NumPy and its share
+    of the FMA rate (None if the tree has no such benchmark)."""
+    script = os.path.join(tree, "benchmarks", "bench_dynamics.py")
+    if not os.path.isfile(script):
+        return None
+    proc = subprocess.run([sys.executable, script, "--quick"], env=_env(tree, None), cwd=tree,
+                          capture_output=True, text=True)
+    ratio = share = None
+    for ln in proc.stdout.splitlines():
+        if "flock_rollout (partner loop" in ln and " ratio " in ln:
+            ratio = float(ln.split(" ratio ")[1].split("x")[0])
+        if "flock_rollout (partner loop" in ln and "of the JAX FMA rate" in ln:
+            share = float(ln.split(" = ")[1].split(" of")[0])
+    return dict(ratio=ratio, fma_share=share)
+
+
+#: the quick D_p,min study of `make run` (21 searches)
+STUDY = "sweeps/dpmin_quick.toml"
+STUDY_SEARCHES = 21
+
+
+def _study(tree: str, cache: str) -> dict:
+    """One run of the quick D_p,min study in ``tree`` with cache folder ``cache``: wall seconds,
+    searches per hour and its D_p,min column (to check that every tree gives the same)."""
+    import pandas as pd
+
+    out = tempfile.mkdtemp(prefix="jaxflock-bench-study-")
+    try:
+        t = time.perf_counter()
+        proc = subprocess.run([sys.executable, "-m", "jaxflock", "sweep", STUDY, "--out",
+                               os.path.join(out, "r"), "--no-progress"], env=_env(tree, cache),
+                              cwd=tree, capture_output=True, text=True)
+        wall = time.perf_counter() - t
+        if proc.returncode != 0:
+            raise SystemExit(f"the study failed in {tree}:\n{proc.stderr[-2000:]}")
+        df = pd.read_parquet(os.path.join(out, "r", "results.parquet"))
+        return dict(wall_s=wall, searches_per_h=STUDY_SEARCHES / wall * 3600.0,
+                    dpmin_m=[float(x) for x in df["dpmin_m"]])
+    finally:
+        shutil.rmtree(out, ignore_errors=True)
+
+
+def measure_extra(trees: list[str], repeats: int, kernel: bool, study: bool) -> dict:
+    res: dict = {t: {"kernel": [], "study_cold": [], "study_warm": []} for t in trees}
+    for _ in range(repeats if kernel else 0):
+        for tree in trees:
+            k = _kernel(tree)
+            if k is not None:
+                res[tree]["kernel"].append(k)
+    if study:
+        for tree in trees:
+            folder = tempfile.mkdtemp(prefix="jaxflock-bench-cache-")
+            try:
+                res[tree]["study_cold"].append(_study(tree, folder))
+                res[tree]["study_warm"].append(_study(tree, folder))
+            finally:
+                shutil.rmtree(folder, ignore_errors=True)
+    return res
+
+
 def measure(trees: list[str], repeats: int) -> dict:
     py = sys.executable
     res: dict = {t: {"help": [], "error": [], "cold": [], "warm": []} for t in trees}
@@ -131,11 +199,18 @@ def main(argv=None) -> int:
     ap.add_argument("--against", default=None, metavar="PATH",
                     help="another source tree to measure in the same run (e.g. main)")
     ap.add_argument("--json", action="store_true", help="print the raw figures as JSON")
+    ap.add_argument("--kernel", action="store_true",
+                    help="also the dynamics kernel's target ratio (bench_dynamics.py --quick)")
+    ap.add_argument("--study", action="store_true",
+                    help=f"also the quick D_p,min study ({STUDY}), cold and warm: a few minutes")
     args = ap.parse_args(argv)
     trees = [ROOT] + ([os.path.abspath(args.against)] if args.against else [])
     load0 = os.getloadavg()
     t0 = time.time()
     res = measure(trees, args.repeats)
+    extra = measure_extra(trees, args.repeats, args.kernel, args.study)
+    for t in trees:
+        res[t].update(extra[t])
     load1 = os.getloadavg()
     import jax
 
@@ -168,6 +243,15 @@ def main(argv=None) -> int:
               f"{w['backend_s']:5.2f} s, tracing {w['trace_s']:4.2f} s, lowering "
               f"{w['lower_s']:4.2f} s, cache hits {w['cache_hits']:.0f}")
         print(f"    warm / cold {w['wall_s'] / c['wall_s']:.2f}; every run's JSON identical: {same}")
+        if r["kernel"]:
+            ks = sorted(k["ratio"] for k in r["kernel"])
+            print(f"  vmap(flock_rollout) n = 16, B = 4096 vs batched NumPy: median "
+                  f"{_med(ks):.1f}x (runs: {', '.join(f'{k:.1f}' for k in ks)}); "
+                  f"{_med([k['fma_share'] for k in r['kernel']]):.3f} of the FMA rate")
+        for kind in ("study_cold", "study_warm"):
+            for x in r[kind]:
+                print(f"  {STUDY} ({kind[6:]}): {x['wall_s']:6.1f} s = "
+                      f"{x['searches_per_h']:.0f} searches/h")
     if len(trees) == 2:
         a, b = (res[t] for t in trees)
         print("\nratios (this tree / the other, same run): "
@@ -175,6 +259,10 @@ def main(argv=None) -> int:
               f"cold {_med([x['wall_s'] for x in a['cold']]) / _med([x['wall_s'] for x in b['cold']]):.2f}, "
               f"warm {_med([x['wall_s'] for x in a['warm']]) / _med([x['wall_s'] for x in b['warm']]):.2f}; "
               f"same numbers in the fields both print: {_same_common(a, b)}")
+        if a["study_warm"] and b["study_warm"]:
+            print(f"study, warm: {a['study_warm'][0]['searches_per_h'] / b['study_warm'][0]['searches_per_h']:.2f}x "
+                  f"the other tree's searches/h; same D_p,min column: "
+                  f"{a['study_warm'][0]['dpmin_m'] == b['study_warm'][0]['dpmin_m']}")
     return 0
 
 

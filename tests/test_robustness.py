@@ -20,9 +20,15 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SPECS = sorted(glob.glob(os.path.join(ROOT, "sweeps", "robustness", "*.toml")))
 
 
+#: the recorded nominal D_p,min of each policy (sweeps/robustness_dpmin/, the study's record)
+NOMINAL = os.path.join(ROOT, "studies", "robustness", "dpmin_nominal.json")
+
+
 def test_specs_cover_the_brief(monkeypatch):
     monkeypatch.chdir(ROOT)  # the param specs name the policy folder relative to the repository
     total, seen = 0, {}
+    with open(NOMINAL) as fh:
+        nominal = json.load(fh)["dpmin_median_m"]
     theta = load_policy("policies/param-fig17")["theta"]
     for f in SPECS:
         spec = load_spec(f)
@@ -30,7 +36,9 @@ def test_specs_cover_the_brief(monkeypatch):
         total += len(table)
         pol, resp = spec.config["policy"], spec.config.get("response", "paper")
         seen.setdefault(pol, set()).add(resp)
-        assert set(table["n"]) == {16} and set(table["start_distance"]) == {230.0}
+        # every policy starts at 1.2x its own nominal D_p,min (rounded to the metre)
+        assert set(table["n"]) == {16}
+        assert set(table["start_distance"]) == {round(1.2 * nominal[pol])}, f
         assert spec.mode == "simulate"
         if pol == "param":  # the trained folder's theta, read from the folder
             assert all(list(t) == theta for t in table["policy.theta"])
@@ -54,6 +62,7 @@ def _fake(tmp, name, policy, response, success, extra=None):
     (d / "manifest.json").write_text(json.dumps({"spec": spec}))
     n = len(success)
     df = pd.DataFrame({"success": success, "k_p": 10.0, "approach_break_fraction": 0.0,
+                       "start_distance_m": 180.0,
                        "approach_violation_m": 0.0, "herding_distance_m": 100.0,
                        "min_pursuer_distance_m": 6.0,
                        **(extra or {})}, index=range(n))
@@ -75,12 +84,23 @@ def test_analysis_counts_axes_and_wilson(tmp_path):
     # Wilson 95 % of 7/10: [0.3968, 0.8922] (Wilson 1927; the textbook value)
     r = by[("nominal", "nominal")]
     assert r["lo"] == pytest.approx(0.3968, abs=1e-4) and r["hi"] == pytest.approx(0.8922, abs=1e-4)
-    g = robustness.grace(rows)["hold"]
-    # mean rate per axis with the nominal 0.7: belief 0.4, sigma 0.35, response 0.6 -> mean
-    # 0.45 / nominal 0.7; worst: belief 0.1 at x2; breaks: Wilson upper bound < 0.5 (1/10:
-    # 0.40; 0/10: 0.28; 5/10: 0.76 does not)
-    assert g["grace"] == pytest.approx((0.4 + 0.35 + 0.6) / 3 / 0.7)
+    # a D_p,min study of the same policy: nominal 150 m (median of 140, 150, 160), belief x2
+    # 300 m on two seeds, above the bracket on one (median 300 m)
+    dp = [dict(policy="hold", axis="nominal", value="nominal", seeds=3,
+               dpmin_median_m=150.0, dpmin_m=[140.0, 150.0, 160.0], above_hi=0),
+          dict(policy="hold", axis="belief", value="x2.00", seeds=3, dpmin_median_m=300.0,
+               dpmin_m=[300.0, 300.0, math.inf], above_hi=1)]
+    g = robustness.per_policy(rows, dp)["hold"]
+    # the start is the rows' start_distance_m (180 m), 1.2x the nominal D_p,min; the shift is
+    # the median ratio 300 / 150; worst: belief 0.1 at x2; breaks: Wilson upper bound < 0.5
+    # (1/10: 0.40; 0/10: 0.28; 5/10: 0.76 does not)
+    assert g["start_m"] == 180.0 and g["dpmin_nominal_m"] == 150.0
+    assert g["start_multiple"] == pytest.approx(1.2)
+    assert g["dpmin_shift"] == {"belief: x2.00": pytest.approx(2.0)}
     assert g["worst"]["belief"] == dict(rate=0.1, at="x2.00")
+    assert robustness.equal_margins({"a": g, "b": dict(g, start_multiple=1.25)})
+    assert not robustness.equal_margins({"a": g, "b": dict(g, start_multiple=1.3)})
+    assert robustness.equal_margins(robustness.per_policy(rows)) is None
     assert "sigma: 2 m" in g["breaks"] and "belief: x2.00" in g["breaks"]
     assert not any(b.startswith("response") for b in g["breaks"])
 
@@ -114,7 +134,7 @@ def test_tiny_study_runs_end_to_end(tmp_path, monkeypatch):
     assert r.returncode == 0, r.stderr[-2000:]
     out = json.loads(r.stdout)
     assert out["rollouts"] == 4 * 2 + 2 and out["points"] == 5
-    assert set(out["grace"]) == {"mwaypoint", "hold"}
+    assert set(out["per_policy"]) == {"mwaypoint", "hold"} and out["equal_margins"] is None
     for f in out["files"]["figures"].values():
         assert os.path.getsize(f) > 1000
     df = robustness.load(str(tmp_path / "res"))

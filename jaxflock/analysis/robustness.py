@@ -15,17 +15,19 @@ no bird in the PZ, no fragmentation: success without the approach-bound conditio
 fraction of runs whose pursuer came inside the bound the
 *true* gains give (the spec's ``R_min`` reading with the truth: a belief that underestimates k_p
 plans a closer bound), the median herding distance),
-``robustness.json`` (the table, the grace ranking, where each policy breaks) and one figure per
+``robustness.json`` (the table, per policy its start multiple, worst point per axis, D_p,min
+shift and where it breaks) and one figure per
 axis (``robustness_{response,belief,sigma,wind}.png``).
 
-*Grace* of a policy: the mean over the four axes of its mean success rate over that axis'
-points (the nominal point included: the area under its degradation curve), divided by its
-nominal rate: 1 means no point of any axis hurts it; the policy with the largest grace
-"degrades most gracefully" (ranked among the policies whose nominal rate is at least 0.5: one
-that fails at the nominal point has nothing to lose). Its worst point per axis is reported
-beside it, and its mean rate over the axes (``robust``: absolute, not relative). A policy
-*breaks* at
-a point where its rate's Wilson upper bound falls below 0.5.
+Margin-fair by construction, not by a score: each policy starts from the same multiple
+(1.2x) of its *own* nominal D_p,min (``sweeps/robustness/*.toml``; the nominal values from
+``sweeps/robustness_dpmin/``), so a success rate compares how each policy copes with the same
+relative room, and ``per_policy`` reports, per policy and axis, the success at that start, the
+worst point and the shift of D_p,min (median at the point / nominal median) where the dpmin
+study measured it. There is no single ranking: a policy can lose on one axis what it keeps on
+another. ``start_multiple`` is the start over the policy's nominal D_p,min (needs the dpmin
+folder); ``equal_margins`` says whether every policy's multiple lies within 5 % of the others'.
+A policy *breaks* at a point where its rate's Wilson upper bound falls below 0.5.
 """
 from __future__ import annotations
 
@@ -41,8 +43,9 @@ from jaxflock.analysis.common import AnalysisError, read_table, save_figure
 from jaxflock.fsio import write_csv
 from jaxflock.stats import wilson
 
-__all__ = ["load", "summarise", "grace", "write", "AXES", "wilson", "dpmin_summary",
-           "markdown", "dpmin_markdown", "pivot_markdown"]
+__all__ = ["load", "summarise", "per_policy", "write", "AXES", "wilson", "dpmin_summary",
+           "markdown", "dpmin_markdown", "pivot_markdown", "policies_markdown",
+           "equal_margins"]
 
 AXES = ("response", "belief", "sigma", "wind")
 #: the truth's k_p (Table I) when a results table has no k_p column
@@ -143,7 +146,9 @@ def summarise(df) -> list[dict[str, Any]]:
                          max_violation_m=float(np.nanmax(g["approach_violation_m"])),
                          inside_true_bound=float(np.mean(inside)),
                          herding_m=float(np.nanmedian(hd)) if np.any(np.isfinite(hd))
-                         else float("nan")))
+                         else float("nan"),
+                         start_m=float(np.nanmedian(g["start_distance_m"].to_numpy(float)))
+                         if "start_distance_m" in g else float("nan")))
     order = {a: i for i, a in enumerate(("nominal",) + AXES)}
     rows.sort(key=lambda r: (r["policy"], order[r["axis"]], r["x"], r["heading_deg"],
                              r["value"]))
@@ -164,27 +169,46 @@ def dpmin_summary(df) -> list[dict[str, Any]]:
     return rows
 
 
-def grace(rows) -> dict[str, dict[str, Any]]:
-    """Per policy: nominal rate, the worst rate per axis (and where), grace (module docstring),
-    the points where it breaks (Wilson upper bound < 0.5)."""
+#: start multiples within this relative spread of each other count as equal margins
+EQUAL_MARGIN_TOL = 0.05
+
+
+def per_policy(rows, dpmin_rows=None) -> dict[str, dict[str, Any]]:
+    """Per policy: the nominal rate, the start (m) and, with ``dpmin_rows``
+    (``dpmin_summary``), the nominal D_p,min, the start multiple and the D_p,min shift per
+    measured point; the worst rate per axis (and where), the points where it breaks (Wilson
+    upper bound < 0.5). No ranking (module docstring)."""
+    dp = {(r["policy"], r["axis"], r["value"]): r for r in (dpmin_rows or [])}
     out = {}
     for pol in sorted({r["policy"] for r in rows}):
         mine = [r for r in rows if r["policy"] == pol]
         nom = [r for r in mine if r["axis"] == "nominal"]
         nominal = nom[0]["rate"] if nom else float("nan")
-        worst, means = {}, {}
+        start = nom[0]["start_m"] if nom else float("nan")
+        worst = {}
         for a in AXES:
-            pts = [r for r in mine if r["axis"] == a] + nom
-            if len(pts) > len(nom):
+            pts = [r for r in mine if r["axis"] == a]
+            if pts:
                 w = min(pts, key=lambda r: r["rate"])
                 worst[a] = dict(rate=w["rate"], at=w["value"])
-                means[a] = float(np.mean([r["rate"] for r in pts]))
-        g = (float(np.mean(list(means.values()))) / nominal
-             if means and nominal > 0 else float("nan"))
-        robust = float(np.mean(list(means.values()))) if means else float("nan")
-        out[pol] = dict(nominal=nominal, worst=worst, mean_rate=means, grace=g, robust=robust,
+        d_nom = dp.get((pol, "nominal", "nominal"), {}).get("dpmin_median_m", float("nan"))
+        shift = {f"{r['axis']}: {r['value']}": (r["dpmin_median_m"] / d_nom
+                                                if math.isfinite(d_nom) else float("nan"))
+                 for (p, a, v), r in dp.items() if p == pol and a != "nominal"}
+        out[pol] = dict(nominal=nominal, start_m=start, dpmin_nominal_m=d_nom,
+                        start_multiple=start / d_nom if math.isfinite(d_nom) and d_nom > 0
+                        else float("nan"), worst=worst, dpmin_shift=shift,
                         breaks=[f"{r['axis']}: {r['value']}" for r in mine if r["hi"] < 0.5])
     return out
+
+
+def equal_margins(pp: dict[str, dict[str, Any]]) -> bool | None:
+    """Whether every policy's start multiple lies within EQUAL_MARGIN_TOL of the others'
+    (None when some multiple is unknown: no dpmin folder)."""
+    m = [v["start_multiple"] for v in pp.values()]
+    if not m or not all(math.isfinite(x) for x in m):
+        return None
+    return bool(max(m) / min(m) - 1.0 <= EQUAL_MARGIN_TOL)
 
 
 def _plot_axis(rows, axis: str, path: str) -> str | None:
@@ -251,13 +275,15 @@ def _plot_axis(rows, axis: str, path: str) -> str | None:
 
 
 def write(folder: str, out: str, dpmin_folder: str | None = None) -> dict[str, Any]:
-    """Load, summarise, rank and write the table, the JSON and the four figures into ``out``;
-    with ``dpmin_folder`` (dpmin-mode sweep outputs) also the D_p,min table."""
+    """Load, summarise and write the table, the JSON and the four figures into ``out``; with
+    ``dpmin_folder`` (dpmin-mode sweep outputs) also the D_p,min table and the per-policy table
+    (start multiple, D_p,min shift per point)."""
     from jaxflock.fsio import atomic_write_text, write_json
 
     df = load(folder)
     rows = summarise(df)
-    g = grace(rows)
+    dp = dpmin_summary(load(dpmin_folder, "dpmin")) if dpmin_folder else None
+    pp = per_policy(rows, dp)
     os.makedirs(out, exist_ok=True)
     import pandas as pd
 
@@ -271,18 +297,15 @@ def write(folder: str, out: str, dpmin_folder: str | None = None) -> dict[str, A
         p = _plot_axis(rows, a, os.path.join(out, f"robustness_{a}.png"))
         if p:
             figs[a] = p
-    best = max((p for p in g if math.isfinite(g[p]["grace"]) and g[p]["nominal"] >= 0.5),
-               key=lambda p: g[p]["grace"], default=None)
-    most = max((p for p in g if math.isfinite(g[p]["robust"])), key=lambda p: g[p]["robust"],
-               default=None)
-    result = dict(rollouts=int(len(df)), points=len(rows), grace=g, most_graceful=best,
-                  most_robust=most,
+    result = dict(rollouts=int(len(df)), points=len(rows), per_policy=pp,
+                  equal_margins=equal_margins(pp),
                   rows=rows, files=dict(csv=csv, md=md, figures=figs))
-    if dpmin_folder:
-        dp = dpmin_summary(load(dpmin_folder, "dpmin"))
+    if dp is not None:
         result["dpmin"] = dp
         result["files"]["dpmin_md"] = os.path.join(out, "robustness_dpmin.md")
         atomic_write_text(result["files"]["dpmin_md"], dpmin_markdown(dp) + "\n")
+        result["files"]["policies_md"] = os.path.join(out, "robustness_policies.md")
+        atomic_write_text(result["files"]["policies_md"], policies_markdown(pp) + "\n")
     write_json(os.path.join(out, "robustness.json"), result)
     result["files"]["json"] = os.path.join(out, "robustness.json")
     return result
@@ -299,6 +322,25 @@ def markdown(rows) -> str:
                      f"{r['runs']} | {r['rate']:.2f} [{r['lo']:.2f}, {r['hi']:.2f}] | "
                      f"{100 * r['break_fraction']:.2f} | {r['max_violation_m']:.2f} | "
                      f"{r['inside_true_bound']:.2f} | {r['diverted']:.2f} | {hd} |")
+    return "\n".join(lines)
+
+
+def policies_markdown(pp) -> str:
+    """Per policy: nominal D_p,min, start and its multiple, nominal success, worst success per
+    axis, the D_p,min shift per measured point."""
+    def f(x, fmt):
+        return "n/a" if not math.isfinite(x) else format(x, fmt)
+
+    lines = ["| policy | nominal D_p,min (m) | start (m) | start / D_p,min | nominal success | "
+             "worst success per axis | D_p,min / nominal per point |",
+             "|---|---|---|---|---|---|---|"]
+    for pol, g in pp.items():
+        worst = "; ".join(f"{a} {w['rate']:.2f} ({w['at']})" for a, w in g["worst"].items())
+        shift = "; ".join(f"{k} {'> hi' if math.isinf(v) else f(v, '.2f')}"
+                          for k, v in g["dpmin_shift"].items())
+        lines.append(f"| {pol} | {f(g['dpmin_nominal_m'], '.0f')} | {f(g['start_m'], '.0f')} | "
+                     f"{f(g['start_multiple'], '.2f')} | {g['nominal']:.2f} | {worst} | "
+                     f"{shift or 'n/a'} |")
     return "\n".join(lines)
 
 

@@ -434,15 +434,19 @@ def run_robustness(args):
         emit({k: v for k, v in out.items() if k != "rows"}, args)
         return 0
     print(robustness.markdown(out["rows"]))
-    for pol, g in out["grace"].items():
+    for pol, g in out["per_policy"].items():
         worst = ", ".join(f"{a} {w['rate']:.2f} at {w['at']}" for a, w in g["worst"].items())
-        print(f"{pol}: nominal {g['nominal']:.2f}, grace {g['grace']:.2f}, mean rate "
-              f"{g['robust']:.2f} (worst: {worst}); "
-              f"breaks at: {'; '.join(g['breaks']) or 'none'}")
-    print(f"most graceful: {out['most_graceful']}, most robust: {out['most_robust']} "
-          f"({out['rollouts']} rollouts)")
+        mult = (f" = {g['start_multiple']:.2f}x its D_p,min {g['dpmin_nominal_m']:.0f} m"
+                if math.isfinite(g["start_multiple"]) else "")
+        print(f"{pol}: from {g['start_m']:.0f} m{mult}, nominal {g['nominal']:.2f} "
+              f"(worst: {worst}); breaks at: {'; '.join(g['breaks']) or 'none'}")
+    eq = out["equal_margins"]
+    print(f"{out['rollouts']} rollouts; start multiples "
+          + ("unknown (no --dpmin)" if eq is None else "equal within 5 %" if eq else
+             "NOT equal: compare each policy with itself only"))
     if "dpmin" in out:
         print(robustness.dpmin_markdown(out["dpmin"]))
+        print(robustness.policies_markdown(out["per_policy"]))
     return 0
 
 

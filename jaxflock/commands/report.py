@@ -34,6 +34,9 @@ def register(sub, parents):
     p.add_argument("--robustness-results", default=None, metavar="DIR",
                    help="the robustness study's sweep outputs (DIR/NAME/results.parquet; "
                         "docs/results.md, result 15) for its section")
+    p.add_argument("--robustness-dpmin", default=None, metavar="DIR",
+                   help="the robustness study's D_p,min sweep outputs (sweeps/robustness_dpmin/"
+                        "*.toml): each policy's start multiple and D_p,min shift per point")
     p.add_argument("--only", default=None, metavar="A,B",
                    help=f"build only these sections (of {','.join(SECTIONS)})")
     p.add_argument("--bootstrap", type=int, default=None,
@@ -59,8 +62,9 @@ def run(args):
         path = getattr(args, name)
         if path is not None and not os.path.isfile(path):
             raise FileNotFoundError(2, "no such file", path)
-    if args.robustness_results is not None and not os.path.isdir(args.robustness_results):
-        raise FileNotFoundError(2, "no such folder", args.robustness_results)
+    for path in (args.robustness_results, args.robustness_dpmin):
+        if path is not None and not os.path.isdir(path):
+            raise FileNotFoundError(2, "no such folder", path)
     if args.bootstrap is not None and args.bootstrap < 0:
         raise UsageError(f"--bootstrap must be >= 0, got {args.bootstrap}")
     from jaxflock.validate import check_out_dir
@@ -72,7 +76,8 @@ def run(args):
     res = build_report(args.out, quick=args.quick, dpmin_results=args.dpmin_results,
                        theorem2_results=args.theorem2_results, only=only,
                        bootstrap=args.bootstrap, progress=not args.no_progress, command=cmd,
-                       robustness_results=args.robustness_results)
+                       robustness_results=args.robustness_results,
+                       robustness_dpmin=args.robustness_dpmin)
     failed = [k for k, v in res["sections"].items() if v == "failed"]
     missing = [k for k, v in res["sections"].items() if v == "missing"]
     print(f"jaxflock report: wrote {res['index']} in {res['seconds']:.0f} s"

@@ -397,7 +397,7 @@ def behaviour(recs: Sequence[dict]) -> dict:
 def policy_totals(recs: Sequence[dict]) -> dict:
     k = sum(r["success_at_1p1"] for r in recs)
     n = sum(r["runs_at_1p1"] for r in recs)
-    return dict(behaviour=behaviour(recs),cells=len(recs), flocks=sum(len(r["seeds"]) for r in recs),
+    return dict(behaviour=behaviour(recs), cells=len(recs), flocks=sum(len(r["seeds"]) for r in recs),
                 above_hi=sum(s == "above_hi" for r in recs for s in r["dpmin_status"]),
                 success_at_1p1=k, runs_at_1p1=n,
                 success_rate_at_1p1=k / n if n else float("nan"),

@@ -72,7 +72,8 @@ def build_report(out: str, quick: bool = False, dpmin_results: str | None = None
                  theorem2_results: str | None = None, only: list[str] | None = None,
                  bootstrap: int | None = None, progress: bool = True,
                  command: str = "jaxflock report",
-                 robustness_results: str | None = None) -> dict[str, Any]:
+                 robustness_results: str | None = None,
+                 robustness_dpmin: str | None = None) -> dict[str, Any]:
     """Build the page into ``out``; returns {index, figures, tables, sections, ...}.
 
     Args:
@@ -86,6 +87,8 @@ def build_report(out: str, quick: bool = False, dpmin_results: str | None = None
       progress: sweep progress bars on stderr.
       robustness_results: the folder of the issue-14 robustness study's sweep outputs (the
         section is 'missing' without it: the report does not run the study).
+      robustness_dpmin: the folder of its D_p,min sweeps (sweeps/robustness_dpmin/): adds each
+        policy's start multiple and D_p,min shift per point.
     """
     only = list(SECTIONS) if not only else list(only)
     bad = [k for k in only if k not in SECTIONS]
@@ -96,7 +99,7 @@ def build_report(out: str, quick: bool = False, dpmin_results: str | None = None
     os.makedirs(os.path.join(out, "tables"), exist_ok=True)
     ctx = dict(out=out, quick=quick, dpmin_results=dpmin_results,
                theorem2_results=theorem2_results, cache={}, progress=progress,
-               robustness_results=robustness_results,
+               robustness_results=robustness_results, robustness_dpmin=robustness_dpmin,
                bootstrap=int(bootstrap if bootstrap is not None else (400 if quick else 2000)))
     t_all = time.monotonic()
     sections = []
