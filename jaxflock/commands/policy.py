@@ -17,8 +17,9 @@ def register(sub, parents):
                                    "batch simulator and its evaluation against m-waypoint.")
     verbs = p.add_subparsers(dest="verb", metavar="VERB", required=True)
     t = verbs.add_parser("train", parents=parents, help="train a policy from a spec (TOML)",
-                         description="Train (or resume) a param / mlp / mwaypoint policy with OpenAI-ES; "
-                                     "checkpoints DIR/ckpt.npz every generation; rerun the same "
+                         description="Train (or resume) a param / mlp / mwaypoint policy with "
+                                     "OpenAI-ES or CMA-ES (es.method); checkpoints "
+                                     "DIR/ckpt.npz every generation; rerun the same "
                                      "command to resume after a kill.")
     t.add_argument("spec", help="training spec (TOML: [policy] [es] [scenarios] [fitness])")
     t.add_argument("--out", required=True, help="output folder (the trained policy's folder)")
