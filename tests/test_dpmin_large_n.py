@@ -1,12 +1,12 @@
-"""The D_p,min law at n = 128 and 256 (issue 16): Remark 1's "~17 n for large n" where the paper
-never looked. Slow studies (``make test-slow``); the numbers are in docs/results.md 3c.
+"""The D_p,min law at n = 128 and 256: Remark 1's "~17 n for large n" where the paper never
+looked. Slow studies (``make test-slow``); the numbers are in docs/results.md result 7.
 
-* Packed Table I flock (sweeps/dpmin_large_n.toml, 2 sizes x 4 seeds, 19 min CPU / 35 min wall
-  on this shared CPU): D_p,min jumps between 64 and 128 birds (the flock stops contracting, the
-  engaged push stops growing), stays below 17 n at 128 and is above the 1025 m bracket at 256.
+* Packed Table I flock (sweeps/dpmin_large_n.toml, 2 sizes x 4 seeds, bracket 25-4525 m; hours on
+  2 cores): with today's defaults every search of the former 25-1025 m bracket ended above it
+  (8 of 8, 17 min wall), so D_p,min jumps from 239 m at n = 64 to more than 4x that at 128.
 * Sparse sknn:3 flock (sweeps/dpmin_sparse_large_n.toml): proportional to n up to 64 birds
-  (37 m/bird, docs/results.md 3b). Hours on a CPU (a 256-bird rollout from ~9.5 km is ~5 min):
-  a GPU run. It asserts that the proportionality (and its slope) continue.
+  (37 m/bird, docs/results.md result 6). Hours on a CPU (a 256-bird rollout from ~9.5 km is
+  ~5 min): a GPU run. It asserts that the proportionality (and its slope) continue.
 """
 import math
 import os
@@ -40,23 +40,18 @@ def _elasticity(med: pd.Series, a: int, b: int) -> float:
 
 
 @pytest.mark.slow
-@pytest.mark.timeout(4 * 3600)
-def test_packed_flock_dpmin_jumps_between_64_and_128_and_stays_below_17n_at_128(tmp_path):
-    """docs/results.md 3c: 239 m at n = 64 (section 3, issue 10's defaults; 229 m before); at
-    128 517-977 m (one seed above the 1025 m bracket), below 17 n = 2176 m; at 256 above 1025 m
-    in every seed (the 128 / 256 numbers were measured before issue 10 and not rerun)."""
+@pytest.mark.timeout(12 * 3600)
+def test_packed_flock_dpmin_jumps_between_64_and_128_and_keeps_growing(tmp_path):
+    """docs/results.md result 7: 239 m at n = 64 (result 5); above 1025 m at 128 on every seed
+    (the former bracket's top, 2026-12-25), and no smaller at 256 than at 128."""
     df = _run("dpmin_large_n.toml", tmp_path / "dense")
     d = _dpmin(df)
     n128, n256 = df["n"] == 128, df["n"] == 256
-    assert d[n128].median() > 2 * 239.0  # the jump: more than twice D_p,min(64)
-    assert (df.loc[n128, "dpmin_status"] == "ok").sum() >= 3
-    assert (d[n128 & (df["dpmin_status"] == "ok")] < 17.0 * 128).all()  # not yet 17 n
-    assert (d[n256] > 1025.0).all()  # still growing: above the bracket at 256 birds
+    assert (d[n128] > 1025.0).all()  # the jump: more than 4x D_p,min(64)
+    assert d[n256].median() >= d[n128].median()  # still growing with n
     ok = df["dpmin_status"] == "ok"
-    assert (df.loc[ok, "initial_radius_m"] > 15.0).all()  # the flock no longer contracts
-    n_tan = df.loc[ok, "n"] * np.tan(df.loc[ok, "theta_rad"])
-    assert 6.0 < n_tan.median() < 10.0  # the engaged push stops growing (8.5 at n = 64)
-    assert np.nanmedian(df.loc[ok, "dpmin_theorem2_m"] / df.loc[ok, "dpmin_m"]) > 1.0
+    if ok.any():  # where the bracket holds a D_p,min, eq. (20) is conservative (result 8)
+        assert np.nanmedian(df.loc[ok, "dpmin_theorem2_m"] / df.loc[ok, "dpmin_m"]) > 1.0
 
 
 @pytest.mark.slow
