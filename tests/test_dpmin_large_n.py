@@ -55,6 +55,32 @@ def test_packed_flock_dpmin_jumps_between_64_and_128_and_keeps_growing(tmp_path)
 
 
 @pytest.mark.slow
+def test_large_flock_step_is_converged_at_the_study_dt():
+    """docs/limits.md: at 128 birds the presets' dt = 0.05 s is stable but not converged (602 m
+    against 383 m, float32); the study's 0.025 s agrees with 0.0125 s."""
+    from jaxflock.cli import main
+    import contextlib
+    import io
+    import json
+
+    def run(dt):
+        buf = io.StringIO()
+        with contextlib.redirect_stdout(buf):
+            rc = main(["simulate", "--preset", "paper-fig17", "--set", "n=128", "--set",
+                       "shape=dense", "--set", "start_distance=4525", "--set", f"dt={dt}",
+                       "--seed", "0", "--json", "--precision", "float32"])
+        assert rc == 0
+        return json.loads(buf.getvalue())
+
+    spec = load_spec(os.path.join(ROOT, "sweeps", "dpmin_large_n.toml"))
+    fine, study = run(spec.config["dt"] / 2), run(spec.config["dt"])
+    assert study["success"] and fine["success"]
+    assert abs(study["herding_distance_m"] / fine["herding_distance_m"] - 1) < 0.02
+    coarse = run(0.05)
+    assert abs(coarse["herding_distance_m"] / fine["herding_distance_m"] - 1) > 0.2
+
+
+@pytest.mark.slow
 @pytest.mark.timeout(24 * 3600)
 def test_sparse_flock_dpmin_stays_proportional_to_n_at_128_and_256(tmp_path):
     """Remark 1's proportionality, which held for this flock up to n = 64 (37 m/bird), tested
