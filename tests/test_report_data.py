@@ -95,3 +95,23 @@ def test_report_carries_the_recorded_protocol_comparison(tmp_path):
             assert res["summary"][pol]["against"][base]["ratio_iqm"] == a["ratio_iqm"]
     assert "param-fig17 | mwaypoint | 0.782" in s.body[-1]
     assert "--protocol heldout-v1-half" in s.body[-2]
+
+
+def test_report_carries_the_recorded_target_condition(tmp_path):
+    """The report's policies section shows the study of the escape+stress and noise cells, the
+    numbers of its record (studies/evaluation/target/target.json): param-fig17 loses there."""
+    import json as _json
+
+    from jaxflock.report.page import Section
+    from jaxflock.report.policies import _evaluation_target
+
+    s = Section("policies", "x")
+    res = _evaluation_target(s, str(tmp_path))
+    rec = _json.load(open(os.path.join(ROOT, "studies", "evaluation", "target", "target.json")))
+    got = {r["policy"]: r for r in res["rows"]}
+    for r in rec["rows"]:
+        assert got[r["policy"]]["above_hi"] == r["totals"]["above_hi"]
+        for base, a in r["vs"].items():
+            assert got[r["policy"]]["vs"][base]["ratio_median"] == a["ratio_median"]
+    assert got["param-fig17"]["vs"]["mwaypoint"]["ratio_median"] > 1.5
+    assert "| param-fig17 | 2 | 19/36 | 1.68 |" in s.body[-1]

@@ -86,6 +86,7 @@ def section_policies(ctx) -> Section:
     s.data["results"] = path
     s.data["behaviour"] = _behaviour(s, out)
     s.data["evaluation"] = _evaluation(s, out)
+    s.data["evaluation_target"] = _evaluation_target(s, out)
     return s
 
 
@@ -124,6 +125,42 @@ def _evaluation(s: Section, out: str) -> dict:
         f"by `jaxflock policy compare {_cli_names(res['policies'], res['baselines'])} --protocol "
         f"{res['protocol']}`, docs/evaluation.md): per-flock ratios paired by flock, "
         "pooled as an interquartile mean with stratified bootstrap intervals.")
+    s.body.append(md_table(header, rows))
+    return res
+
+
+#: the recorded study of the hardest cells (studies/evaluation/target/run.py; package data)
+EVALUATION_TARGET = "evaluation_target.json"
+
+
+def _evaluation_target(s: Section, out: str) -> dict:
+    """The recorded comparison on the cells with escape+stress birds and tracker noise together,
+    each policy at its best margin: its searches above the bracket and its median ratio against
+    printed m-waypoint, paired by flock."""
+    f = data_path(EVALUATION_TARGET)
+    if not f.is_file():
+        return {}
+    res = json.loads(f.read_text())
+
+    def iqm(a):
+        if a["ratio_iqm"] >= 1e300:  # more than a quarter of the paired flocks: only it failed
+            return "above 1 (only it failed on " + f"{a['policy_above_hi']} flocks)"
+        return fmt_ci(a["ratio_iqm"], a["ratio_iqm_ci"], 3)
+
+    rows = []
+    for r in res["rows"]:
+        a = r["vs"].get("mwaypoint")
+        rows.append([r["policy"], f"{r['margin_per_sigma']:g}", f"{r['above_hi']}/{r['flocks']}",
+                     "1" if a is None else f"{a['ratio_median']:.2f}",
+                     "" if a is None else iqm(a),
+                     "" if a is None else f"{100 * a['share_shorter']:.0f} %",
+                     f"{r['success_at_1p1']}/{r['runs_at_1p1']}"])
+    header = ["policy", "margin (sigma)", "searches above the bracket",
+              "median ratio vs m-waypoint", "IQM [95 % CI]", "shorter on",
+              "success at 1.1x own D_p,min"]
+    s.tables += write_table(out, "policies_target", header, rows)
+    s.body.append(f"Where the pooled figure does not hold: {res['what']} (made by "
+                  f"`{res['command']}`; docs/results.md result 18).")
     s.body.append(md_table(header, rows))
     return res
 
