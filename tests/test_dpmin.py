@@ -224,3 +224,29 @@ def test_lanes_and_chunk_do_not_change_a_rollout():
         for k in ref:
             np.testing.assert_array_equal(got[k], ref[k], err_msg=f"{k} lanes={lanes} "
                                           f"chunk={chunk}")
+
+
+def test_a_flock_that_starts_in_pieces_is_flagged_not_searched():
+    """A line of 5 birds 40 m apart (R_com = 15 m, hardly relaxed) is fragmented at t = 0: every
+    run would count as fragmented, so the search reports start_fragmented with no rollout
+    (not above_hi, which would read as a herding result); the presets' own flock is one group."""
+    import json
+    import subprocess
+    import sys
+
+    from jaxflock import presets
+    from jaxflock.sweep.dpmin import start_fragmented
+    from jaxflock.sweep.herding_kind import HerdingKind
+
+    r = subprocess.run([sys.executable, "-m", "jaxflock", "dpmin", "--preset", "paper-fig17",
+                        "--set", "n=5", "--set", "shape=linear", "--set", "spacing=40",
+                        "--set", "relax_t=1", "--json"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr[-2000:]
+    out = json.loads(r.stdout)
+    assert out["dpmin_status"] == "start_fragmented" and out["evaluations"] == 0
+    assert out["dpmin_m"] is None and "several groups" in r.stderr
+    kind = HerdingKind()
+    row = dict(preset="paper-fig17", n=5, seed=0)
+    cfg = kind.make_config({"t_max": 1.0}, 8)
+    assert not start_fragmented(kind, cfg, row)
+    assert start_fragmented(kind, cfg, dict(row, shape="linear", spacing=40.0, relax_t=1.0))

@@ -218,6 +218,11 @@ def load_rows(path: str, x: str = "n", y: str = "dpmin_m", drop_nan: bool = Fals
             notes.append(f"{int(above.sum())} rows with dpmin_status=above_hi (no success up to "
                          f"the search's hi) left out")
         keep &= ~above
+        split = status == "start_fragmented"
+        if split.any():
+            notes.append(f"{int(split.sum())} rows with dpmin_status=start_fragmented (the initial "
+                         f"flock already in several groups: no D_p,min) left out")
+        keep &= ~split
         below = status == "below_lo"
         if below.any():
             notes.append(f"{int(below.sum())} rows with dpmin_status=below_lo kept at the "

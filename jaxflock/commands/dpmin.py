@@ -86,6 +86,9 @@ def run(args):
     if row["dpmin_status"] == "above_hi":
         print(f"jaxflock dpmin: herding failed even from --hi {args.hi:g} m; raise --hi",
               file=sys.stderr)
+    elif row["dpmin_status"] == "start_fragmented":
+        print("jaxflock dpmin: the initial flock is already in several groups (R_com graph); "
+              "no start distance can succeed, no search was run", file=sys.stderr)
     elif row["dpmin_status"] == "below_lo":
         print(f"jaxflock dpmin: herding succeeded from every candidate; D_p,min <= --lo "
               f"{args.lo:g} m", file=sys.stderr)

@@ -329,7 +329,8 @@ def _run_group(pr: Protocol, pol: dict, group: list[dict], lanes: int) -> list[d
 
 def _paired(recs_a: Sequence[dict], recs_b: Sequence[dict]):
     """(ratios (F,), strata (F,)): per-flock D_a / D_b over the suite, paired by cell and seed
-    (inf / inf -> NaN, dropped: both failed; x / inf -> 0; inf / x -> inf)."""
+    (inf / inf -> NaN, dropped: both failed; x / inf -> 0; inf / x -> inf; a NaN, a flock that
+    started fragmented, dropped)."""
     by_b = {r["cell"]: r for r in recs_b}
     ratios, strata = [], []
     for ra in recs_a:
@@ -337,8 +338,8 @@ def _paired(recs_a: Sequence[dict], recs_b: Sequence[dict]):
         for sa, da, sb, db in zip(ra["seeds"], ra["dpmin_per_flock_m"], rb["seeds"],
                                   rb["dpmin_per_flock_m"]):
             assert sa == sb
-            if math.isinf(da) and math.isinf(db):
-                continue
+            if (math.isinf(da) and math.isinf(db)) or math.isnan(da) or math.isnan(db):
+                continue  # both failed, or a flock that started in pieces (no D_p,min)
             ratios.append(da / db if math.isfinite(db) else 0.0)
             strata.append(ra["cell"])
     return np.asarray(ratios, float), np.asarray(strata)

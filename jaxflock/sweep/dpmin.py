@@ -22,7 +22,9 @@ decided (``dpmin_search``). The answer is that of running every candidate, bit f
 
 Reported: ``dpmin_m = s`` (the least start distance verified to succeed), ``dpmin_lo_m = f``,
 ``dpmin_evaluations`` (the rollouts the scenario ran), ``dpmin_status`` (``ok``; ``below_lo``: every candidate succeeded, D_p,min <= lo, reported as lo;
-``above_hi``: the largest candidate failed, NaN), and the summary metrics of the run at ``s``
+``above_hi``: the largest candidate failed, NaN; ``start_fragmented``: the row's initial flock
+is already in several groups under the R_com graph, so no start distance can succeed: no rollout
+is run and dpmin_m is NaN), and the summary metrics of the run at ``s``
 (as float64, NaN where there is none),
 including ``theta_rad``, ``tau_e_s``, ``tau_f_s`` and ``dpmin_theorem2_m`` (eq. 20 with
 R_div = R_PZ + s of the row), and ``dpmin_eq18_m``: eq. (18) with rho_F the largest push
@@ -40,7 +42,7 @@ import numpy as np
 from jaxflock.sweep.batch import dispatch, gather
 from jaxflock.theory import dpmin_theorem2
 
-__all__ = ["dpmin_search", "theorem2", "eq18", "n_rounds"]
+__all__ = ["dpmin_search", "theorem2", "eq18", "n_rounds", "start_fragmented"]
 
 
 def eq18(kind, cfg, row: dict) -> float:
@@ -63,6 +65,32 @@ def eq18(kind, cfg, row: dict) -> float:
     v_d = np.asarray(fp.v_d, float)
     return float(dpmin_eq18(float(kind.R_div(row)), rho_F, float(fp.k_g),
                             float(np.hypot(v_d[0], v_d[1]))))
+
+
+def start_fragmented(kind, cfg, row: dict) -> bool:
+    """Whether the row's initial flock is already in more than one group of the graph
+    ``||x_i - x_j|| <= R_com`` (the world's fragmentation test at t = 0): then every run of it
+    counts as fragmented and a D_p,min search would report ``above_hi`` for no herding reason
+    (a 256-bird dense Table I flock relaxes into several groups). False where the kind has no
+    flock."""
+    try:
+        sc = kind.build(dict(row, start_distance=100.0), cfg)
+        x = np.asarray(sc.x0, float)[np.asarray(sc.mask, bool)]
+        R_com = float(sc.flock.R_com)
+    except (AttributeError, KeyError, TypeError):
+        return False
+    n = len(x)
+    if n < 2:
+        return False
+    adj = ((x[:, None, :] - x[None, :, :]) ** 2).sum(-1) <= R_com ** 2
+    seen = np.zeros(n, bool)
+    seen[0] = True
+    front = [0]
+    while front:  # breadth-first from bird 0
+        nxt = np.flatnonzero(adj[front].any(axis=0) & ~seen)
+        seen[nxt] = True
+        front = list(nxt)
+    return not bool(seen.all())
 
 
 def theorem2(R_div: float, theta: float, tau_e: float, tau_f: float) -> float:
@@ -151,6 +179,9 @@ def dpmin_search(kind, cfg, rows: Sequence[dict], ids: Sequence[int], root_seed:
     rounds = n_rounds(settings)
     bracket = np.linspace(lo, hi, K)
     searches = [_Search(bracket) for _ in range(S)]
+    for sr, row in zip(searches, rows):
+        if start_fragmented(kind, cfg, row):
+            sr.status, sr.finished = "start_fragmented", True
 
     def resolve(i: int) -> None:
         """Close scenario i's decided round; start its next one (or finish it)."""
