@@ -1,9 +1,10 @@
 """The D_p,min law at n = 128 and 256: Remark 1's "~17 n for large n" where the paper never
 looked. Slow studies (``make test-slow``); the numbers are in docs/results.md result 7.
 
-* Packed Table I flock (sweeps/dpmin_large_n.toml, 2 sizes x 4 seeds, bracket 25-4525 m; hours on
-  2 cores): with today's defaults every search of the former 25-1025 m bracket ended above it
-  (8 of 8, 17 min wall), so D_p,min jumps from 239 m at n = 64 to more than 4x that at 128.
+* Packed Table I flock (sweeps/dpmin_large_n.toml, 2 sizes x 4 seeds, bracket 25-4525 m, dt =
+  0.025 s; about 20 min on 2 cores): D_p,min grows from 239 m at 64 birds to 287-335 m at 128,
+  and the 256-bird flocks start in several groups. (At the presets' dt = 0.05 s every search
+  ended above 1025 m: an integration artefact, docs/limits.md.)
 * Sparse sknn:3 flock (sweeps/dpmin_sparse_large_n.toml): proportional to n up to 64 birds
   (37 m/bird, docs/results.md result 6). Hours on a CPU (a 256-bird rollout from ~9.5 km is
   ~5 min): a GPU run. It asserts that the proportionality (and its slope) continue.
@@ -26,7 +27,8 @@ def _run(name: str, out) -> pd.DataFrame:
     res = run_sweep(spec, str(out), progress=False)
     assert res["completed"] == res["scenarios"] == 8
     df = pd.read_parquet(res["results"])
-    assert df["dpmin_status"].isin(["ok", "above_hi"]).all(), df[["n", "seed", "dpmin_status"]]
+    assert df["dpmin_status"].isin(["ok", "above_hi", "start_fragmented"]).all(), \
+        df[["n", "seed", "dpmin_status"]]
     return df
 
 
@@ -41,17 +43,20 @@ def _elasticity(med: pd.Series, a: int, b: int) -> float:
 
 @pytest.mark.slow
 @pytest.mark.timeout(12 * 3600)
-def test_packed_flock_dpmin_jumps_between_64_and_128_and_keeps_growing(tmp_path):
-    """docs/results.md result 7: 239 m at n = 64 (result 5); above 1025 m at 128 on every seed
-    (the former bracket's top, 2026-12-25), and no smaller at 256 than at 128."""
+def test_packed_flock_dpmin_grows_slowly_to_128_and_256_starts_in_pieces(tmp_path):
+    """docs/results.md result 7 (dt = 0.025 s): at 128 birds D_p,min is 287 and 335 m on the
+    seeds whose relaxed flock is one group (239 m at 64 birds, result 5), far below Remark 1's
+    17 n = 2176 m; seed 1's 128-bird flock and every 256-bird flock relax into several groups
+    (start_fragmented: no D_p,min)."""
     df = _run("dpmin_large_n.toml", tmp_path / "dense")
-    d = _dpmin(df)
     n128, n256 = df["n"] == 128, df["n"] == 256
-    assert (d[n128] > 1025.0).all()  # the jump: more than 4x D_p,min(64)
-    assert d[n256].median() >= d[n128].median()  # still growing with n
     ok = df["dpmin_status"] == "ok"
-    if ok.any():  # where the bracket holds a D_p,min, eq. (20) is conservative (result 8)
-        assert np.nanmedian(df.loc[ok, "dpmin_theorem2_m"] / df.loc[ok, "dpmin_m"]) > 1.0
+    assert (ok & n128).sum() >= 3
+    assert (df.loc[n128 & ~ok, "dpmin_status"] == "start_fragmented").all()
+    assert (df.loc[n256, "dpmin_status"] == "start_fragmented").all()
+    d = df.loc[ok & n128, "dpmin_m"]
+    assert (d > 239.0).all() and (d < 0.5 * 17.0 * 128).all()  # grows, but nowhere near 17 n
+    assert np.nanmedian(df.loc[ok, "dpmin_theorem2_m"] / df.loc[ok, "dpmin_m"]) > 1.0
 
 
 @pytest.mark.slow
