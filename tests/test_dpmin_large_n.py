@@ -23,8 +23,16 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
 def _run(name: str, out) -> pd.DataFrame:
+    """The study as recorded: float32 (the suite runs with x64 on; the sweep follows it)."""
+    import jax
+
     spec = load_spec(os.path.join(ROOT, "sweeps", name))
-    res = run_sweep(spec, str(out), progress=False)
+    x64 = bool(jax.config.read("jax_enable_x64"))
+    jax.config.update("jax_enable_x64", False)
+    try:
+        res = run_sweep(spec, str(out), progress=False)
+    finally:
+        jax.config.update("jax_enable_x64", x64)
     assert res["completed"] == res["scenarios"] == 8
     df = pd.read_parquet(res["results"])
     assert df["dpmin_status"].isin(["ok", "above_hi", "start_fragmented"]).all(), \
