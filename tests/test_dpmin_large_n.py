@@ -2,7 +2,7 @@
 looked. Slow studies (``make test-slow``); the numbers are in docs/results.md result 7.
 
 * Packed Table I flock (sweeps/dpmin_large_n.toml, 2 sizes x 4 seeds, bracket 25-4525 m, dt =
-  0.025 s; about 20 min on 2 cores): D_p,min grows from 239 m at 64 birds to 287-335 m at 128,
+  0.025 s; 7 min on 2 idle cores): D_p,min grows from 239 m at 64 birds to 287-335 m at 128,
   and the 256-bird flocks start in several groups. (At the presets' dt = 0.05 s every search
   ended above 1025 m: an integration artefact, docs/limits.md.)
 * Sparse sknn:3 flock (sweeps/dpmin_sparse_large_n.toml): proportional to n up to 64 birds
