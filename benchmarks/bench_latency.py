@@ -144,6 +144,16 @@ def _study(tree: str, cache: str) -> dict:
         shutil.rmtree(out, ignore_errors=True)
 
 
+def _cold_then_warm(run, tree: str) -> tuple[dict, dict]:
+    """``run(tree, cache)`` twice into one new, empty cache folder (removed after): the cold
+    run, then the warm one."""
+    folder = tempfile.mkdtemp(prefix="jaxflock-bench-cache-")
+    try:
+        return run(tree, folder), run(tree, folder)
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+
+
 def measure_extra(trees: list[str], repeats: int, kernel: bool, study: bool) -> dict:
     res: dict = {t: {"kernel": [], "study_cold": [], "study_warm": []} for t in trees}
     for _ in range(repeats if kernel else 0):
@@ -153,12 +163,9 @@ def measure_extra(trees: list[str], repeats: int, kernel: bool, study: bool) -> 
                 res[tree]["kernel"].append(k)
     if study:
         for tree in trees:
-            folder = tempfile.mkdtemp(prefix="jaxflock-bench-cache-")
-            try:
-                res[tree]["study_cold"].append(_study(tree, folder))
-                res[tree]["study_warm"].append(_study(tree, folder))
-            finally:
-                shutil.rmtree(folder, ignore_errors=True)
+            cold, warm = _cold_then_warm(_study, tree)
+            res[tree]["study_cold"].append(cold)
+            res[tree]["study_warm"].append(warm)
     return res
 
 
@@ -174,12 +181,9 @@ def measure(trees: list[str], repeats: int) -> dict:
                                             _env(tree, None)))
     for _ in range(repeats):
         for tree in trees:
-            folder = tempfile.mkdtemp(prefix="jaxflock-bench-cache-")
-            try:
-                res[tree]["cold"].append(_simulate(tree, folder))
-                res[tree]["warm"].append(_simulate(tree, folder))
-            finally:
-                shutil.rmtree(folder, ignore_errors=True)
+            cold, warm = _cold_then_warm(_simulate, tree)
+            res[tree]["cold"].append(cold)
+            res[tree]["warm"].append(warm)
     res["import_jax_s"] = ref
     return res
 

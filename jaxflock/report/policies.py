@@ -143,7 +143,8 @@ def _evaluation_target(s: Section, out: str) -> dict:
     res = json.loads(f.read_text())
 
     def iqm(a):
-        if a["ratio_iqm"] >= 1e300:  # more than a quarter of the paired flocks: only it failed
+        # +inf (written as 1e308 by encode.jsonable): over a quarter of the pairs only it failed
+        if a["ratio_iqm"] >= 1e308:
             return "above 1 (only it failed on " + f"{a['policy_above_hi']} flocks)"
         return fmt_ci(a["ratio_iqm"], a["ratio_iqm_ci"], 3)
 

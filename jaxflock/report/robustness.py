@@ -10,9 +10,10 @@ from jaxflock.report.page import TITLES, Missing, Section
 
 __all__ = ["section_robustness"]
 
-RUN = ("for f in sweeps/robustness/*.toml; do jaxflock sweep $f --out out/robustness/"
-       "$(basename $f .toml); done; for p in drive hold mwaypoint param; do jaxflock sweep "
-       "sweeps/robustness_dpmin/$p.toml --out out/robustness_dpmin/$p; done")
+#: the study: each policy's D_p,min first (the success specs start at 1.2x it), then the rates
+RUN = ("for p in drive hold mwaypoint param; do jaxflock sweep sweeps/robustness_dpmin/$p.toml "
+       "--out out/robustness_dpmin/$p; done; for f in sweeps/robustness/*.toml; do jaxflock "
+       "sweep $f --out out/robustness/$(basename $f .toml); done")
 
 
 def section_robustness(ctx) -> Section:
@@ -28,7 +29,7 @@ def section_robustness(ctx) -> Section:
     starts = ", ".join(f"{p} {g['start_m']:.0f} m" for p, g in res["per_policy"].items())
     s.body.append(f"{res['rollouts']} herding rollouts of the Fig. 17 flock (n = 16), one axis at "
                   f"a time around the nominal point (eq. 5, the true k_p, a perfect tracker, "
-                  f"calm air); each policy starts at 1.2x its own nominal D_p,min ({starts}); "
+                  f"calm air); starts: {starts}; "
                   f"success rate with Wilson 95 % intervals. Results: `{folder}`; study: "
                   f"`{RUN}`; analysis: `jaxflock analyse robustness {folder}"
                   f"{' --dpmin ' + dp if dp else ''}`.")
@@ -36,10 +37,11 @@ def section_robustness(ctx) -> Section:
     if dp:
         eq = res["equal_margins"]
         s.body.append(robustness.policies_markdown(res["per_policy"]))
-        s.body.append("Start multiples " + ("equal within 5 %: the success rates compare the "
-                                            "policies at the same relative room."
-                                            if eq else "not equal: read each policy's column "
-                                            "on its own."))
+        mults = ", ".join(f"{p} {g['start_multiple']:.2f}x" for p, g in res["per_policy"].items())
+        s.body.append(f"Starts over each policy's own nominal D_p,min: {mults}; "
+                      + ("equal within 5 %: the success rates compare the policies at the same "
+                         "relative room." if eq else "not equal: read each policy's column on "
+                         "its own."))
     s.body.append("No single ranking: a policy can lose on one axis what it keeps on another; "
                   "read each axis. The comparison on held-out flocks, each policy at its own "
                   "D_p,min: docs/evaluation.md, docs/results.md result 18.")

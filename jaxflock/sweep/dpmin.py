@@ -69,28 +69,18 @@ def eq18(kind, cfg, row: dict) -> float:
 
 def start_fragmented(kind, cfg, row: dict) -> bool:
     """Whether the row's initial flock is already in more than one group of the graph
-    ``||x_i - x_j|| <= R_com`` (the world's fragmentation test at t = 0): then every run of it
-    counts as fragmented and a D_p,min search would report ``above_hi`` for no herding reason
-    (a 256-bird dense Table I flock relaxes into several groups). False where the kind has no
-    flock."""
+    ``||x_i - x_j|| <= R_com`` (``metrics.n_components``, the world's own fragmentation test at
+    t = 0): then every run of it counts as fragmented and a D_p,min search would report
+    ``above_hi`` for no herding reason (a 256-bird dense Table I flock relaxes into several
+    groups). False where the kind has no flock."""
+    from jaxflock import metrics
+
     try:
         sc = kind.build(dict(row, start_distance=100.0), cfg)
-        x = np.asarray(sc.x0, float)[np.asarray(sc.mask, bool)]
-        R_com = float(sc.flock.R_com)
+        x0, mask, R_com = sc.x0, sc.mask, sc.flock.R_com
     except (AttributeError, KeyError, TypeError):
         return False
-    n = len(x)
-    if n < 2:
-        return False
-    adj = ((x[:, None, :] - x[None, :, :]) ** 2).sum(-1) <= R_com ** 2
-    seen = np.zeros(n, bool)
-    seen[0] = True
-    front = [0]
-    while front:  # breadth-first from bird 0
-        nxt = np.flatnonzero(adj[front].any(axis=0) & ~seen)
-        seen[nxt] = True
-        front = list(nxt)
-    return not bool(seen.all())
+    return bool(int(metrics.n_components(x0, R_com, mask)) > 1)
 
 
 def theorem2(R_div: float, theta: float, tau_e: float, tau_f: float) -> float:
